@@ -13,7 +13,9 @@ import mirror_imitation
 from mirror_imitation.memory import RULES, AssociativeMemory, softmax
 
 
-def filled(rule: str = "dot", n: int = 20, key_dim: int = 16, value_dim: int = 3, seed: int = 0, **kw: object) -> AssociativeMemory:
+def filled(
+    rule: str = "dot", n: int = 20, key_dim: int = 16, value_dim: int = 3, seed: int = 0, **kw: object
+) -> AssociativeMemory:
     """A memory with ``n`` random pairs."""
     rng = np.random.default_rng(seed)
     memory = AssociativeMemory(key_dim, value_dim, rule=rule, capacity=max(n, 1), **kw)  # type: ignore[arg-type]

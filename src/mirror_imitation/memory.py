@@ -297,7 +297,9 @@ class AssociativeMemory:
                 encoder=meta["encoder"],
             )
         except (OSError, ValueError, KeyError, IndexError, TypeError, zipfile.BadZipFile) as err:
-            raise ValueError(f"{p} is not a valid memory file ({err}); re-create it with AssociativeMemory.save") from err
+            raise ValueError(
+                f"{p} is not a valid memory file ({err}); re-create it with AssociativeMemory.save"
+            ) from err
         if expected_key_dim is not None and memory.key_dim != expected_key_dim:
             raise ValueError(
                 f"{p} holds keys of dimension {memory.key_dim} (encoder {memory.encoder!r}), but the "
