@@ -19,7 +19,7 @@ def filled(
     """A memory with ``n`` random pairs."""
     rng = np.random.default_rng(seed)
     memory = AssociativeMemory(key_dim, value_dim, rule=rule, capacity=max(n, 1), **kw)  # type: ignore[arg-type]
-    for k, v in zip(rng.standard_normal((n, key_dim)), rng.standard_normal((n, value_dim))):
+    for k, v in zip(rng.standard_normal((n, key_dim)), rng.standard_normal((n, value_dim)), strict=True):
         memory.add(k, v)
     return memory
 
@@ -139,7 +139,7 @@ def test_cosine_sees_past_a_common_component() -> None:
     values = np.arange(10, dtype=np.float64)[:, None]
     dot = AssociativeMemory(32, 1, rule="dot", d="sqrt", capacity=10)
     cosine = AssociativeMemory(32, 1, rule="cosine", d=0.02, capacity=10)
-    for k, v in zip(keys, values):
+    for k, v in zip(keys, values, strict=True):
         dot.add(k, v)
         cosine.add(k, v)
     q = keys[7] + 0.01 * rng.standard_normal(32)
@@ -159,7 +159,7 @@ def test_save_load_round_trip(tmp_path: Path) -> None:
     meta = loaded.metadata()
     assert meta["d"] == "1/n" and meta["scale"] == 1 / 16 and meta["version"] == mirror_imitation.__version__
     queries = np.random.default_rng(7).standard_normal((4, 16))
-    for a, b in zip(loaded.query(queries), memory.query(queries)):
+    for a, b in zip(loaded.query(queries), memory.query(queries), strict=True):
         assert np.array_equal(a, b)
     with np.load(path, allow_pickle=False) as data:
         assert json.loads(str(data["meta"][0]))["encoder"] == "dinov2-vits14[cls]"
@@ -175,7 +175,7 @@ def test_load_checks_key_dim_and_encoder(tmp_path: Path) -> None:
 
 
 def test_load_missing_or_corrupt_file(tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError, match="nothing.npz"):
+    with pytest.raises(FileNotFoundError, match=r"nothing\.npz"):
         AssociativeMemory.load(tmp_path / "nothing.npz")
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip file at all")

@@ -55,9 +55,9 @@ def check_features(encoder: ImageEncoder, images: np.ndarray) -> np.ndarray:
 @pytest.fixture(scope="module")
 def tiny_vits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """A tiny random ViT (32x32 in, patch 8, 16-d) exported to ONNX: token and CLS-only versions."""
-    torch = pytest.importorskip("torch")
+    torch: Any = pytest.importorskip("torch")
 
-    class TinyViT(torch.nn.Module):
+    class TinyViT(torch.nn.Module):  # type: ignore[misc]
         def __init__(self, cls_only: bool) -> None:
             super().__init__()
             self.cls_only = cls_only
@@ -66,7 +66,7 @@ def tiny_vits(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             self.pos = torch.nn.Parameter(0.1 * torch.randn(1, 17, 16))
             self.block = torch.nn.TransformerEncoderLayer(16, 2, 32, batch_first=True, dropout=0.0)
 
-        def forward(self, x: torch.Tensor) -> torch.Tensor:
+        def forward(self, x: Any) -> Any:
             tokens = self.patch(x).flatten(2).transpose(1, 2)
             tokens = torch.cat([self.cls.expand(x.shape[0], -1, -1), tokens], dim=1) + self.pos
             out = self.block(tokens)
@@ -130,6 +130,7 @@ def test_input_checks(images: np.ndarray) -> None:
 
 def test_onnx_backend_tokens(tiny_vits: dict[str, Path], images: np.ndarray) -> None:
     encoder = make_encoder(f"onnx:{tiny_vits['tokens']}", batch_size=2)
+    assert isinstance(encoder, vit_onnx.OnnxEncoder)
     assert encoder.dim == 16 and encoder.size == (32, 32)  # size read from the model's input
     cls = check_features(encoder, images)
     mean = check_features(make_encoder(f"onnx:{tiny_vits['tokens']}", pooling="mean"), images)
@@ -155,6 +156,7 @@ def test_grid_pooling_by_hand() -> None:
 
 def test_onnx_backend_2d_output_fixed_batch_1(tiny_vits: dict[str, Path], images: np.ndarray) -> None:
     encoder = make_encoder(f"onnx:{tiny_vits['cls_batch1']}", batch_size=8)
+    assert isinstance(encoder, vit_onnx.OnnxEncoder)
     assert encoder.fixed_batch == 1 and encoder.batch_size == 1 and encoder.dim == 16
     check_features(encoder, images)
     tokens = make_encoder(f"onnx:{tiny_vits['tokens']}")
@@ -175,7 +177,7 @@ def test_onnx_backend_errors(tmp_path: Path, tiny_vits: dict[str, Path]) -> None
         make_encoder("onnx")
     with pytest.raises(ValueError, match=r"unknown pooling 'max'.*cls, mean, grid:G.*cls\+mean"):
         make_encoder(f"onnx:{tiny_vits['tokens']}", pooling="max")
-    with pytest.raises(ValueError, match="no output 'logits'.*tokens"):
+    with pytest.raises(ValueError, match=r"no output 'logits'.*tokens"):
         make_encoder(f"onnx:{tiny_vits['tokens']}", output="logits")
 
 
@@ -224,7 +226,7 @@ def test_load_images(tmp_path: Path, images: np.ndarray) -> None:
         load_images([paths[0], tmp_path / "grey.png"])
     both = load_images([paths[0], tmp_path / "grey.png"], size=224)
     assert both.shape == (2, 224, 224, 3) and both.dtype == np.uint8
-    with pytest.raises(FileNotFoundError, match="nope.png"):
+    with pytest.raises(FileNotFoundError, match=r"nope\.png"):
         load_images([tmp_path / "nope.png"])
 
 

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 import mirror_imitation
 from mirror_imitation.fileio import write_npz
@@ -108,7 +109,7 @@ def resolve_scale(d: float | str, key_dim: int) -> float:
         return math.sqrt(key_dim)
     if d == "1/n":
         return 1.0 / key_dim
-    if isinstance(d, str) or isinstance(d, bool) or not isinstance(d, (int, float)):
+    if isinstance(d, (str, bool)) or not isinstance(d, (int, float)):
         raise ValueError(f"d must be a positive number, 'sqrt' or '1/n', got {d!r}")
     if not math.isfinite(d) or d <= 0:
         raise ValueError(f"d must be a positive finite number (or 'sqrt', '1/n'), got {d!r}")
@@ -188,7 +189,7 @@ class AssociativeMemory:
         view.flags.writeable = False
         return view
 
-    def _vector(self, x: np.ndarray, dim: int, what: str, dtype: type) -> np.ndarray:
+    def _vector(self, x: npt.ArrayLike, dim: int, what: str, dtype: type) -> np.ndarray:
         arr = np.asarray(x)
         if arr.shape != (dim,):
             raise ValueError(f"{what} must have shape ({dim},) for this memory, got shape {arr.shape}")
@@ -197,7 +198,7 @@ class AssociativeMemory:
             raise ValueError(f"{what} contains NaN or infinite values")
         return arr
 
-    def add(self, key: np.ndarray, value: np.ndarray) -> None:
+    def add(self, key: npt.ArrayLike, value: npt.ArrayLike) -> None:
         """Store the pair (key, value) unconditionally; an error if the memory is full."""
         if self.full:
             raise RuntimeError(f"the memory is full ({self.capacity} pairs); create it with a larger capacity")
@@ -212,7 +213,7 @@ class AssociativeMemory:
         self._count += 1
         self._state = None
 
-    def would_add(self, key: np.ndarray, value: np.ndarray) -> bool:
+    def would_add(self, key: npt.ArrayLike, value: npt.ArrayLike) -> bool:
         """The paper's phase-1 test: ||value - A(key)|| > eps (True for an empty memory)."""
         v = self._vector(value, self.value_dim, "value", np.float64)
         if self._count == 0:
@@ -220,14 +221,14 @@ class AssociativeMemory:
         answer, _ = self.query(key)
         return bool(np.linalg.norm(v - answer) > self.eps)
 
-    def offer(self, key: np.ndarray, value: np.ndarray) -> bool:
+    def offer(self, key: npt.ArrayLike, value: npt.ArrayLike) -> bool:
         """Add the pair if the memory is not full and :meth:`would_add` holds; return whether it was added."""
         if self.full or not self.would_add(key, value):
             return False
         self.add(key, value)
         return True
 
-    def query(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def query(self, q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """A(q): for q (n,) return (value (m,), weights (len,)); for q (B, n) return ((B, m), (B, len))."""
         if self._count == 0:
             raise RuntimeError("the memory is empty: add pairs (add/offer) before querying it")
@@ -316,6 +317,6 @@ class AssociativeMemory:
                 f"{p} is not a valid memory file (keys {keys.shape}, values {values.shape}, len {n}, "
                 f"capacity {memory.capacity} disagree)"
             )
-        for key, value in zip(keys, values):
+        for key, value in zip(keys, values, strict=True):
             memory.add(key, value)
         return memory

@@ -59,7 +59,7 @@ def _pool_grid(tokens: np.ndarray, arg: str | None) -> np.ndarray:
         raise ValueError(f"grid pooling needs a positive grid size: grid:G (e.g. grid:2), got grid:{arg}")
     g = int(arg)
     n, t, d = tokens.shape
-    side = int(round((t - 1) ** 0.5))
+    side = round((t - 1) ** 0.5)
     if side * side != t - 1:
         raise ValueError(f"grid pooling needs a square patch grid after the CLS token, but the model gives {t} tokens")
     patches = tokens[:, 1:].reshape(n, side, side, d)
