@@ -1,0 +1,101 @@
+"""The posture codec: the frozen VAE's encoder H and decoder G, run with onnxruntime.
+
+H maps a posture (10 angles in degrees) to its 2 latent features (the VAE's
+mean); G maps 2 latent features back to a posture. Both are ONNX files that
+take and give degrees (the scaling by 1/180 is inside the graphs), so the
+codec needs neither torch nor the training code. A trained default ships in
+the package (``mirror_imitation/data/vae``), made by
+``mirror-imitation train-vae`` with a recorded seed.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .body import N_DOF, as_postures
+
+ENCODER_FILE = "encoder.onnx"
+DECODER_FILE = "decoder.onnx"
+METRICS_FILE = "metrics.json"
+LATENT_DIM = 2
+
+
+def default_vae_dir() -> Path:
+    """The folder of the VAE that ships with the package."""
+    return Path(str(resources.files("mirror_imitation") / "data" / "vae"))
+
+
+def _session(path: Path) -> object:
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    options.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+
+
+class PostureCodec:
+    """Encode postures to latent points (H) and decode latent points to postures (G).
+
+    Example::
+
+        codec = PostureCodec.default()
+        z = codec.encode(posture)        # (2,) float64
+        p = codec.decode(z)              # (10,) degrees
+    """
+
+    def __init__(self, folder: str | Path) -> None:
+        self.folder = Path(folder)
+        missing = [f for f in (ENCODER_FILE, DECODER_FILE) if not (self.folder / f).is_file()]
+        if missing:
+            raise FileNotFoundError(
+                f"{self.folder} lacks {', '.join(missing)}; train a VAE there with "
+                f"`mirror-imitation train-vae --out {self.folder}` or use the default VAE"
+            )
+        self._encoder = _session(self.folder / ENCODER_FILE)
+        self._decoder = _session(self.folder / DECODER_FILE)
+        metrics = self.folder / METRICS_FILE
+        self.metrics: dict[str, object] = json.loads(metrics.read_text()) if metrics.is_file() else {}
+
+    @classmethod
+    def default(cls) -> "PostureCodec":
+        """The VAE that ships with the package."""
+        return cls(default_vae_dir())
+
+    def encode(self, postures: object) -> np.ndarray:
+        """H: postures (N, 10) or (10,) in degrees -> latent means (N, 2) or (2,), float64.
+
+        Postures are validated and clamped into the paper's ranges first.
+        """
+        single = np.ndim(postures) == 1
+        x = as_postures(postures).astype(np.float32)
+        (z,) = self._encoder.run(None, {"posture": x})  # type: ignore[attr-defined]
+        z = np.asarray(z, dtype=np.float64)
+        return z[0] if single else z
+
+    def decode(self, latents: object) -> np.ndarray:
+        """G: latent points (N, 2) or (2,) -> postures (N, 10) or (10,) in degrees, float64.
+
+        The output is the decoder's raw answer; a robot clamps it into range when it takes it.
+        """
+        z = np.asarray(latents, dtype=np.float64)
+        single = z.ndim == 1
+        z2 = np.atleast_2d(z)
+        if z2.ndim != 2 or z2.shape[1] != LATENT_DIM or not np.isfinite(z2).all():
+            raise ValueError(f"latent points must be finite arrays of shape (N, {LATENT_DIM}) or ({LATENT_DIM},), got shape {z.shape}")
+        (p,) = self._decoder.run(None, {"latent": z2.astype(np.float32)})  # type: ignore[attr-defined]
+        p = np.asarray(p, dtype=np.float64)
+        return p[0] if single else p
+
+    def project(self, postures: object) -> np.ndarray:
+        """G(H(x)): the nearest posture the VAE can express (its manifold)."""
+        return self.decode(self.encode(postures))
+
+    @property
+    def dof(self) -> int:
+        """Number of joint angles a posture has (10)."""
+        return N_DOF
