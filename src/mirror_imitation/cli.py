@@ -86,7 +86,7 @@ def _cmd_encode(args: argparse.Namespace) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
-    from .experiment import run_from_args
+    from .runner import run_from_args
 
     run_from_args(args)
 

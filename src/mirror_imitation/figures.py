@@ -16,7 +16,7 @@ from . import fileio
 from .kinematics import ArmKinematics
 from .posture import PostureCodec
 
-CLOSE_UP = dict(eye=(-0.95, 0.0, 0.32), target=(0.0, 0.0, 0.22), size=160)
+CLOSE_UP = dict(eye=(-1.0, 0.0, 0.28), target=(0.0, 0.0, 0.25), fov_deg=50.0, size=160)
 """Camera settings of the small renderings in figures: the upper body, larger."""
 
 
@@ -35,16 +35,16 @@ def _save(fig: Any, path: str | Path) -> None:
     plt.close(fig)
 
 
-def render_postures(postures: np.ndarray, color: str | Sequence[float] = "red", crop: bool = True) -> list[np.ndarray]:
-    """Small renderings of the robot in each posture (upper-body close-up)."""
+def render_postures(postures: np.ndarray, color: str | Sequence[float] = "red", crop: bool = True, mirror: bool = False) -> list[np.ndarray]:
+    """Small renderings of the robot in each posture (upper-body close-up; flipped if ``mirror``)."""
     from .robot import Appearance, Camera, Robot, parse_color
 
     images = []
-    with Robot(Appearance(color=parse_color(color)), Camera(**CLOSE_UP)) as robot:  # type: ignore[arg-type]
+    with Robot(Appearance(color=parse_color(color)), Camera(**CLOSE_UP, mirror=mirror)) as robot:  # type: ignore[arg-type]
         for p in np.atleast_2d(postures):
             robot.set_posture(p)
             img = robot.render()
-            images.append(img[10:130] if crop else img)
+            images.append(img[: int(0.78 * len(img))] if crop else img)  # drop the legs
     return images
 
 
@@ -83,3 +83,60 @@ def save_image(path: str | Path, image: np.ndarray) -> None:
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
         raise ValueError(f"expected an (H, W, 3) uint8 image, got {image.dtype} {image.shape}")
     fileio.save_figure(path, lambda tmp: Image.fromarray(image).save(tmp, format="PNG"))
+
+
+def plot_pairs(values: np.ndarray, kept: np.ndarray, path: str | Path) -> None:
+    """Fig. 1 right: the value H(p) of every phase-1 frame; kept pairs red, redundant ones green."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    ax.plot(values[:, 0], values[:, 1], color="0.8", lw=0.6, zorder=1, label="babbling path")
+    ax.scatter(values[~kept, 0], values[~kept, 1], s=9, c="tab:green", zorder=2, label=f"redundant ({int((~kept).sum())})")
+    ax.scatter(values[kept, 0], values[kept, 1], s=22, c="tab:red", zorder=3, label=f"kept ({int(kept.sum())})")
+    ax.set_xlim(-1.05, 1.05)
+    ax.set_ylim(-1.05, 1.05)
+    ax.set_aspect("equal")
+    ax.set_xlabel("latent z1")
+    ax.set_ylabel("latent z2")
+    ax.set_title(f"Phase 1: {len(values)} frames at the mirror")
+    ax.legend(loc="upper right", fontsize=8)
+    _save(fig, path)
+
+
+def plot_imitations(shown: np.ndarray, taken: np.ndarray, target: np.ndarray, path: str | Path, twin_color: str = "red", mirror: bool = True) -> None:
+    """Fig. 2: the twin's postures above, the imitator's below (seen in its mirror), with each NMAE."""
+    from .body import nmae_per_posture
+
+    plt = _pyplot()
+    top = render_postures(shown, twin_color)
+    bottom = render_postures(taken, "red", mirror=mirror)
+    errors = nmae_per_posture(taken, target)
+    n = len(top)
+    fig, axes = plt.subplots(2, n, figsize=(1.9 * n, 3.9), squeeze=False)
+    for i in range(n):
+        axes[0, i].imshow(top[i])
+        axes[1, i].imshow(bottom[i])
+        axes[1, i].set_title(f"{errors[i]:.1f}%", fontsize=9)
+        for ax in axes[:, i]:
+            ax.set_xticks([])
+            ax.set_yticks([])
+    axes[0, 0].set_ylabel("twin", fontsize=9)
+    axes[1, 0].set_ylabel("imitator" + (" (mirror)" if mirror else ""), fontsize=9)
+    fig.suptitle(f"Showcase postures: mean NMAE {errors.mean():.2f}%", fontsize=10)
+    _save(fig, path)
+
+
+def plot_phase2_latents(stored: np.ndarray, targets: np.ndarray, answers: np.ndarray, path: str | Path) -> None:
+    """Where the memory answered: an arrow from each target's latent point H(target) to the answer A(q)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    ax.scatter(stored[:, 0], stored[:, 1], s=14, c="tab:red", alpha=0.5, label="stored values")
+    ax.quiver(targets[:, 0], targets[:, 1], answers[:, 0] - targets[:, 0], answers[:, 1] - targets[:, 1], angles="xy", scale_units="xy", scale=1, width=0.003, color="tab:blue")
+    ax.scatter(targets[:, 0], targets[:, 1], s=10, c="k", label="targets H(x)")
+    ax.set_xlim(-1.05, 1.05)
+    ax.set_ylim(-1.05, 1.05)
+    ax.set_aspect("equal")
+    ax.set_xlabel("latent z1")
+    ax.set_ylabel("latent z2")
+    ax.set_title("Phase 2: target latent -> memory answer")
+    ax.legend(loc="upper right", fontsize=8)
+    _save(fig, path)

@@ -16,12 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .body import N_DOF, as_postures
+from .body import N_DOF, RANGE_SPAN_DEG, as_postures
 
 ENCODER_FILE = "encoder.onnx"
 DECODER_FILE = "decoder.onnx"
 METRICS_FILE = "metrics.json"
+SHOWCASE_FILE = "showcase.json"
 LATENT_DIM = 2
+N_SHOWCASE = 8
 
 
 def default_vae_dir() -> Path:
@@ -95,7 +97,35 @@ class PostureCodec:
         """G(H(x)): the nearest posture the VAE can express (its manifold)."""
         return self.decode(self.encode(postures))
 
-    @property
-    def dof(self) -> int:
-        """Number of joint angles a posture has (10)."""
-        return N_DOF
+    def showcase_latents(self) -> np.ndarray:
+        """The 8 fixed latent points of the showcase postures (Fig. 2), (8, 2).
+
+        Read from ``showcase.json`` in the VAE folder (written by train-vae);
+        a folder without one gets :func:`choose_showcase` over a latent grid.
+        """
+        path = self.folder / SHOWCASE_FILE
+        if path.is_file():
+            z = np.array(json.loads(path.read_text())["latents"], dtype=np.float64)
+            if z.ndim != 2 or z.shape[1] != LATENT_DIM:
+                raise ValueError(f"{path} must hold 'latents': a list of {LATENT_DIM}-d points")
+            return z
+        axis = np.linspace(-0.8, 0.8, 17)
+        return choose_showcase(self, np.stack(np.meshgrid(axis, axis), axis=-1).reshape(-1, LATENT_DIM))
+
+
+def choose_showcase(codec: PostureCodec, candidates: np.ndarray, n: int = N_SHOWCASE) -> np.ndarray:
+    """Pick ``n`` latent points whose decoded postures differ most (farthest-point sampling).
+
+    The first point is the candidate whose posture is farthest from the
+    candidates' mean posture; each next one maximises its smallest
+    range-normalised L1 distance to the points already picked. Deterministic.
+    """
+    z = np.asarray(candidates, dtype=np.float64)
+    postures = as_postures(codec.decode(z)) / RANGE_SPAN_DEG
+    dist = np.abs(postures - postures.mean(axis=0)).sum(axis=1)
+    picked = [int(np.argmax(dist))]
+    nearest = np.abs(postures - postures[picked[0]]).sum(axis=1)
+    while len(picked) < n:
+        picked.append(int(np.argmax(nearest)))
+        nearest = np.minimum(nearest, np.abs(postures - postures[picked[-1]]).sum(axis=1))
+    return z[picked]

@@ -21,7 +21,7 @@ import numpy as np
 from . import __version__, fileio
 from .babbling import BabblingConfig, BabblingDataset
 from .body import MOVING_DOF, N_DOF, nmae_percent
-from .posture import DECODER_FILE, ENCODER_FILE, LATENT_DIM, METRICS_FILE, PostureCodec
+from .posture import DECODER_FILE, ENCODER_FILE, LATENT_DIM, METRICS_FILE, SHOWCASE_FILE, PostureCodec, choose_showcase
 
 ANGLE_SCALE = 180.0
 
@@ -35,8 +35,8 @@ class VAEConfig:
     lr: float = 0.005
     hidden: int = 6
     noise_std: float = 0.1
-    kl_weight: float = 1.0
-    cycle_weight: float = 0.0
+    kl_weight: float = 0.03
+    cycle_weight: float = 1.0
     seed: int = 0
     dataset: BabblingConfig = field(default_factory=BabblingConfig)
 
@@ -215,5 +215,10 @@ def train_vae(
         "package_version": __version__,
     }
     fileio.write_json(out / METRICS_FILE, metrics)
+    # Showcase postures: the most different of the codes of 2,000 real training postures.
+    candidates = codec.encode(data.train[:2000])
+    candidates = candidates[np.all(np.abs(candidates) <= 1.0, axis=1)]
+    showcase = choose_showcase(codec, candidates)
+    fileio.write_json(out / SHOWCASE_FILE, {"latents": showcase.round(6).tolist(), "how": choose_showcase.__doc__.splitlines()[0]})
     plot_latent_plane(PostureCodec(out), out / "latent.png")
     return metrics
