@@ -31,7 +31,7 @@ import numpy as np
 import mirror_imitation
 from mirror_imitation.fileio import write_json
 from mirror_imitation.memory import RULES, AssociativeMemory
-from mirror_imitation.perception import make_encoder, time_encoder
+from mirror_imitation.perception import ImageEncoder, make_encoder, time_encoder
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "perception.json"
 ENCODERS = ["dinov2-vits14", "pixels", "random-vit"]
@@ -57,23 +57,33 @@ def one_time_costs() -> dict[str, float]:
 
 
 def bench_encoders(images: np.ndarray, repeats: int, threads: int) -> list[dict[str, Any]]:
-    """ms per image at batch 1 and 8 per encoder, and batch-1 vs batch-8 bit identity."""
+    """ms per image at batch 1 and 8 per encoder, and batch-1 vs batch-8 bit identity.
+
+    The settings are timed interleaved (one call of each per round), so a
+    background load on the machine hits them alike; median and min are kept.
+    """
+    settings = [(spec, batch) for spec in ENCODERS for batch in (1, 8)]
+    encoders: dict[tuple[str, int], ImageEncoder] = {}
+    feats: dict[tuple[str, int], np.ndarray] = {}
+    runs: dict[tuple[str, int], list[float]] = {}
+    for spec, batch in settings:
+        options: dict[str, Any] = {} if spec == "pixels" else {"threads": threads}
+        encoders[spec, batch] = make_encoder(spec, batch_size=batch, **options)
+        feats[spec, batch] = encoders[spec, batch].encode(images)  # also the warm-up call
+        runs[spec, batch] = []
+    for _ in range(repeats):
+        for key in settings:
+            runs[key].append(time_encoder(encoders[key], images, repeats=1, warmup=0).ms_per_image)
     rows = []
     for spec in ENCODERS:
-        row: dict[str, Any] = {"spec": spec}
-        feats = {}
+        row: dict[str, Any] = {"spec": spec, "name": encoders[spec, 1].name, "dim": encoders[spec, 1].dim}
         for batch in (1, 8):
-            start = time.perf_counter()
-            options: dict[str, Any] = {} if spec == "pixels" else {"threads": threads}
-            encoder = make_encoder(spec, batch_size=batch, **options)
-            row["construct_s"] = time.perf_counter() - start
-            timing = time_encoder(encoder, images, repeats=repeats)
-            row["name"], row["dim"] = encoder.name, encoder.dim
-            row[f"ms_per_image_batch{batch}"] = timing.ms_per_image
-            feats[batch] = encoder.encode(images)
-        row["batch1_equals_batch8"] = bool(np.array_equal(feats[1], feats[8]))
-        row["max_abs_diff_batch1_batch8"] = float(np.abs(feats[1] - feats[8]).max())
+            row[f"ms_per_image_batch{batch}"] = statistics.median(runs[spec, batch])
+            row[f"ms_per_image_batch{batch}_min"] = min(runs[spec, batch])
+        row["batch1_equals_batch8"] = bool(np.array_equal(feats[spec, 1], feats[spec, 8]))
+        row["max_abs_diff_batch1_batch8"] = float(np.abs(feats[spec, 1] - feats[spec, 8]).max())
         rows.append(row)
+    del encoders
     padded = make_encoder("dinov2-vits14", batch_size=8, pad=True, threads=threads)
     one = time_encoder(padded, images[:1], repeats=repeats)
     rows.append({"spec": "dinov2-vits14 pad=True, 1 image in a padded batch of 8", "ms_per_call": one.ms_per_image})
@@ -105,7 +115,7 @@ def main(argv: list[str] | None = None) -> None:
     """Run the benchmarks, write the JSON and print a short table."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"JSON output (default {DEFAULT_OUT})")
-    parser.add_argument("--repeats", type=int, default=3, help="timed repeats per encoder setting")
+    parser.add_argument("--repeats", type=int, default=5, help="timed repeats per encoder setting")
     parser.add_argument("--threads", type=int, default=0, help="onnxruntime intra-op threads (0 = default)")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(0)
@@ -121,6 +131,8 @@ def main(argv: list[str] | None = None) -> None:
             "onnxruntime": onnxruntime.__version__,
             "mirror_imitation": mirror_imitation.__version__,
             "load_average_1min_at_start": os.getloadavg()[0],
+            "thread_env": {k: os.environ[k] for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS") if k in os.environ},
+            "onnxruntime_threads": args.threads,
         },
         "command": "PYTHONPATH=src python benchmarks/bench_perception.py " + " ".join(argv or sys.argv[1:]),
         "one_time": one_time_costs(),
@@ -134,12 +146,13 @@ def main(argv: list[str] | None = None) -> None:
         f"{result['machine']['load_average_1min_at_end']:.2f} on {os.cpu_count()} cores"
     )
     print(f"one-time: {result['one_time']}")
-    print(f"{'encoder':28s} {'dim':>6s} {'ms/img b1':>10s} {'ms/img b8':>10s}  b1==b8")
+    print(f"{'encoder':28s} {'dim':>6s} {'ms/img b1':>10s} {'ms/img b8':>10s}  b1==b8  (median; min)")
     for row in result["encoders"]:
         if "dim" in row:
             print(
                 f"{row['name']:28s} {row['dim']:6d} {row['ms_per_image_batch1']:10.2f} "
-                f"{row['ms_per_image_batch8']:10.2f}  {row['batch1_equals_batch8']}"
+                f"{row['ms_per_image_batch8']:10.2f}  {row['batch1_equals_batch8']}  "
+                f"({row['ms_per_image_batch1_min']:.2f}; {row['ms_per_image_batch8_min']:.2f})"
             )
         else:
             print(f"{row['spec']}: {row['ms_per_call']:.1f} ms per call")
