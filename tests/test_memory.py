@@ -207,6 +207,9 @@ def test_scale_resolution() -> None:
     assert AssociativeMemory(384, 2).scale == math.sqrt(384)
     assert AssociativeMemory(384, 2, d="1/n").scale == 1 / 384
     assert AssociativeMemory(384, 2, d=50).scale == 50.0
+    numpy_scalars = AssociativeMemory(384, 2, d=np.float32(0.5), eps=np.float32(0.25))  # type: ignore[arg-type]
+    assert numpy_scalars.scale == 0.5 and numpy_scalars.eps == 0.25
+    assert json.loads(json.dumps(numpy_scalars.metadata()))["d"] == 0.5
 
 
 def test_query_errors() -> None:

@@ -34,6 +34,7 @@ from mirror_imitation.fileio import write_npz
 FORMAT = "mirror_imitation.AssociativeMemory"
 FORMAT_VERSION = 1
 _TINY = 1e-12
+_REAL = (int, float, np.integer, np.floating)
 
 
 def _unit_rows(x: np.ndarray) -> np.ndarray:
@@ -109,7 +110,7 @@ def resolve_scale(d: float | str, key_dim: int) -> float:
         return math.sqrt(key_dim)
     if d == "1/n":
         return 1.0 / key_dim
-    if isinstance(d, (str, bool)) or not isinstance(d, (int, float)):
+    if isinstance(d, (str, bool)) or not isinstance(d, _REAL):
         raise ValueError(f"d must be a positive number, 'sqrt' or '1/n', got {d!r}")
     if not math.isfinite(d) or d <= 0:
         raise ValueError(f"d must be a positive finite number (or 'sqrt', '1/n'), got {d!r}")
@@ -148,13 +149,14 @@ class AssociativeMemory:
                 raise ValueError(f"{label} must be an integer >= 1, got {val!r}")
         if rule not in RULES:
             raise ValueError(f"unknown association rule {rule!r}; known rules: {', '.join(RULES)}")
-        if isinstance(eps, bool) or not isinstance(eps, (int, float)) or not math.isfinite(eps) or eps < 0:
+        if isinstance(eps, bool) or not isinstance(eps, _REAL) or not math.isfinite(eps) or eps < 0:
             raise ValueError(f"eps must be a finite number >= 0, got {eps!r}")
         if not isinstance(encoder, str):
             raise ValueError(f"encoder must be the encoder's name (a string), got {encoder!r}")
         self.key_dim, self.value_dim, self.capacity = int(key_dim), int(value_dim), int(capacity)
-        self.rule, self.d, self.eps, self.encoder = rule, d, float(eps), encoder
         self.scale = resolve_scale(d, self.key_dim)
+        self.rule, self.eps, self.encoder = rule, float(eps), encoder
+        self.d: float | str = d if isinstance(d, str) else float(d)
         self._keys = np.zeros((0, self.key_dim), dtype=np.float32)
         self._values = np.zeros((0, self.value_dim), dtype=np.float64)
         self._count = 0
