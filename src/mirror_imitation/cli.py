@@ -45,7 +45,7 @@ def _cmd_dataset(args: argparse.Namespace) -> None:
     config = BabblingConfig(n=args.n, n_test=args.n_test if args.n_test is not None else args.n // 6, seed=args.seed)
     out = Path(args.out)
     if out.exists() and not args.force:
-        raise SystemExit(f"error: {out} exists; choose another --out or add --force to replace it")
+        raise FileExistsError(f"{out} exists; choose another --out or add --force to replace it")
     data = build_dataset(config, log=print)
     data.save(out)
     s = data.stats
@@ -62,7 +62,7 @@ def _cmd_train_vae(args: argparse.Namespace) -> None:
 
     out = Path(args.out)
     if out.exists() and any(out.iterdir()) and not args.force:
-        raise SystemExit(f"error: {out} exists and is not empty; choose another --out or add --force")
+        raise FileExistsError(f"{out} exists and is not empty; choose another --out or add --force")
     data = BabblingDataset.load(args.postures) if args.postures else None
     knobs = {k: getattr(args, k) for k in ("epochs", "batch_size", "lr", "kl_weight", "noise_std", "cycle_weight", "seed")}
     config = VAEConfig(**{k: v for k, v in knobs.items() if v is not None}, dataset=data.config if data else BabblingConfig())
@@ -77,8 +77,8 @@ def _cmd_encode(args: argparse.Namespace) -> None:
     from .perception import load_images, make_encoder
 
     encoder = make_encoder(args.encoder, pooling=args.pooling)
-    images = load_images(args.images)
-    encoder.encode(images[:1])  # warm-up: the first call loads the model
+    images = load_images(args.images, size=224)
+    encoder.encode(images[:1])  # warm-up: the first run of a model is slower
     t0 = time.perf_counter()
     features = encoder.encode(images)
     ms = (time.perf_counter() - t0) * 1000 / len(images)
@@ -106,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("render", help="render the iCub in a posture to a PNG file")
-    p.add_argument("--posture", required=True, help="10 angles in degrees, 'a1,...,a10' (right arm then left arm)")
+    p.add_argument("--posture", required=True, help="10 angles in degrees, right arm then left arm: --posture=a1,...,a10 (use = when the first angle is negative)")
     p.add_argument("--color", default="red", help="cover colour: red, blue, green, ..., '#rrggbb' or 'r,g,b'")
     p.add_argument("--background", default="white", help="background colour (same forms as --color)")
     p.add_argument("--camera-offset", type=_floats3, default=(0.0, 0.0, 0.0), help="camera shift x,y,z in metres")

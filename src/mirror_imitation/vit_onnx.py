@@ -247,7 +247,7 @@ class OnnxEncoder:
             raise ValueError(f"{self.path} outputs one vector per image (N, D); pooling {pooling!r} needs tokens")
         if probe.ndim not in (2, 3):
             raise ValueError(f"{self.path}: output {self._output!r} has shape {probe.shape}; need (N, D) or (N, T, D)")
-        self.tokens = probe.shape[1] if probe.ndim == 3 else None
+        self.n_tokens = probe.shape[1] if probe.ndim == 3 else None
         self.dim = int(self._features(probe).shape[1])
         self.name = name or f"onnx:{self.path.resolve()}[{pooling},size={self.size[0]}x{self.size[1]},norm={norm}]"
 
@@ -271,6 +271,12 @@ class OnnxEncoder:
 
     def _features(self, out: np.ndarray) -> np.ndarray:
         return out if out.ndim == 2 else pool_tokens(out, self.pooling)
+
+    def tokens(self, images: np.ndarray) -> np.ndarray:
+        """The model's raw output for uint8 images, before pooling: (N, T, D) tokens or (N, D)."""
+        batch = as_image_batch(images)
+        step = self.batch_size
+        return np.concatenate([self._run(batch[i : i + step]) for i in range(0, batch.shape[0], step)])
 
     def encode(self, images: np.ndarray) -> np.ndarray:
         """Encode uint8 (N, H, W, 3) or (H, W, 3) images into (N, dim) float32."""

@@ -1,0 +1,60 @@
+"""The mirror-imitation command: outputs, and clear errors before any work."""
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from mirror_imitation.cli import main
+
+POSE = "-60,90,0,50,0,-30,30,0,45,0"
+
+
+def test_render_writes_the_image(tmp_path, capsys) -> None:
+    out = tmp_path / "r.png"
+    assert main(["render", f"--posture={POSE}", "--color", "blue", "--mirror", "--camera-offset", "0,0.05,0", "--out", str(out)]) == 0
+    image = np.asarray(Image.open(out))
+    assert image.shape == (224, 224, 3)
+    assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["render", "--posture=1,2,3", "--out", "x.png"], "got 3 angle"),
+        (["render", f"--posture={POSE}", "--color", "mauve-ish", "--out", "x.png"], "unknown colour"),
+        (["run", "--t", "0"], "t .*>= 1"),
+        (["run", "--rule", "nope"], "unknown association rule"),
+        (["run", "--encoder", "nope"], "unknown encoder"),
+    ],
+)
+def test_bad_options_fail_with_a_message(argv, message, capsys, tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and __import__("re").search(message, err)
+    assert not (tmp_path / "runs").exists(), "nothing may be written before the options are valid"
+
+
+def test_postures_file_with_nine_angles(tmp_path, capsys) -> None:
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps([[0] * 9]))
+    assert main(["run", "--postures", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "has 9 angles" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_dataset_command_reports_targets(tmp_path, capsys) -> None:
+    out = tmp_path / "d.npz"
+    assert main(["dataset", "--out", str(out), "--n", "40", "--seed", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "wrist targets, reached" in text and out.is_file()
+    assert main(["dataset", "--out", str(out), "--n", "40"]) != 0
+
+
+def test_encode_prints_dimension_and_speed(tmp_path, capsys) -> None:
+    path = tmp_path / "i.png"
+    Image.fromarray(np.full((64, 64, 3), 200, np.uint8)).save(path)
+    assert main(["encode", str(path), "--encoder", "pixels:8"]) == 0
+    assert "192 features per image" in capsys.readouterr().out
