@@ -51,7 +51,7 @@ def collect_frames(config: ExperimentConfig, n_frames: int, encoders: dict[str, 
     """The first ``n_frames`` frames of phase 1 for ``config.seed``: postures and features."""
     codec = load_codec(config)
     robot = mirror_robot(config)
-    stream = babbling_postures(robot, codec, np.random.default_rng(config.seed), config.step_deg)
+    stream = babbling_postures(robot, codec, np.random.default_rng(config.seed), config.step_deg, path=config.path, latent_range=config.latent_range)
     postures, feats = [], {}
     while len(postures) < n_frames:
         chunk, images = [], []
@@ -106,8 +106,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="benchmarks/results/tune.json")
     parser.add_argument("--seeds", default="0,1", help="phase-1 seeds to average over")
-    parser.add_argument("--frames", type=int, default=1200, help="frames recorded per seed")
+    parser.add_argument("--frames", type=int, default=1000, help="frames recorded per seed")
     parser.add_argument("--colors", default="red,blue")
+    parser.add_argument("--path", default="joint", help="babbling path: joint or latent")
+    parser.add_argument("--latent-range", type=float, default=1.0, help="babbling goals in [-r, r]^2")
+    parser.add_argument("--features", default="", help="comma-separated feature names to replay (default all)")
+    parser.add_argument("--recording", default=str(fileio.cache_dir() / "tune-recording.npz"), help="recorded frames and twin features (reused if present)")
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     colors = args.colors.split(",")
@@ -116,14 +120,29 @@ def main() -> None:
         "dinov2-vits14": make_encoder("dinov2-vits14"),
         "pixels:16": make_encoder("pixels:16"),
         "pixels:32": make_encoder("pixels:32"),
-        "random-vit[cls]": make_encoder("random-vit"),
     }
-    base = ExperimentConfig.from_preset("paper", split="validation")
+    base = ExperimentConfig.from_preset("paper", split="validation", path=args.path, latent_range=args.latent_range)
     codec = load_codec(base)
-    frames = {s: collect_frames(base.with_(seed=s), args.frames, encoders) for s in seeds}
-    twins = {c: collect_twin(base.with_(color=c), encoders) for c in colors}
+    recording = Path(args.recording)
+    if recording.is_file():
+        with np.load(recording, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    else:
+        data = {}
+        for s in seeds:
+            postures, feats = collect_frames(base.with_(seed=s), args.frames, encoders)
+            data[f"frames/{s}/postures"] = postures
+            data.update({f"frames/{s}/{k}": v for k, v in feats.items()})
+        for c in colors:
+            for key, arrays in collect_twin(base.with_(color=c), encoders).items():
+                data.update({f"twin/{c}/{key}/{k}": v for k, v in arrays.items()})
+        fileio.write_npz(recording, **data)
+    frames = {s: (data[f"frames/{s}/postures"], {k.split("/", 2)[2]: v for k, v in data.items() if k.startswith(f"frames/{s}/") and not k.endswith("/postures")}) for s in seeds}
+    twins = {c: {key: {k.split("/", 3)[3]: v for k, v in data.items() if k.startswith(f"twin/{c}/{key}/")} for key in ("heldout", "showcase")} for c in colors}
     print(f"recorded in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     feature_names = sorted(next(iter(frames.values()))[1])
+    if args.features:
+        feature_names = [f for f in feature_names if f in args.features.split(",")]
     grid = {
         "dot": ["sqrt", "1/n", 1.0, 5.0, 50.0],
         "cosine": [0.01, 0.02, 0.05, 0.1],
@@ -147,8 +166,8 @@ def main() -> None:
                 memory, used = replay(values, keys, rule, dd, eps, t)
                 res = {"frames": used, "pairs": len(memory)}
                 for c in colors:
-                    for key in ("validation", "showcase"):
-                        res[f"{c}_{key}"] = evaluate(memory, codec, twins[c][key][feat], twins[c][key]["target"])
+                    for key, label in (("heldout", "validation"), ("showcase", "showcase")):
+                        res[f"{c}_{label}"] = evaluate(memory, codec, twins[c][key][feat], twins[c][key]["target"])
                 per_seed.append(res)
             row = {"features": feat, "rule": rule, "d": d, "eps": eps, "t": t}
             for k in per_seed[0]:

@@ -30,6 +30,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 """Named settings; explicit options override them."""
 
 SPLITS = ("test", "validation")
+PATHS = ("joint", "latent")
 
 
 def parse_d(value: str | float) -> float | str:
@@ -68,7 +69,9 @@ class ExperimentConfig:
 
     Memory: ``t`` pairs at most, association ``rule`` with scale ``d``,
     phase-1 accuracy ``eps``. Perception: ``encoder`` and ``pooling``.
-    Phase 1: babbling ``seed``, joint step per frame ``step_deg``, a safety
+    Phase 1: babbling ``seed``, joint step per frame ``step_deg``, movement
+    ``path`` (straight in joint space, or in latent space), the range
+    ``latent_range`` r of the random latent goals in [-r, r]^2, a safety
     cap ``max_frames``, ``mirror`` (see the flipped view, as in a real
     mirror), ``present_test`` (show the showcase postures first).
     Phase 2: the twin's ``color``, ``background`` and ``camera_offset``; the
@@ -87,6 +90,8 @@ class ExperimentConfig:
     encoder: str = "dinov2-vits14"
     pooling: str = "cls"
     step_deg: float = 3.0
+    path: str = "joint"
+    latent_range: float = 1.0
     max_frames: int = 5000
     mirror: bool = True
     present_test: bool = False
@@ -130,6 +135,10 @@ class ExperimentConfig:
             check_pooling(self.pooling)
         elif self.pooling != "cls":
             raise ValueError(f"encoder {name!r} has no token pooling; leave pooling at 'cls'")
+        if self.path not in PATHS:
+            raise ValueError(f"path must be one of {', '.join(PATHS)} (how babbling moves between goals), got {self.path!r}")
+        if not (np.isfinite(self.latent_range) and self.latent_range > 0):
+            raise ValueError(f"latent_range must be > 0 (babbling draws latent goals in [-r, r]^2), got {self.latent_range!r}")
         if not self.step_deg > 0:
             raise ValueError(f"step_deg must be > 0, got {self.step_deg}")
         if not isinstance(self.max_frames, int) or self.max_frames < self.t:
@@ -210,6 +219,8 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera-offset", default=None, help="shift of the view of the twin, x,y,z metres")
     p.add_argument("--present-test", action="store_true", default=None, help="present the showcase postures in phase 1 first")
     p.add_argument("--step-deg", type=float, default=None, help="joint step per frame while babbling (default 3)")
+    p.add_argument("--path", default=None, choices=PATHS, help="babbling moves in a straight line in joint space (default) or latent space")
+    p.add_argument("--latent-range", type=float, default=None, help="babbling goals G(z) with z uniform in [-r, r]^2 (default 1, the paper's)")
     p.add_argument("--max-frames", type=int, default=None, help="safety cap on phase-1 frames (default 5000)")
     p.add_argument("--no-mirror", action="store_false", default=None, dest="mirror", help="phase 1 sees an unflipped front view")
     p.add_argument("--vae", default=None, dest="vae_dir", help="VAE folder (default: the packaged VAE)")

@@ -72,17 +72,53 @@ def load_codec(config: ExperimentConfig) -> PostureCodec:
     return PostureCodec(config.vae_dir) if config.vae_dir else PostureCodec.default()
 
 
-def babbling_postures(robot: Robot, codec: PostureCodec, rng: np.random.Generator, step_deg: float, first: np.ndarray | None = None) -> Iterator[np.ndarray]:
+def latent_path(codec: PostureCodec, start: np.ndarray, goal: np.ndarray, step_deg: float, resolution: int = 256) -> np.ndarray:
+    """Postures G(z) along the straight latent segment start -> goal, about ``step_deg`` apart.
+
+    The segment is decoded finely and a posture is kept whenever some joint
+    has moved ``step_deg`` since the last one kept; the goal's posture ends the path.
+    """
+    s = np.linspace(0.0, 1.0, resolution)[1:, None]
+    fine = as_postures(codec.decode(start[None] + s * (goal - start)[None]))
+    kept, last = [], as_postures(codec.decode(start))[0]
+    for posture in fine[:-1]:
+        if np.max(np.abs(posture - last)) >= step_deg:
+            kept.append(posture)
+            last = posture
+    kept.append(fine[-1])
+    return np.stack(kept)
+
+
+def babbling_postures(
+    robot: Robot,
+    codec: PostureCodec,
+    rng: np.random.Generator,
+    step_deg: float,
+    first: np.ndarray | None = None,
+    path: str = "joint",
+    latent_range: float = 1.0,
+) -> Iterator[np.ndarray]:
     """The postures the robot passes through while babbling, starting with the current one.
 
-    Each movement goes to G(z) for a fresh z uniform in [-1, 1]^2; ``first``
-    (latent points) are visited before the random ones.
+    Each movement goes to G(z) for a fresh z uniform in [-r, r]^2 (r =
+    ``latent_range``; the paper's r is 1); ``first``
+    (latent points) are visited before the random ones. ``path="joint"``
+    moves along a straight line in joint space (the robot's motor control);
+    ``path="latent"`` along a straight line in the latent space, taking G(z)
+    at each step, so every posture passed lies on the VAE's manifold (the
+    first movement, from the rest pose, is always a joint-space one).
     """
     yield robot.posture
     queue = [] if first is None else list(np.atleast_2d(first))
+    here: np.ndarray | None = None
     while True:
-        z = queue.pop(0) if queue else rng.uniform(-1.0, 1.0, LATENT_DIM)
-        yield from robot.move_to(codec.decode(z), step_deg)
+        z = queue.pop(0) if queue else rng.uniform(-latent_range, latent_range, LATENT_DIM)
+        if path == "latent" and here is not None:
+            for posture in latent_path(codec, here, z, step_deg):
+                yield robot.set_posture(posture)
+        else:
+            yield from robot.move_to(codec.decode(z), step_deg)
+        here = z
 
 
 def run_phase1(
@@ -91,7 +127,7 @@ def run_phase1(
     """Phase 1 at the mirror (Algorithm 1): fill ``memory`` with up to ``config.t`` pairs."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(config.seed)
-    stream = babbling_postures(robot, codec, rng, config.step_deg, first)
+    stream = babbling_postures(robot, codec, rng, config.step_deg, first, config.path, config.latent_range)
     postures: list[np.ndarray] = []
     kept: list[bool] = []
     while not memory.full and len(postures) < config.max_frames:
