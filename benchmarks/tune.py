@@ -5,7 +5,7 @@ from the seed alone), and every encoder gives each image the same features
 whatever else is in its batch. So the frames of a real run can be rendered and
 encoded once, and phase 1 and phase 2 replayed for any rule, d, eps and t in
 NumPy: the numbers equal those of ``mirror-imitation run --split validation``
-with the same options (``--check`` runs one real run to confirm it).
+with the same options, as long as phase 1 needs no more than the recorded frames.
 
     python benchmarks/tune.py --out benchmarks/results/tune.json
 

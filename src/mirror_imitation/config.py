@@ -25,7 +25,8 @@ if TYPE_CHECKING:
 
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {"t": 100, "d": "sqrt", "eps": 0.2, "rule": "dot", "encoder": "dinov2-vits14", "pooling": "cls"},
-    "best": {"t": 100, "d": 0.05, "eps": 0.2, "rule": "cosine", "encoder": "dinov2-vits14", "pooling": "cls"},
+    "best": {"t": 100, "d": 0.02, "eps": 0.12, "rule": "cosine", "encoder": "pixels:32", "pooling": "cls", "path": "latent"},
+    "best-vit": {"t": 100, "d": 0.05, "eps": 0.2, "rule": "cosine", "encoder": "dinov2-vits14", "pooling": "grid:4"},
 }
 """Named settings; explicit options override them."""
 

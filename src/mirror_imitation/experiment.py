@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .body import MOVING_DOF, REST_POSTURE, as_postures, mirror_posture, nmae_per_posture
+from .body import MOVING_DOF, as_postures, mirror_posture, nmae_per_posture
 from .config import ExperimentConfig, load_postures_file
 from .memory import AssociativeMemory
 from .perception import ImageEncoder, make_encoder
@@ -199,6 +199,7 @@ def imitate(twin: Robot, imitator: Robot, encoder: ImageEncoder, codec: PostureC
 def summarize(sets: dict[str, TestSet], outcomes: dict[str, dict[str, np.ndarray]], memory: AssociativeMemory, codec: PostureCodec) -> dict[str, object]:
     """The metrics of phase 2: NMAE over 10 and 8 DoF per test set, per posture, and a baseline."""
     main = "postures" if "postures" in sets else "heldout"
+    mean_answer = as_postures(codec.decode(memory.values.mean(axis=0)))
     metrics: dict[str, object] = {}
     for key, ts in sets.items():
         taken = outcomes[key]["taken"]
@@ -209,7 +210,6 @@ def summarize(sets: dict[str, TestSet], outcomes: dict[str, dict[str, np.ndarray
         metrics[f"errors_{key}_percent"] = [round(float(e), 4) for e in per]
         if ts.raw is not None:
             metrics[f"{prefix}_raw_percent"] = float(nmae_per_posture(taken, ts.raw).mean())
-        mean_answer = as_postures(codec.decode(memory.values.mean(axis=0)))
         metrics[f"{prefix}_mean_baseline_percent"] = float(nmae_per_posture(np.broadcast_to(mean_answer, ts.target.shape), ts.target).mean())
     metrics["n_postures"] = len(sets[main].target)
     return metrics
@@ -225,7 +225,3 @@ def mirror_robot(config: ExperimentConfig) -> Robot:
     """The learner at the mirror: default appearance; sees itself flipped when ``config.mirror``."""
     return Robot(Appearance(), Camera(mirror=config.mirror))
 
-
-def rest_posture() -> np.ndarray:
-    """Where both robots start."""
-    return REST_POSTURE.copy()

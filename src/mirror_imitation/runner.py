@@ -24,6 +24,7 @@ from . import __version__, fileio
 from .config import ExperimentConfig, config_from_args
 from .experiment import (
     Phase1Record,
+    TestSet,
     build_encoder,
     imitate,
     load_codec,
@@ -34,6 +35,7 @@ from .experiment import (
     twin_robot,
 )
 from .memory import AssociativeMemory
+from .posture import PostureCodec
 
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.json"
@@ -132,7 +134,15 @@ def _load_phase1(path: Path) -> Phase1Record:
         return Phase1Record(z["postures"], z["values"], z["kept"], bool(cap_hit), float(seconds))
 
 
-def _figures(out: Path, config: ExperimentConfig, codec: Any, memory: AssociativeMemory, record: Phase1Record, sets: dict, outcomes: dict) -> None:
+def _figures(
+    out: Path,
+    config: ExperimentConfig,
+    codec: PostureCodec,
+    memory: AssociativeMemory,
+    record: Phase1Record,
+    sets: dict[str, TestSet],
+    outcomes: dict[str, dict[str, np.ndarray]],
+) -> None:
     from .figures import plot_imitations, plot_pairs, plot_phase2_latents
 
     plot_pairs(record.values, record.kept, out / "fig1_pairs.png")
