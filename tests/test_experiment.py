@@ -85,3 +85,31 @@ def test_heldout_and_validation_sets_are_disjoint() -> None:
     with pytest.raises(ValueError, match="needs 200 postures"):
         heldout_indices(150, 100, 0)
 
+
+
+def test_latent_path_moves_along_the_manifold_in_small_steps() -> None:
+    from mirror_imitation.body import as_postures
+    from mirror_imitation.experiment import latent_path
+    from mirror_imitation.posture import PostureCodec
+
+    codec = PostureCodec.default()
+    start, goal = np.array([-0.9, -0.9]), np.array([0.9, 0.8])
+    path = latent_path(codec, start, goal, step_deg=3.0)
+    np.testing.assert_array_equal(path[-1], as_postures(codec.decode(goal))[0])
+    steps = np.abs(np.diff(np.vstack([as_postures(codec.decode(start)), path]), axis=0)).max(axis=1)
+    assert steps[:-1].min() >= 3.0 and steps.max() < 6.0
+    on_manifold = codec.project(path)
+    assert np.abs(on_manifold - path).mean() < 2.0  # measured 0.97 degrees: G(H(G(z))) ~ G(z)
+
+
+def test_babbling_goals_stay_in_the_latent_range() -> None:
+    from mirror_imitation.experiment import babbling_postures
+    from mirror_imitation.posture import PostureCodec
+    from mirror_imitation.robot import Robot
+
+    codec = PostureCodec.default()
+    with Robot() as robot:
+        stream = babbling_postures(robot, codec, np.random.default_rng(0), 5.0, path="latent", latent_range=0.3)
+        postures = np.stack([next(stream) for _ in range(80)])
+    latents = codec.encode(postures[40:])
+    assert np.abs(latents).max() < 0.6, "goals drawn in [-0.3, 0.3]^2 keep the path near the centre"
