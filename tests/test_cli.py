@@ -58,3 +58,20 @@ def test_encode_prints_dimension_and_speed(tmp_path, capsys) -> None:
     Image.fromarray(np.full((64, 64, 3), 200, np.uint8)).save(path)
     assert main(["encode", str(path), "--encoder", "pixels:8"]) == 0
     assert "192 features per image" in capsys.readouterr().out
+
+
+def test_run_then_repeat_from_its_config(tmp_path, capsys) -> None:
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps([[-60, 90, 0, 50, 0, -30, 30, 0, 45, 0]]))
+    first, again = tmp_path / "a", tmp_path / "b"
+    common = ["--no-progress", "--encoder", "pixels:8", "--rule", "cosine", "--d", "0.05", "--t", "4", "--step-deg", "8"]
+    assert main(["run", "--postures", str(path), "--out", str(first), *common]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("NMAE ") and "over 1 postures (t=4, d=0.05, eps=0.2, rule=cosine, encoder=pixels:8)" in last
+    assert main(["run", "--config", str(first / "config.json"), "--out", str(again), "--no-progress"]) == 0
+    a, b = (json.loads((p / "metrics.json").read_text()) for p in (first, again))
+    for timing in ("seconds_phase1", "seconds_phase2"):
+        a.pop(timing), b.pop(timing)
+    assert a == b
+    assert main(["run", "--resume", str(first)]) == 2
+    assert "finished run" in capsys.readouterr().err
