@@ -129,6 +129,7 @@ def run_phase1(
     rng = np.random.default_rng(config.seed)
     stream = babbling_postures(robot, codec, rng, config.step_deg, first, config.path, config.latent_range)
     postures: list[np.ndarray] = []
+    seen: list[np.ndarray] = []
     kept: list[bool] = []
     while not memory.full and len(postures) < config.max_frames:
         chunk, images = [], []
@@ -142,13 +143,13 @@ def run_phase1(
         for posture, key, value in zip(chunk, keys, values):
             added = memory.offer(key, value)
             postures.append(posture)
+            seen.append(value)
             kept.append(added)
             if progress and added:
                 progress(1)
             if memory.full:
                 break
-    all_postures = np.stack(postures)
-    return Phase1Record(all_postures, codec.encode(all_postures), np.array(kept), not memory.full, time.perf_counter() - t0)
+    return Phase1Record(np.stack(postures), np.stack(seen), np.array(kept), not memory.full, time.perf_counter() - t0)
 
 
 def _targets_to_test_set(name: str, targets: np.ndarray, mirror: bool, raw: np.ndarray | None = None, latents: np.ndarray | None = None) -> TestSet:
