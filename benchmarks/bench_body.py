@@ -16,10 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.body import PAPER_RANGES_DEG
-from mirror_imitation.kinematics import ArmKinematics
-from mirror_imitation.posture import PostureCodec
-from mirror_imitation.robot import Camera, Robot
+from mirror_imitation.core.joints import PAPER_RANGES_DEG
+from mirror_imitation.core.kinematics import ArmKinematics
+from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim.pybullet_icub import PyBulletICub as Robot
+from mirror_imitation.sim.scene import Camera
 
 
 def bench_render(frames: int) -> dict[str, float]:

@@ -30,7 +30,8 @@ import numpy as np
 
 import mirror_imitation
 from mirror_imitation.fileio import write_json
-from mirror_imitation.memory import RULES, AssociativeMemory
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.core.rules import RULES
 from mirror_imitation.perception import ImageEncoder, make_encoder, time_encoder
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "perception.json"
@@ -40,7 +41,7 @@ RULE_D: dict[str, float | str] = {"dot": "sqrt", "cosine": 0.05, "rbf": "sqrt", 
 
 _CUT_SCRIPT = """
 import time
-from mirror_imitation import vit_onnx
+from mirror_imitation.perception import vit_onnx
 t = time.perf_counter(); vit_onnx.dinov2_backbone_path(); cut = time.perf_counter() - t
 t = time.perf_counter(); vit_onnx.random_vit_path(0); rnd = time.perf_counter() - t
 print(cut, rnd)

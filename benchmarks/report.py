@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.config import ExperimentConfig
-from mirror_imitation.runner import METRICS_FILE, run_experiment
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.apps.run import METRICS_FILE, run_experiment
 
 CONDITIONS: dict[str, dict[str, object]] = {
     "red twin": {},

@@ -24,12 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.body import as_postures, nmae_per_posture
-from mirror_imitation.config import ExperimentConfig
+from mirror_imitation.core.joints import as_postures, nmae_per_posture
+from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment import babbling_postures, load_codec, mirror_robot, test_sets, twin_robot
-from mirror_imitation.memory import AssociativeMemory
+from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.perception import make_encoder
-from mirror_imitation.vit_onnx import pool_tokens
+from mirror_imitation.perception.vit_onnx import pool_tokens
 
 POOLINGS = ("cls", "mean", "cls+mean", "grid:2", "grid:4")
 

@@ -1,18 +1,28 @@
-"""The ``mirror-imitation`` command: thin wrappers that parse options and call the library.
+"""The ``mirror-imitation`` command: parse options, build a config, call an application.
 
 Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``.
-``mirror-imitation <command> --help`` lists each one's options.
+``mirror-imitation <command> --help`` lists each one's options. Errors the
+user can fix are printed as one ``error:`` line (exit 2); Ctrl-C during a run
+says how to resume it (exit 130).
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from . import __version__
+from mirror_imitation import __version__
+from mirror_imitation.experiment.config import FIELDS, PATHS, PRESETS, SPLITS, ExperimentConfig, parse_d
+
+VALUE_OPTIONS = ("--posture", "--camera-offset")
+"""Options whose value may start with '-' (a negative first number): joined to it as --opt=VALUE."""
+
+_NEGATIVE_NUMBER = re.compile(r"^-[0-9.]")
 
 
 def _floats3(text: str) -> tuple[float, float, float]:
@@ -26,24 +36,56 @@ def _floats3(text: str) -> tuple[float, float, float]:
     return values  # type: ignore[return-value]
 
 
-def _cmd_render(args: argparse.Namespace) -> None:
-    from .body import parse_posture
-    from .figures import save_image
-    from .robot import Appearance, Camera, Robot, parse_color
+def join_negative_values(argv: Sequence[str]) -> list[str]:
+    """``--posture -40,60,...`` as ``--posture=-40,60,...`` so argparse does not take the value for an option."""
+    out: list[str] = []
+    items = list(argv)
+    i = 0
+    while i < len(items):
+        arg = items[i]
+        if arg in VALUE_OPTIONS and i + 1 < len(items) and _NEGATIVE_NUMBER.match(items[i + 1]):
+            out.append(f"{arg}={items[i + 1]}")
+            i += 2
+            continue
+        out.append(arg)
+        i += 1
+    return out
 
+
+def _cmd_render(args: argparse.Namespace) -> None:
+    from mirror_imitation.core.joints import parse_posture
+    from mirror_imitation.figures import IMAGE_FORMATS, save_image
+    from mirror_imitation.sim import make_body
+    from mirror_imitation.sim.scene import Appearance, Camera, parse_color
+
+    out = Path(args.out)
+    if out.is_dir():
+        raise ValueError(f"--out {out} is a folder; name an image file such as {out / 'robot.png'}")
+    if out.suffix.lower() not in IMAGE_FORMATS:
+        raise ValueError(f"--out {out}: name the image file with one of {', '.join(sorted(IMAGE_FORMATS))}")
     posture = parse_posture(args.posture)
     appearance = Appearance(color=parse_color(args.color), background=parse_color(args.background))
-    with Robot(appearance, Camera(offset=args.camera_offset, mirror=args.mirror)) as robot:
+    robot = make_body(args.body, appearance, Camera(offset=args.camera_offset, mirror=args.mirror))
+    try:
         taken = robot.set_posture(posture)
-        save_image(args.out, robot.render())
-    print(f"wrote {args.out} (posture {', '.join(f'{a:g}' for a in taken)})")
+        image = robot.render()
+    finally:
+        robot.close()
+    from mirror_imitation.sim import background_fraction
+
+    if background_fraction(image, appearance) == 1.0:
+        logging.getLogger(__name__).warning("the robot is not in view (camera offset %s): the image is only background", args.camera_offset)
+    save_image(out, image)
+    print(f"wrote {out} (posture {', '.join(f'{a:g}' for a in taken)})")
 
 
 def _cmd_dataset(args: argparse.Namespace) -> None:
-    from .babbling import BabblingConfig, build_dataset
+    from mirror_imitation.posture.babbling import BabblingConfig, build_dataset
 
     config = BabblingConfig(n=args.n, n_test=args.n_test if args.n_test is not None else args.n // 6, seed=args.seed)
     out = Path(args.out)
+    if out.is_dir():
+        raise ValueError(f"--out {out} is a folder; name a .npz file")
     if out.exists() and not args.force:
         raise FileExistsError(f"{out} exists; choose another --out or add --force to replace it")
     data = build_dataset(config, log=print)
@@ -57,10 +99,12 @@ def _cmd_dataset(args: argparse.Namespace) -> None:
 
 
 def _cmd_train_vae(args: argparse.Namespace) -> None:
-    from .babbling import BabblingConfig, BabblingDataset
-    from .vae import VAEConfig, train_vae
+    from mirror_imitation.posture.babbling import BabblingConfig, BabblingDataset
+    from mirror_imitation.posture.vae import VAEConfig, train_vae
 
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"{out} is a file, not a folder; choose another --out")
     if out.exists() and any(out.iterdir()) and not args.force:
         raise FileExistsError(f"{out} exists and is not empty; choose another --out or add --force")
     data = BabblingDataset.load(args.postures) if args.postures else None
@@ -74,7 +118,7 @@ def _cmd_train_vae(args: argparse.Namespace) -> None:
 
 
 def _cmd_encode(args: argparse.Namespace) -> None:
-    from .perception import load_images, make_encoder
+    from mirror_imitation.perception import load_images, make_encoder
 
     encoder = make_encoder(args.encoder, pooling=args.pooling)
     images = load_images(args.images, size=224)
@@ -85,36 +129,99 @@ def _cmd_encode(args: argparse.Namespace) -> None:
     print(f"encoder {encoder.name}: {features.shape[1]} features per image, {ms:.1f} ms per image over {len(images)} image(s)")
 
 
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``mirror-imitation run``; each dest is a flat config field (see ``FIELDS``)."""
+    p.add_argument("--preset", default=None, choices=sorted(PRESETS), help="base setting (default: paper)")
+    p.add_argument("--out", default=None, help="results folder (default: a new one under runs/); never overwritten")
+    p.add_argument("--seed", type=int, default=None, help="babbling seed of phase 1 (default 0)")
+    p.add_argument("--t", type=int, default=None, help="number of pairs to collect")
+    p.add_argument("--d", default=None, help="scale of the association: sqrt, 1/n or a number")
+    p.add_argument("--eps", type=float, default=None, help="phase-1 accuracy in latent units")
+    p.add_argument("--encoder", default=None, help="image encoder: dinov2-vits14, pixels[:S], random-vit, onnx:PATH")
+    p.add_argument("--pooling", default=None, help="ViT pooling: cls, mean, grid:G, cls+mean")
+    p.add_argument("--rule", default=None, help="association rule: dot (paper), cosine, rbf, zcosine")
+    p.add_argument("--body", default=None, help="body backend (default pybullet-icub)")
+    p.add_argument("--postures", default=None, dest="postures_file", help="JSON list of 10-angle postures for the twin")
+    p.add_argument("--test-seed", type=int, default=None, help="seed that draws the held-out postures (default 0)")
+    p.add_argument("--n-test", type=int, default=None, help="number of held-out postures (default 100)")
+    p.add_argument("--split", default=None, choices=SPLITS, help="draw held-out postures from test (default) or validation")
+    p.add_argument("--color", default=None, help="the twin's cover colour: red, blue, ..., '#rrggbb'")
+    p.add_argument("--background", default=None, help="the twin's background colour")
+    p.add_argument("--camera-offset", type=_floats3, default=None, help="shift of the view of the twin, x,y,z metres")
+    p.add_argument("--present-test", action="store_true", default=None, help="present the showcase postures in phase 1 first")
+    p.add_argument("--step-deg", type=float, default=None, help="joint step per frame while babbling (default 3)")
+    p.add_argument("--path", default=None, choices=PATHS, help="babbling moves in a straight line in joint space (default) or latent space")
+    p.add_argument("--latent-range", type=float, default=None, help="babbling goals G(z) with z uniform in [-r, r]^2 (default 1, the paper's)")
+    p.add_argument("--max-frames", type=int, default=None, help="safety cap on phase-1 frames (default 5000)")
+    p.add_argument("--no-mirror", action="store_false", default=None, dest="mirror", help="phase 1 sees an unflipped front view")
+    p.add_argument("--vae", default=None, dest="vae_dir", help="VAE folder (default: the packaged VAE)")
+    p.add_argument("--config", default=None, dest="config_file", help="repeat the run of a saved config.json")
+    p.add_argument("--resume", default=None, help="finish an interrupted run in this folder from its config.json (no other options)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
+    """The resolved config of ``run`` options: a saved config (``--config``) or a preset, then the options."""
+    overrides = {name: getattr(args, name) for name in FIELDS if getattr(args, name, None) is not None}
+    if "d" in overrides:
+        overrides["d"] = parse_d(overrides["d"])
+    if args.config_file:
+        from mirror_imitation.fileio import read_json
+
+        if args.preset is not None:
+            raise ValueError("--config repeats a saved run with its own preset; drop --preset (other options still apply)")
+        return ExperimentConfig.from_dict(read_json(args.config_file)).override(overrides)
+    return ExperimentConfig.from_preset(args.preset or "paper", **overrides)
+
+
+def _given_run_options(args: argparse.Namespace) -> list[str]:
+    """The ``run`` options given on the command line (besides --resume and the output switches)."""
+    given = [name for name in FIELDS if getattr(args, name, None) is not None]
+    given += [name for name in ("preset", "out", "config_file") if getattr(args, name, None) is not None]
+    return ["--" + {"postures_file": "postures", "vae_dir": "vae", "config_file": "config", "mirror": "no-mirror"}.get(n, n).replace("_", "-") for n in given]
+
+
 def _cmd_run(args: argparse.Namespace) -> None:
-    from .runner import run_from_args
+    from mirror_imitation.apps.run import detail_line, new_run_dir, resume_config, run_experiment, summary_line
 
-    run_from_args(args)
-
-
-def _add_run_parser(sub: argparse._SubParsersAction) -> None:
-    from .config import add_run_arguments
-
-    p = sub.add_parser("run", help="run the whole experiment: mirror phase, twin phase, NMAE")
-    add_run_arguments(p)
-    p.set_defaults(func=_cmd_run)
+    if args.resume is not None:
+        others = _given_run_options(args)
+        if others:
+            raise ValueError(
+                f"--resume finishes a run with the settings in its config.json; it takes no other run options (got {', '.join(others)}). "
+                "To change settings, start a new run: mirror-imitation run --config DIR/config.json --out NEW [options]"
+            )
+        out = Path(args.resume)
+        config = resume_config(out)
+    else:
+        config = config_from_args(args)
+        out = Path(args.out) if args.out is not None else new_run_dir("runs", config.preset)
+    print(f"results: {out}", file=sys.stderr)
+    result = run_experiment(config, out, progress=not args.no_progress, resume=args.resume is not None)
+    print(detail_line(result, out))
+    print(summary_line(result, config))
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``mirror-imitation`` command."""
-    parser = argparse.ArgumentParser(prog="mirror-imitation", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="mirror-imitation", description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--version", action="version", version=f"mirror-imitation {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-v", "--verbose", action="store_true", help="say more (debug messages)")
+    common.add_argument("-q", "--quiet", action="store_true", help="only errors")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("render", help="render the iCub in a posture to a PNG file")
-    p.add_argument("--posture", required=True, help="10 angles in degrees, right arm then left arm: --posture=a1,...,a10 (use = when the first angle is negative)")
+    p = sub.add_parser("render", parents=[common], help="render the iCub in a posture to an image file")
+    p.add_argument("--posture", required=True, help="10 angles in degrees, right arm then left arm: a1,...,a10")
     p.add_argument("--color", default="red", help="cover colour: red, blue, green, ..., '#rrggbb' or 'r,g,b'")
     p.add_argument("--background", default="white", help="background colour (same forms as --color)")
     p.add_argument("--camera-offset", type=_floats3, default=(0.0, 0.0, 0.0), help="camera shift x,y,z in metres")
     p.add_argument("--mirror", action="store_true", help="the left-right flipped view of a real mirror")
-    p.add_argument("--out", required=True, help="output PNG file")
+    p.add_argument("--body", default="pybullet-icub", help="body backend")
+    p.add_argument("--out", required=True, help="output image file (.png, .jpg, ...)")
     p.set_defaults(func=_cmd_render)
 
-    p = sub.add_parser("dataset", help="build the babbling posture dataset")
+    p = sub.add_parser("dataset", parents=[common], help="build the babbling posture dataset")
     p.add_argument("--out", required=True, help="output .npz file")
     p.add_argument("--n", type=int, default=60_000, help="number of postures (a multiple of 4)")
     p.add_argument("--n-test", type=int, default=None, help="test split size (default n/6: 10,000 of 60,000)")
@@ -122,7 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
     p.set_defaults(func=_cmd_dataset)
 
-    p = sub.add_parser("train-vae", help="train the posture VAE and export its encoder and decoder to ONNX")
+    p = sub.add_parser("train-vae", parents=[common], help="train the posture VAE and export its encoder and decoder to ONNX")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--postures", default=None, help="a dataset .npz (default: the default dataset, built and cached)")
     p.add_argument("--epochs", type=int, default=None, help="training epochs (default 10, the paper's)")
@@ -135,24 +242,59 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="write into --out even if it is not empty")
     p.set_defaults(func=_cmd_train_vae)
 
-    p = sub.add_parser("encode", help="encode images with an image encoder; print the dimension and speed")
+    p = sub.add_parser("encode", parents=[common], help="encode images with an image encoder; print the dimension and speed")
     p.add_argument("images", nargs="+", help="image files (PNG, JPEG, ...)")
     p.add_argument("--encoder", default="dinov2-vits14", help="encoder name (dinov2-vits14, pixels, random-vit, onnx:PATH)")
     p.add_argument("--pooling", default="cls", help="token pooling of ViT encoders (cls, mean, grid:G, cls+mean)")
     p.set_defaults(func=_cmd_encode)
 
-    _add_run_parser(sub)
+    p = sub.add_parser("run", parents=[common], help="run the whole experiment: mirror phase, twin phase, NMAE")
+    add_run_arguments(p)
+    p.set_defaults(func=_cmd_run)
     return parser
+
+
+def setup_logging(verbose: bool, quiet: bool) -> None:
+    """Messages of the package's loggers to stderr: warnings by default, debug with -v, errors with -q."""
+    level = logging.DEBUG if verbose else logging.ERROR if quiet else logging.INFO
+    logger = logging.getLogger("mirror_imitation")
+    for handler in list(logger.handlers):
+        if getattr(handler, "_mirror_imitation", False):
+            logger.removeHandler(handler)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(levelname)s: %(message)s"))
+    handler._mirror_imitation = True  # type: ignore[attr-defined]
+    logger.addHandler(handler)
+    logger.setLevel(level)
+
+
+def _os_error_message(err: OSError) -> str:
+    where = f" {err.filename}" if err.filename else ""
+    hints = {28: "free some disk space", 30: "the file system is read-only: choose another --out or MIRROR_IMITATION_CACHE"}
+    hint = hints.get(err.errno or 0, "check the path and its permissions (or set MIRROR_IMITATION_CACHE for the cache)")
+    return f"cannot use{where}: {err.strerror or err}; {hint}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mirror-imitation`` console script."""
-    args = build_parser().parse_args(argv)
+    from mirror_imitation.apps.run import RunInterrupted
+
+    args = build_parser().parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))
+    setup_logging(args.verbose, args.quiet)
     func: Callable[[argparse.Namespace], None] = args.func
     try:
         func(args)
-    except (ValueError, FileNotFoundError, FileExistsError, ModuleNotFoundError) as err:
+    except RunInterrupted as err:
+        print(f"\n{err}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError, FileExistsError, ModuleNotFoundError, PermissionError, MemoryError) as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"error: {_os_error_message(err)}", file=sys.stderr)
         return 2
     return 0
 

@@ -1,7 +1,8 @@
 """Figures like the paper's: the posture latent plane (Fig. 1), the kept pairs, the imitations (Fig. 2).
 
-All figures are drawn with matplotlib's Agg backend (no display) and written
-atomically as PNG files.
+Every figure is a ``matplotlib.figure.Figure`` drawn on its own Agg canvas:
+nothing touches pyplot's global state or the backend a user has chosen.
+Figures are written atomically as PNG files.
 """
 
 from __future__ import annotations
@@ -12,46 +13,53 @@ from typing import Any
 
 import numpy as np
 
-from . import fileio
-from .kinematics import ArmKinematics
-from .posture import PostureCodec
+from mirror_imitation import fileio
+from mirror_imitation.core.joints import nmae_per_posture
+from mirror_imitation.core.kinematics import ArmKinematics
+from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim import DEFAULT_BODY, make_body
+from mirror_imitation.sim.scene import Appearance, Camera, parse_color
 
 CLOSE_UP = dict(eye=(-1.0, 0.0, 0.28), target=(0.0, 0.0, 0.25), fov_deg=50.0, size=160)
 """Camera settings of the small renderings in figures: the upper body, larger."""
 
+IMAGE_FORMATS: dict[str, str] = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".bmp": "BMP", ".tif": "TIFF", ".tiff": "TIFF", ".webp": "WEBP"}
+"""File suffixes :func:`save_image` writes, and the PIL format of each."""
 
-def _pyplot() -> Any:
-    import matplotlib
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+def _figure(figsize: tuple[float, float]) -> Any:
+    """A new figure on its own Agg canvas (no pyplot, no global backend)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    return plt
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _save(fig: Any, path: str | Path) -> None:
-    plt = _pyplot()
-    fileio.save_figure(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight"))
-    plt.close(fig)
+    fileio.save_figure(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png"))
 
 
-def render_postures(postures: np.ndarray, color: str | Sequence[float] = "red", crop: bool = True, mirror: bool = False) -> list[np.ndarray]:
+def render_postures(
+    postures: np.ndarray, color: str | Sequence[float] = "red", crop: bool = True, mirror: bool = False, body: str = DEFAULT_BODY
+) -> list[np.ndarray]:
     """Small renderings of the robot in each posture (upper-body close-up; flipped if ``mirror``)."""
-    from .robot import Appearance, Camera, Robot, parse_color
-
     images = []
-    with Robot(Appearance(color=parse_color(color)), Camera(**CLOSE_UP, mirror=mirror)) as robot:  # type: ignore[arg-type]
+    robot = make_body(body, Appearance(color=parse_color(color)), Camera(**CLOSE_UP, mirror=mirror))  # type: ignore[arg-type]
+    try:
         for p in np.atleast_2d(postures):
             robot.set_posture(p)
             img = robot.render()
             images.append(img[: int(0.78 * len(img))] if crop else img)  # drop the legs
+    finally:
+        robot.close()
     return images
 
 
 def plot_latent_plane(codec: PostureCodec, path: str | Path, grid: int = 5, resolution: int = 81) -> None:
     """Fig. 1 left: the latent plane [-1, 1]^2 coloured by the decoded right wrist's height,
     with the left wrist's height as contour lines and the decoded robot drawn at a grid of points."""
-    plt = _pyplot()
     from matplotlib.offsetbox import AnnotationBbox, OffsetImage
 
     axis = np.linspace(-1.0, 1.0, resolution)
@@ -59,7 +67,8 @@ def plot_latent_plane(codec: PostureCodec, path: str | Path, grid: int = 5, reso
     postures = codec.decode(zz)
     right = ArmKinematics("r").forward(postures[:, :5])[:, 2].reshape(resolution, resolution) * 100
     left = ArmKinematics("l").forward(postures[:, 5:])[:, 2].reshape(resolution, resolution) * 100
-    fig, ax = plt.subplots(figsize=(7.5, 6.5))
+    fig = _figure((7.5, 6.5))
+    ax = fig.subplots()
     im = ax.imshow(right, origin="lower", extent=(-1, 1, -1, 1), cmap="viridis", alpha=0.85)
     cs = ax.contour(axis, axis, left, levels=8, colors="k", linewidths=0.7)
     ax.clabel(cs, fontsize=7, fmt="%.0f")
@@ -77,18 +86,25 @@ def plot_latent_plane(codec: PostureCodec, path: str | Path, grid: int = 5, reso
 
 
 def save_image(path: str | Path, image: np.ndarray) -> None:
-    """Write an RGB uint8 image (H, W, 3) as a PNG file, atomically."""
+    """Write an RGB uint8 image (H, W, 3) atomically, in the format its name asks for (.png, .jpg, ...).
+
+    Raises:
+        ValueError: the image is not (H, W, 3) uint8, or the name's suffix is not an image format.
+    """
     from PIL import Image
 
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
         raise ValueError(f"expected an (H, W, 3) uint8 image, got {image.dtype} {image.shape}")
-    fileio.save_figure(path, lambda tmp: Image.fromarray(image).save(tmp, format="PNG"))
+    fmt = IMAGE_FORMATS.get(Path(path).suffix.lower())
+    if fmt is None:
+        raise ValueError(f"{path}: name the image file with one of {', '.join(sorted(IMAGE_FORMATS))}")
+    fileio.save_figure(path, lambda tmp: Image.fromarray(image).save(tmp, format=fmt))
 
 
 def plot_pairs(values: np.ndarray, kept: np.ndarray, path: str | Path) -> None:
     """Fig. 1 right: the value H(p) of every phase-1 frame; kept pairs red, redundant ones green."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.5, 6))
+    fig = _figure((6.5, 6))
+    ax = fig.subplots()
     ax.plot(values[:, 0], values[:, 1], color="0.8", lw=0.6, zorder=1, label="babbling path")
     ax.scatter(values[~kept, 0], values[~kept, 1], s=9, c="tab:green", zorder=2, label=f"redundant ({int((~kept).sum())})")
     ax.scatter(values[kept, 0], values[kept, 1], s=22, c="tab:red", zorder=3, label=f"kept ({int(kept.sum())})")
@@ -102,16 +118,22 @@ def plot_pairs(values: np.ndarray, kept: np.ndarray, path: str | Path) -> None:
     _save(fig, path)
 
 
-def plot_imitations(shown: np.ndarray, taken: np.ndarray, target: np.ndarray, path: str | Path, twin_color: str = "red", mirror: bool = True) -> None:
+def plot_imitations(
+    shown: np.ndarray,
+    taken: np.ndarray,
+    target: np.ndarray,
+    path: str | Path,
+    twin_color: str = "red",
+    mirror: bool = True,
+    body: str = DEFAULT_BODY,
+) -> None:
     """Fig. 2: the twin's postures above, the imitator's below (seen in its mirror), with each NMAE."""
-    from .body import nmae_per_posture
-
-    plt = _pyplot()
-    top = render_postures(shown, twin_color)
-    bottom = render_postures(taken, "red", mirror=mirror)
+    top = render_postures(shown, twin_color, body=body)
+    bottom = render_postures(taken, "red", mirror=mirror, body=body)
     errors = nmae_per_posture(taken, target)
     n = len(top)
-    fig, axes = plt.subplots(2, n, figsize=(1.9 * n, 3.9), squeeze=False)
+    fig = _figure((1.9 * n, 3.9))
+    axes = fig.subplots(2, n, squeeze=False)
     for i in range(n):
         axes[0, i].imshow(top[i])
         axes[1, i].imshow(bottom[i])
@@ -127,13 +149,15 @@ def plot_imitations(shown: np.ndarray, taken: np.ndarray, target: np.ndarray, pa
 
 def plot_phase2_latents(stored: np.ndarray, targets: np.ndarray, answers: np.ndarray, path: str | Path) -> None:
     """Where the memory answered: an arrow from each target's latent point H(target) to the answer A(q)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.5, 6))
+    from matplotlib.patches import Rectangle
+
+    fig = _figure((6.5, 6))
+    ax = fig.subplots()
     ax.scatter(stored[:, 0], stored[:, 1], s=14, c="tab:red", alpha=0.5, label="stored values")
     ax.quiver(targets[:, 0], targets[:, 1], answers[:, 0] - targets[:, 0], answers[:, 1] - targets[:, 1], angles="xy", scale_units="xy", scale=1, width=0.003, color="tab:blue")
     ax.scatter(targets[:, 0], targets[:, 1], s=10, c="k", label="targets H(x)")
     lim = max(1.05, float(np.abs(np.vstack([stored, targets, answers])).max()) + 0.05)
-    ax.add_patch(plt.Rectangle((-1, -1), 2, 2, fill=False, ls="--", lw=0.8, ec="0.5"))
+    ax.add_patch(Rectangle((-1, -1), 2, 2, fill=False, ls="--", lw=0.8, ec="0.5"))
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
     ax.set_aspect("equal")

@@ -1,0 +1,268 @@
+"""One run of the experiment into a results folder: config, memory, metrics, figures.
+
+The folder holds ``config.json`` (written first: the resolved config, seed and
+package version), ``phase1.npz`` and ``memory.npz`` (after phase 1),
+``metrics.json`` (after phase 2) and the figures. Every file is written
+atomically; an existing non-empty folder is never overwritten, and a folder
+is locked while a run writes into it. Everything that can be checked before
+the run starts (the options, the files it reads, the postures it will show,
+the simulator's cache) is checked before the folder is made. An interrupted
+run is finished with :func:`run_experiment` ``resume=True``: phase 1 is
+skipped if its memory was saved for the same phase-1 settings, and refused if
+``config.json`` was changed since.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import logging
+import os
+import sys
+import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation import fileio
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Record
+from mirror_imitation.experiment.phase2 import Imitation
+from mirror_imitation.experiment.pipeline import Pipeline, build
+from mirror_imitation.experiment.results import RunResult
+
+log = logging.getLogger(__name__)
+
+CONFIG_FILE = "config.json"
+METRICS_FILE = "metrics.json"
+MEMORY_FILE = "memory.npz"
+PHASE1_FILE = "phase1.npz"
+LOCK_FILE = ".lock"
+
+
+class RunInterrupted(Exception):
+    """A run was stopped (Ctrl-C) before it finished; ``out`` can be resumed."""
+
+    def __init__(self, out: Path) -> None:
+        super().__init__(f"interrupted; finish the run with: mirror-imitation run --resume {out}")
+        self.out = out
+
+
+def new_run_dir(root: str | Path = "runs", preset: str = "paper") -> Path:
+    """A fresh timestamped folder name under ``root`` (not created)."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = Path(root) / f"{stamp}-{preset}"
+    n = 1
+    while path.exists():
+        n += 1
+        path = Path(root) / f"{stamp}-{preset}-{n}"
+    return path
+
+
+def check_new_out(out: str | Path) -> Path:
+    """``out`` as a results folder a new run may use: absent or an empty folder."""
+    if str(out).strip() == "":
+        raise ValueError("--out is empty; give a folder name (or leave --out out for a new folder under runs/)")
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise FileExistsError(f"{path} is a file, not a folder; choose another --out")
+    if path.is_dir() and any(path.iterdir()):
+        raise FileExistsError(f"{path} exists and is not empty; results are never overwritten: choose another --out (or --resume {path})")
+    if not writable(path):
+        raise PermissionError(f"cannot write into {path}: the folder (or its parent) is not writable; choose another --out")
+    return path
+
+
+@contextmanager
+def locked(out: Path) -> Iterator[None]:
+    """Hold an exclusive lock on folder ``out`` (a second run into it fails at once)."""
+    import fcntl
+
+    with open(out / LOCK_FILE, "a+") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            if err.errno in (errno.EAGAIN, errno.EACCES):
+                raise FileExistsError(f"another run is writing into {out} right now; wait for it or choose another folder") from err
+            raise
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+class _Bars:
+    """tqdm progress bars on stderr (or nothing)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+
+    def bar(self, total: int, desc: str, unit: str) -> Any:
+        from tqdm import tqdm
+
+        return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, disable=not self.enabled, leave=True)
+
+
+def _phase1_json(config: ExperimentConfig) -> str:
+    return json.dumps(config.phase1_dict(), sort_keys=True)
+
+
+def _save_phase1(out: Path, config: ExperimentConfig, memory: AssociativeMemory, record: Phase1Record) -> None:
+    memory.save(out / MEMORY_FILE)
+    fileio.write_npz(
+        out / PHASE1_FILE,
+        postures=record.postures,
+        values=record.values,
+        kept=record.kept,
+        info=np.array([record.cap_hit, record.seconds]),
+        config=np.array(_phase1_json(config)),
+    )
+
+
+def _changed(saved: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    return [f"{s}.{k}: {saved.get(s, {}).get(k)!r} -> {v!r}" for s, sec in now.items() for k, v in sec.items() if saved.get(s, {}).get(k) != v]
+
+
+def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[AssociativeMemory, Phase1Record] | None:
+    """The saved phase 1 of an interrupted run, if whole; refuses one made with other phase-1 settings."""
+    if not (out / MEMORY_FILE).is_file() or not (out / PHASE1_FILE).is_file():
+        return None
+    try:
+        with np.load(out / PHASE1_FILE, allow_pickle=False) as z:
+            cap_hit, seconds = z["info"]
+            record = Phase1Record(np.array(z["postures"]), np.array(z["values"]), np.array(z["kept"]), bool(cap_hit), float(seconds))
+            saved = json.loads(str(z["config"])) if "config" in z.files else None
+        memory = AssociativeMemory.load(out / MEMORY_FILE, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.encoder.name)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        log.warning("the saved phase 1 in %s is damaged (%s); running phase 1 again", out, err)
+        return None
+    if saved is not None and saved != json.loads(_phase1_json(config)):
+        changes = "; ".join(_changed(saved, config.phase1_dict()))
+        raise ValueError(
+            f"{out / CONFIG_FILE} was changed after phase 1 ran ({changes}); restore it, or repeat the run with "
+            f"--config {out / CONFIG_FILE} --out NEW"
+        )
+    m = config.memory
+    same = (memory.rule, memory.d, memory.eps, memory.capacity) == (m.rule, m.d, m.eps, m.t)
+    if not same or int(record.kept.sum()) != len(memory):
+        raise ValueError(
+            f"the saved memory of {out} (rule={memory.rule}, d={memory.d}, eps={memory.eps}, t={memory.capacity}) does not "
+            f"match {CONFIG_FILE} (rule={m.rule}, d={m.d}, eps={m.eps}, t={m.t}); restore the config or start a new run"
+        )
+    return memory, record
+
+
+def run_experiment(config: ExperimentConfig, out: str | Path, *, progress: bool = True, resume: bool = False) -> RunResult:
+    """Run both phases into folder ``out``; return the result (also written to ``metrics.json``).
+
+    Args:
+        config: the resolved configuration.
+        out: results folder; must be new or empty unless ``resume``.
+        progress: show progress bars on stderr.
+        resume: ``out`` holds this config from an interrupted run; reuse its phase 1 if saved.
+
+    Raises:
+        RunInterrupted: Ctrl-C; the folder can be resumed.
+    """
+    out = Path(out) if resume else check_new_out(out)
+    pipe = build(config)
+    out.mkdir(parents=True, exist_ok=True)
+    with locked(out):
+        try:
+            return _run(pipe, out, progress, resume)
+        except KeyboardInterrupt:
+            raise RunInterrupted(out) from None
+
+
+def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool) -> RunResult:
+    config = pipe.config
+    if not resume:
+        fileio.write_json(out / CONFIG_FILE, config.to_dict())
+    bars = _Bars(progress)
+    learner, twin = pipe.learner(), pipe.twin()
+    try:
+        saved = _load_phase1(out, config, pipe) if resume else None
+        if saved is not None:
+            memory, record = saved
+        else:
+            memory = pipe.new_memory()
+            with bars.bar(config.memory.t, "phase 1: mirror", "pair") as bar:
+
+                def tick(event: Phase1Event) -> None:
+                    if event.kept:
+                        bar.update(1)
+
+                record = pipe.phase1(learner, memory, [tick])
+            _save_phase1(out, config, memory, record)
+        if record.cap_hit:
+            log.warning("phase 1 stopped at the safety cap of %d frames with %d of %d pairs", config.phase1.max_frames, len(memory), config.memory.t)
+        with bars.bar(pipe.test_sets.n_shown, "phase 2: twin", "posture") as bar:
+            imitations, seconds2 = pipe.phase2(twin, learner, memory, bar.update)
+        result = pipe.score(memory, record, imitations, seconds2)
+        _figures(out, pipe, memory, record, imitations)
+        fileio.write_json(out / METRICS_FILE, result.metrics())
+        return result
+    finally:
+        twin.close()
+        learner.close()
+
+
+def _figures(out: Path, pipe: Pipeline, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation]) -> None:
+    from mirror_imitation.figures import plot_imitations, plot_pairs, plot_phase2_latents
+
+    config, sets = pipe.config, pipe.test_sets
+    plot_pairs(record.values, record.kept, out / "fig1_pairs.png")
+    show = sets["showcase"]
+    plot_imitations(
+        show.shown,
+        imitations["showcase"].taken,
+        show.target,
+        out / "fig2_showcase.png",
+        twin_color=config.phase2.color,
+        mirror=config.phase1.mirror,
+        body=config.body.backend,
+    )
+    target_latents = pipe.codec.encode(sets[sets.main].target)
+    plot_phase2_latents(memory.values, target_latents, imitations[sets.main].answers, out / "phase2_latents.png")
+
+
+def summary_line(result: RunResult, config: ExperimentConfig) -> str:
+    """The last line ``run`` prints."""
+    m = config.memory
+    return (
+        f"NMAE {result.headline.nmae_percent:.2f}% over {result.n_postures} postures "
+        f"(t={m.t}, d={m.d}, eps={m.eps}, rule={m.rule}, encoder={result.provenance.encoder})"
+    )
+
+
+def detail_line(result: RunResult, out: Path) -> str:
+    """The line before the summary: pairs, frames, the other metrics, the folder."""
+    extra = [f"showcase {result.sets['showcase'].nmae_percent:.2f}%", f"8 moving DoF {result.headline.nmae_moving_percent:.2f}%"]
+    if result.headline.nmae_raw_percent is not None:
+        extra.append(f"vs raw postures {result.headline.nmae_raw_percent:.2f}%")
+    return f"pairs {result.pairs} from {result.frames} frames; " + ", ".join(extra) + f"; results in {out}"
+
+
+def resume_config(out: str | Path) -> ExperimentConfig:
+    """The config of an interrupted run in ``out``; an error if there is none or the run finished."""
+    path = Path(out)
+    if not path.is_dir():
+        raise FileNotFoundError(f"no run to resume: {path} is not a folder")
+    if not (path / CONFIG_FILE).is_file():
+        raise FileNotFoundError(f"{path} has no {CONFIG_FILE} to resume from")
+    if (path / METRICS_FILE).is_file():
+        raise FileExistsError(f"{path} is a finished run ({METRICS_FILE} exists); repeat it with --config {path / CONFIG_FILE} --out NEW")
+    return ExperimentConfig.from_dict(fileio.read_json(path / CONFIG_FILE))
+
+
+def writable(path: Path) -> bool:
+    """Whether a file can be created in folder ``path`` (or its nearest existing parent)."""
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    return os.access(probe, os.W_OK)

@@ -1,0 +1,263 @@
+"""The associative memory: (image-feature key, posture-latent value) pairs read by attention.
+
+A(q) = softmax(score(q, K) ) V, where the association rule gives the scores
+(the paper's rule is ``dot``: q K^T / d; see :mod:`mirror_imitation.core.rules`).  Phase 1 of the paper adds a pair only
+when the memory's current answer for its key is more than ``eps`` away from its
+value (:meth:`AssociativeMemory.offer`).
+
+Numerics and determinism: keys are stored as float32 (what the encoders give),
+values as float64; every computation runs in float64 and answers are float64.
+Each query row is scored on its own (a (1, n) call), because BLAS picks other
+kernels for other batch shapes (measured here: a (50, n) @ K^T product differs
+from the row-by-row products in the last bits).  So a batch answer equals the
+single answers bit for bit, and the same pairs and queries always give the same
+answers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from os import PathLike
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+import mirror_imitation
+from mirror_imitation.core.rules import RULES
+from mirror_imitation.fileio import write_npz
+
+FORMAT = "mirror_imitation.AssociativeMemory"
+FORMAT_VERSION = 1
+_REAL = (int, float, np.integer, np.floating)
+
+
+def softmax(scores: np.ndarray) -> np.ndarray:
+    """Row-wise softmax, stable (the row maximum is subtracted first)."""
+    shifted = scores - scores.max(axis=-1, keepdims=True)
+    weights = np.exp(shifted)
+    return weights / weights.sum(axis=-1, keepdims=True)
+
+
+def resolve_scale(d: float | str, key_dim: int) -> float:
+    """The scale of the scores: a positive number, ``"sqrt"`` = sqrt(key_dim) or ``"1/n"`` = 1/key_dim."""
+    if d == "sqrt":
+        return math.sqrt(key_dim)
+    if d == "1/n":
+        return 1.0 / key_dim
+    if isinstance(d, (str, bool)) or not isinstance(d, _REAL):
+        raise ValueError(f"d must be a positive number, 'sqrt' or '1/n', got {d!r}")
+    if not math.isfinite(d) or d <= 0:
+        raise ValueError(f"d must be a positive finite number (or 'sqrt', '1/n'), got {d!r}")
+    return float(d)
+
+
+class AssociativeMemory:
+    """Key-value memory read by attention: A(q) = softmax(score(q, K) / d) V.
+
+    Args:
+        key_dim: n, dimension of the keys (image features).
+        value_dim: m, dimension of the values (posture latents).
+        rule: association rule, a name in :data:`~mirror_imitation.core.rules.RULES` (``dot`` is the paper's).
+        d: scale of the scores: a positive number, ``"sqrt"`` or ``"1/n"``;
+            the resolved number is ``scale``.  For ``cosine``/``zcosine`` it is a
+            temperature on scores in [-1, 1] (e.g. 0.05).
+        eps: phase-1 accuracy: a pair is worth adding if ||v - A(k)|| > eps.
+        capacity: t, the maximum number of pairs.
+        encoder: name of the image encoder that made the keys (metadata).
+    """
+
+    def __init__(
+        self,
+        key_dim: int,
+        value_dim: int,
+        *,
+        rule: str = "dot",
+        d: float | str = "sqrt",
+        eps: float = 0.2,
+        capacity: int = 100,
+        encoder: str = "",
+    ) -> None:
+        """Create an empty memory; every parameter is validated here."""
+        for label, val in (("key_dim", key_dim), ("value_dim", value_dim), ("capacity", capacity)):
+            if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 1:
+                raise ValueError(f"{label} must be an integer >= 1, got {val!r}")
+        if not isinstance(rule, str) or rule not in RULES:
+            RULES.get(str(rule))  # raises, listing the known rules
+        if isinstance(eps, bool) or not isinstance(eps, _REAL) or not math.isfinite(eps) or eps < 0:
+            raise ValueError(f"eps must be a finite number >= 0, got {eps!r}")
+        if not isinstance(encoder, str):
+            raise ValueError(f"encoder must be the encoder's name (a string), got {encoder!r}")
+        self.key_dim, self.value_dim, self.capacity = int(key_dim), int(value_dim), int(capacity)
+        self.scale = resolve_scale(d, self.key_dim)
+        self.rule, self.eps, self.encoder = rule, float(eps), encoder
+        self.d: float | str = d if isinstance(d, str) else float(d)
+        self._keys = np.zeros((0, self.key_dim), dtype=np.float32)
+        self._values = np.zeros((0, self.value_dim), dtype=np.float64)
+        self._count = 0
+        self._state: Any = None
+
+    def __len__(self) -> int:
+        """The number of stored pairs."""
+        return self._count
+
+    def __repr__(self) -> str:
+        return (
+            f"AssociativeMemory(key_dim={self.key_dim}, value_dim={self.value_dim}, rule={self.rule!r}, "
+            f"d={self.d!r}, eps={self.eps}, capacity={self.capacity}, encoder={self.encoder!r}, len={len(self)})"
+        )
+
+    @property
+    def full(self) -> bool:
+        """Whether the memory holds ``capacity`` pairs."""
+        return self._count >= self.capacity
+
+    @property
+    def keys(self) -> np.ndarray:
+        """The stored keys, float32 (len, key_dim), read-only."""
+        view = self._keys[: self._count]
+        view.flags.writeable = False
+        return view
+
+    @property
+    def values(self) -> np.ndarray:
+        """The stored values, float64 (len, value_dim), read-only."""
+        view = self._values[: self._count]
+        view.flags.writeable = False
+        return view
+
+    def _vector(self, x: npt.ArrayLike, dim: int, what: str, dtype: type) -> np.ndarray:
+        arr = np.asarray(x)
+        if arr.shape != (dim,):
+            raise ValueError(f"{what} must have shape ({dim},) for this memory, got shape {arr.shape}")
+        arr = arr.astype(dtype)
+        if not np.isfinite(arr).all():
+            raise ValueError(f"{what} contains NaN or infinite values")
+        return arr
+
+    def add(self, key: npt.ArrayLike, value: npt.ArrayLike) -> None:
+        """Store the pair (key, value) unconditionally; an error if the memory is full."""
+        if self.full:
+            raise RuntimeError(f"the memory is full ({self.capacity} pairs); create it with a larger capacity")
+        k = self._vector(key, self.key_dim, "key", np.float32)
+        v = self._vector(value, self.value_dim, "value", np.float64)
+        if self._count == self._keys.shape[0]:
+            grow = min(self.capacity, max(16, 2 * self._count))
+            self._keys = np.concatenate([self._keys, np.zeros((grow - self._count, self.key_dim), np.float32)])
+            self._values = np.concatenate([self._values, np.zeros((grow - self._count, self.value_dim))])
+        self._keys[self._count] = k
+        self._values[self._count] = v
+        self._count += 1
+        self._state = None
+
+    def would_add(self, key: npt.ArrayLike, value: npt.ArrayLike) -> bool:
+        """The paper's phase-1 test: ||value - A(key)|| > eps (True for an empty memory)."""
+        v = self._vector(value, self.value_dim, "value", np.float64)
+        if self._count == 0:
+            return True
+        answer, _ = self.query(key)
+        return bool(np.linalg.norm(v - answer) > self.eps)
+
+    def offer(self, key: npt.ArrayLike, value: npt.ArrayLike) -> bool:
+        """Add the pair if the memory is not full and :meth:`would_add` holds; return whether it was added."""
+        if self.full or not self.would_add(key, value):
+            return False
+        self.add(key, value)
+        return True
+
+    def query(self, q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """A(q): for q (n,) return (value (m,), weights (len,)); for q (B, n) return ((B, m), (B, len))."""
+        if self._count == 0:
+            raise RuntimeError("the memory is empty: add pairs (add/offer) before querying it")
+        arr = np.asarray(q, dtype=np.float64)
+        if arr.ndim not in (1, 2) or arr.shape[-1] != self.key_dim:
+            raise ValueError(
+                f"query dimension {arr.shape[-1] if arr.ndim else 'scalar'} does not match the memory's "
+                f"key dimension {self.key_dim} (query shape {arr.shape}); use the same encoder as for the keys"
+            )
+        rule = RULES.load(self.rule)
+        if self._state is None:
+            self._state = rule.prepare(self.keys.astype(np.float64))
+        values = self.values
+        rows = arr[None] if arr.ndim == 1 else arr
+        weights = np.empty((rows.shape[0], self._count))
+        for i in range(rows.shape[0]):
+            weights[i] = softmax(rule.score(rows[i : i + 1], self._state, self.scale))[0]
+        answers = np.stack([w @ values for w in weights]) if rows.shape[0] else np.zeros((0, self.value_dim))
+        return (answers[0], weights[0]) if arr.ndim == 1 else (answers, weights)
+
+    def metadata(self) -> dict[str, Any]:
+        """Everything but the pairs: encoder, dimensions, rule, d and scale, eps, capacity, version."""
+        return {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "encoder": self.encoder,
+            "key_dim": self.key_dim,
+            "value_dim": self.value_dim,
+            "rule": self.rule,
+            "d": self.d,
+            "scale": self.scale,
+            "eps": self.eps,
+            "capacity": self.capacity,
+            "len": len(self),
+            "version": mirror_imitation.__version__,
+        }
+
+    def save(self, path: str | PathLike[str]) -> None:
+        """Write keys, values and metadata (a JSON string, no pickle) to a ``.npz`` file atomically."""
+        meta = np.array([json.dumps(self.metadata())])
+        write_npz(path, keys=np.ascontiguousarray(self.keys), values=np.ascontiguousarray(self.values), meta=meta)
+
+    @classmethod
+    def load(
+        cls,
+        path: str | PathLike[str],
+        *,
+        expected_key_dim: int | None = None,
+        expected_encoder: str | None = None,
+    ) -> AssociativeMemory:
+        """Read a memory written by :meth:`save`, optionally checking its key dimension and encoder."""
+        p = Path(path)
+        if not p.is_file():
+            raise FileNotFoundError(f"memory file not found: {p}")
+        try:
+            with np.load(p, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"][0]))
+                keys, values = np.array(data["keys"]), np.array(data["values"])
+            if meta.get("format") != FORMAT:
+                raise ValueError(f"format is {meta.get('format')!r}, not {FORMAT!r}")
+            memory = cls(
+                meta["key_dim"],
+                meta["value_dim"],
+                rule=meta["rule"],
+                d=meta["d"],
+                eps=meta["eps"],
+                capacity=meta["capacity"],
+                encoder=meta["encoder"],
+            )
+        except (OSError, ValueError, KeyError, IndexError, TypeError, zipfile.BadZipFile) as err:
+            raise ValueError(
+                f"{p} is not a valid memory file ({err}); re-create it with AssociativeMemory.save"
+            ) from err
+        if expected_key_dim is not None and memory.key_dim != expected_key_dim:
+            raise ValueError(
+                f"{p} holds keys of dimension {memory.key_dim} (encoder {memory.encoder!r}), but the "
+                f"current encoder gives dimension {expected_key_dim}; use the memory's encoder or re-run phase 1"
+            )
+        if expected_encoder is not None and memory.encoder != expected_encoder:
+            raise ValueError(
+                f"{p} was made with encoder {memory.encoder!r}, not {expected_encoder!r}; "
+                "use the memory's encoder or re-run phase 1"
+            )
+        n = meta.get("len")
+        if keys.shape != (n, memory.key_dim) or values.shape != (n, memory.value_dim) or n > memory.capacity:
+            raise ValueError(
+                f"{p} is not a valid memory file (keys {keys.shape}, values {values.shape}, len {n}, "
+                f"capacity {memory.capacity} disagree)"
+            )
+        for key, value in zip(keys, values, strict=True):
+            memory.add(key, value)
+        return memory

@@ -1,0 +1,234 @@
+"""Phase 1 of the paper (Algorithm 1): learning at the mirror, one frame at a time.
+
+The robot babbles towards G(z) for random latent points z in [-r, r]^2 and,
+at every frame of the movement, sees itself in the mirror (key k = F(image))
+and feels its posture (value v = H(posture)); the pair is stored when the
+memory's answer A(k) is more than eps from v, until the memory holds t pairs.
+
+The decision is one per-frame step, :class:`Phase1Step`, shared by every
+mode: :func:`run_phase1` feeds it frames observed in the simulator (with
+chunked encoding, :func:`observe`, which gives bit for bit the frames of
+encoding one by one), :func:`replay` feeds it recorded frames, and the live
+mode feeds it from its agents. Each step emits a :class:`Phase1Event` to
+sinks: a progress bar, the :class:`Phase1Recorder`, later a dashboard.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mirror_imitation.core.joints import as_postures
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.perception import ImageEncoder
+from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim import Body
+from mirror_imitation.sim.motion import joint_path
+
+ENCODE_CHUNK = 8
+"""Frames rendered before they are encoded together (does not change any result)."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One phase-1 observation: the ``posture`` at the frame's time, its ``value`` H(posture),
+    and the ``key`` F(image) of what the robot saw."""
+
+    index: int
+    posture: np.ndarray
+    value: np.ndarray
+    key: np.ndarray
+
+
+@dataclass(frozen=True)
+class Phase1Event:
+    """What one step decided: the frame, whether its pair was ``kept``, the pairs now stored."""
+
+    frame: Frame
+    kept: bool
+    pairs: int
+    full: bool
+
+
+Sink = Callable[[Phase1Event], None]
+"""Receives every :class:`Phase1Event` (progress bars, recorders, dashboards)."""
+
+
+class Phase1Step:
+    """Algorithm 1's step: offer a frame's (key, value) to the memory, record the decision, tell the sinks."""
+
+    def __init__(self, memory: AssociativeMemory, sinks: Sequence[Sink] = ()) -> None:
+        self.memory = memory
+        self.sinks = list(sinks)
+
+    @property
+    def done(self) -> bool:
+        """Whether the memory holds its t pairs."""
+        return self.memory.full
+
+    def __call__(self, frame: Frame) -> Phase1Event:
+        """Decide one frame; an error if the memory is already full."""
+        if self.memory.full:
+            raise RuntimeError(f"phase 1 is done: the memory holds its {self.memory.capacity} pairs")
+        kept = self.memory.offer(frame.key, frame.value)
+        event = Phase1Event(frame, kept, len(self.memory), self.memory.full)
+        for sink in self.sinks:
+            sink(event)
+        return event
+
+
+@dataclass
+class Phase1Record:
+    """What happened at the mirror: every frame's posture and value, and which pairs were kept."""
+
+    postures: np.ndarray
+    values: np.ndarray
+    kept: np.ndarray
+    cap_hit: bool
+    seconds: float
+
+
+@dataclass
+class Phase1Recorder:
+    """A sink that keeps every frame's posture, value and decision (and, if asked, its key)."""
+
+    keep_keys: bool = False
+    postures: list[np.ndarray] = field(default_factory=list)
+    values: list[np.ndarray] = field(default_factory=list)
+    kept: list[bool] = field(default_factory=list)
+    keys: list[np.ndarray] = field(default_factory=list)
+
+    def __call__(self, event: Phase1Event) -> None:
+        self.postures.append(event.frame.posture)
+        self.values.append(event.frame.value)
+        self.kept.append(event.kept)
+        if self.keep_keys:
+            self.keys.append(event.frame.key)
+
+    def record(self, cap_hit: bool, seconds: float) -> Phase1Record:
+        """The frames seen so far as a :class:`Phase1Record`."""
+        if not self.postures:
+            raise RuntimeError("phase 1 saw no frame")
+        return Phase1Record(np.stack(self.postures), np.stack(self.values), np.array(self.kept), cap_hit, seconds)
+
+
+def latent_path(codec: PostureCodec, start: np.ndarray, goal: np.ndarray, step_deg: float, resolution: int = 256) -> np.ndarray:
+    """Postures G(z) along the straight latent segment start -> goal, about ``step_deg`` apart.
+
+    The segment is decoded finely and a posture is kept whenever some joint
+    has moved ``step_deg`` since the last one kept; the goal's posture ends the path.
+    """
+    s = np.linspace(0.0, 1.0, resolution)[1:, None]
+    fine = as_postures(codec.decode(start[None] + s * (goal - start)[None]))
+    kept, last = [], as_postures(codec.decode(start))[0]
+    for posture in fine[:-1]:
+        if np.max(np.abs(posture - last)) >= step_deg:
+            kept.append(posture)
+            last = posture
+    kept.append(fine[-1])
+    return np.stack(kept)
+
+
+def babbling_postures(
+    body: Body,
+    codec: PostureCodec,
+    rng: np.random.Generator,
+    step_deg: float,
+    first: np.ndarray | None = None,
+    path: str = "joint",
+    latent_range: float = 1.0,
+) -> Iterator[np.ndarray]:
+    """Move ``body`` as it babbles and yield each posture it takes, starting with the current one.
+
+    Each movement goes to G(z) for a fresh z uniform in [-r, r]^2 (r =
+    ``latent_range``; the paper's r is 1); ``first`` (latent points) are
+    visited before the random ones. ``path="joint"`` moves along a straight
+    line in joint space (the robot's motor control, see
+    :func:`~mirror_imitation.sim.motion.joint_path`); ``path="latent"`` along
+    a straight line in the latent space, taking G(z) at each step, so every
+    posture passed lies on the VAE's manifold (the first movement, from the
+    rest pose, is always a joint-space one). A movement that goes nowhere
+    (the goal is where the body is) still gives one frame, so the stream
+    never stalls.
+    """
+    yield body.posture
+    queue = [] if first is None else list(np.atleast_2d(first))
+    here: np.ndarray | None = None
+    while True:
+        z = queue.pop(0) if queue else rng.uniform(-latent_range, latent_range, codec.latent_dim)
+        if path == "latent" and here is not None:
+            postures = latent_path(codec, here, z, step_deg)
+        else:
+            postures = joint_path(body.posture, codec.decode(z), step_deg)
+        for posture in postures:
+            yield body.set_posture(posture)
+        if len(postures) == 0:
+            yield body.posture
+        here = z
+
+
+def observe(
+    body: Body, encoder: ImageEncoder, codec: PostureCodec, postures: Iterable[np.ndarray], *, limit: int, chunk: int = ENCODE_CHUNK
+) -> Iterator[Frame]:
+    """Frames of a posture stream that moves ``body``: render each posture, encode images in chunks.
+
+    At most ``limit`` frames. Rendering ``chunk`` frames before encoding them
+    together gives the same keys as encoding each alone (the encoders are
+    batch-independent), so the frames do not depend on ``chunk``.
+    """
+    stream = iter(postures)
+    index = 0
+    while index < limit:
+        batch, images = [], []
+        for posture in stream:
+            batch.append(posture)
+            images.append(body.render())
+            if len(batch) == min(chunk, limit - index):
+                break
+        if not batch:
+            return
+        keys = encoder.encode(np.stack(images))
+        values = codec.encode(np.stack(batch))
+        for posture, key, value in zip(batch, keys, values, strict=True):
+            yield Frame(index, posture, value, key)
+            index += 1
+
+
+def replay(frames: Iterable[Frame], memory: AssociativeMemory, sinks: Sequence[Sink] = ()) -> int:
+    """Feed frames through :class:`Phase1Step` until the memory is full; the number of frames used."""
+    step = Phase1Step(memory, sinks)
+    used = 0
+    for frame in frames:
+        used += 1
+        if step(frame).full:
+            break
+    return used
+
+
+def run_phase1(
+    body: Body,
+    encoder: ImageEncoder,
+    codec: PostureCodec,
+    memory: AssociativeMemory,
+    *,
+    seed: int,
+    step_deg: float,
+    max_frames: int,
+    path: str = "joint",
+    latent_range: float = 1.0,
+    first: np.ndarray | None = None,
+    sinks: Sequence[Sink] = (),
+) -> Phase1Record:
+    """Phase 1 at the mirror (Algorithm 1): fill ``memory`` with up to its capacity of pairs.
+
+    ``body`` sees itself (its camera should mirror); babbling is drawn from
+    ``seed``; at most ``max_frames`` frames are seen.
+    """
+    t0 = time.perf_counter()
+    stream = babbling_postures(body, codec, np.random.default_rng(seed), step_deg, first, path, latent_range)
+    recorder = Phase1Recorder()
+    replay(observe(body, encoder, codec, stream, limit=max_frames), memory, [recorder, *sinks])
+    return recorder.record(not memory.full, time.perf_counter() - t0)

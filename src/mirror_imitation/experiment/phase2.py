@@ -1,0 +1,88 @@
+"""Phase 2 of the paper: the imitator sees an image source and takes the posture the memory answers.
+
+An image source yields the images the imitator sees. Today it is the twin
+(:class:`TwinSource`: a second body that takes each test posture in turn);
+a camera or a video file are later sources of the same kind. For each image
+the imitator answers v = A(F(image)), decodes o = G(v) and takes o.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.perception import ImageEncoder
+from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim import Body, background_fraction
+
+log = logging.getLogger(__name__)
+
+
+@runtime_checkable
+class ImageSource(Protocol):
+    """Something the imitator can watch: an iterable of uint8 (H, W, 3) RGB images."""
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        """The images, in order."""
+        ...
+
+
+class TwinSource:
+    """The twin robot showing ``postures`` one after the other: an :class:`ImageSource`.
+
+    An image in which every pixel is background (the camera misses the twin)
+    is reported once as a warning: the imitation of it means nothing.
+    """
+
+    def __init__(self, twin: Body, postures: np.ndarray) -> None:
+        self.twin = twin
+        self.postures = np.atleast_2d(postures)
+
+    def __len__(self) -> int:
+        return len(self.postures)
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        warned = False
+        for posture in self.postures:
+            self.twin.set_posture(posture)
+            image = self.twin.render()
+            if not warned and background_fraction(image, self.twin.appearance) == 1.0:
+                log.warning(
+                    "the twin is not in view (camera offset %s): its image is only background; check --camera-offset",
+                    self.twin.camera.offset,
+                )
+                warned = True
+            yield image
+
+
+@dataclass(frozen=True)
+class Imitation:
+    """What the imitator did for each image: the memory's ``answers`` (latent) and the postures ``taken``."""
+
+    answers: np.ndarray
+    taken: np.ndarray
+
+
+def imitate(
+    source: Iterable[np.ndarray],
+    imitator: Body,
+    encoder: ImageEncoder,
+    codec: PostureCodec,
+    memory: AssociativeMemory,
+    progress: Callable[[int], None] | None = None,
+) -> Imitation:
+    """Phase 2 for every image of ``source``: the imitator takes G(A(F(image))) for each."""
+    images = []
+    for image in source:
+        images.append(image)
+        if progress:
+            progress(1)
+    keys = encoder.encode(np.stack(images))
+    answers, _ = memory.query(keys)
+    taken = np.stack([imitator.set_posture(p) for p in codec.decode(answers)])
+    return Imitation(answers, taken)

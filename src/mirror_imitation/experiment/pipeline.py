@@ -1,0 +1,130 @@
+"""The experiment as one pipeline of swappable parts, built from a config.
+
+:func:`build` turns an :class:`~mirror_imitation.experiment.config.ExperimentConfig`
+into a :class:`Pipeline`: the encoder, the posture codec and the test sets
+(everything that can fail is built here, before a run writes anything), and
+the methods that make the bodies, the memory, and run phase 1, phase 2 and
+the scoring. The batch ``run``, the studies and the live mode all use it, so
+none of them carries its own copy of the experiment.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, run_phase1
+from mirror_imitation.experiment.phase2 import Imitation, TwinSource, imitate
+from mirror_imitation.experiment.results import RunResult, Timings, provenance, score_test_sets
+from mirror_imitation.experiment.testsets import TestSets, build_test_sets
+from mirror_imitation.perception import ImageEncoder, make_encoder
+from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim import Body, make_body
+from mirror_imitation.sim.scene import Appearance, Camera, parse_color
+
+
+def build_encoder(config: ExperimentConfig) -> ImageEncoder:
+    """The image encoder F of a config."""
+    return make_encoder(config.perception.encoder, pooling=config.perception.pooling, batch_size=ENCODE_CHUNK)
+
+
+def load_codec(config: ExperimentConfig) -> PostureCodec:
+    """The posture codec (H, G) of a config: its VAE folder or the packaged default."""
+    return PostureCodec(config.posture.vae_dir) if config.posture.vae_dir else PostureCodec.default()
+
+
+def load_test_sets(config: ExperimentConfig, codec: PostureCodec) -> TestSets:
+    """The showcase postures and the held-out (or the user's) postures of a config."""
+    p2 = config.phase2
+    split = None
+    if not p2.postures_file:
+        from mirror_imitation.posture.babbling import load_or_build
+
+        split = load_or_build(config.dataset_config()).test
+    return build_test_sets(
+        codec,
+        mirror=config.phase1.mirror,
+        postures_file=p2.postures_file,
+        split_postures=split,
+        n_test=p2.n_test,
+        test_seed=p2.test_seed,
+        split=p2.split,
+    )
+
+
+@dataclass
+class Pipeline:
+    """The parts of one experiment and the steps that use them."""
+
+    config: ExperimentConfig
+    encoder: ImageEncoder
+    codec: PostureCodec
+    test_sets: TestSets
+
+    def learner(self) -> Body:
+        """The learner at the mirror: default appearance; sees itself flipped when ``phase1.mirror``."""
+        return make_body(self.config.body.backend, Appearance(), Camera(mirror=self.config.phase1.mirror))
+
+    def twin(self) -> Body:
+        """The twin: the config's appearance, seen through the imitator's camera (with the view offset)."""
+        p2 = self.config.phase2
+        appearance = Appearance(color=parse_color(p2.color), background=parse_color(p2.background))
+        return make_body(self.config.body.backend, appearance, Camera(offset=p2.camera_offset))
+
+    def new_memory(self) -> AssociativeMemory:
+        """An empty memory for the config's t, rule, d and eps, keyed by this encoder."""
+        m = self.config.memory
+        return AssociativeMemory(
+            self.encoder.dim, self.codec.latent_dim, rule=m.rule, d=m.d, eps=m.eps, capacity=m.t, encoder=self.encoder.name
+        )
+
+    def phase1(self, learner: Body, memory: AssociativeMemory, sinks: Sequence[Sink] = ()) -> Phase1Record:
+        """Babble at the mirror until ``memory`` is full (or the frame cap)."""
+        p1 = self.config.phase1
+        first = self.test_sets["showcase"].latents if p1.present_test else None
+        return run_phase1(
+            learner,
+            self.encoder,
+            self.codec,
+            memory,
+            seed=p1.seed,
+            step_deg=p1.step_deg,
+            max_frames=p1.max_frames,
+            path=p1.path,
+            latent_range=p1.latent_range,
+            first=first,
+            sinks=sinks,
+        )
+
+    def phase2(
+        self, twin: Body, imitator: Body, memory: AssociativeMemory, progress: Callable[[int], None] | None = None
+    ) -> tuple[dict[str, Imitation], float]:
+        """The twin shows every test set; the imitations by set key, and the seconds taken."""
+        t0 = time.perf_counter()
+        out = {}
+        for key, ts in self.test_sets.items():
+            out[key] = imitate(TwinSource(twin, ts.shown), imitator, self.encoder, self.codec, memory, progress)
+        return out, time.perf_counter() - t0
+
+    def score(self, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation], phase2_s: float) -> RunResult:
+        """The typed result of a run."""
+        return RunResult(
+            main=self.test_sets.main,
+            sets=score_test_sets(self.test_sets, imitations, memory, self.codec),
+            pairs=len(memory),
+            frames=int(len(record.kept)),
+            frame_cap_hit=bool(record.cap_hit),
+            timings=Timings(record.seconds, phase2_s),
+            provenance=provenance(self.encoder.name, self.encoder.dim, self.config.config_hash()),
+        )
+
+
+def build(config: ExperimentConfig) -> Pipeline:
+    """Check the config against this machine and build every part that can fail before a run starts."""
+    config.check_files()
+    encoder = build_encoder(config)
+    codec = load_codec(config)
+    return Pipeline(config, encoder, codec, load_test_sets(config, codec))

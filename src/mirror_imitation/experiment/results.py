@@ -1,0 +1,138 @@
+"""The typed result of a run: metrics per test set, per-posture errors, timings, provenance.
+
+:meth:`RunResult.metrics` writes the keys of ``metrics.json`` (schema
+version :data:`SCHEMA_VERSION`):
+
+- for the main test set (``heldout`` or ``postures``): ``nmae_percent``,
+  ``nmae_moving_percent`` (8 moving DoF), ``nmae_raw_percent`` (against the
+  twin's actual babbling posture, held-out only) and
+  ``nmae_mean_baseline_percent`` (always answering the mean stored value);
+- the same for every other set with the set's key after ``nmae_``
+  (``nmae_showcase_percent``, ...);
+- ``errors_<key>_percent``: each posture's 10-DoF NMAE, rounded to 4 decimals;
+- ``n_postures`` (of the main set), ``pairs``, ``frames``, ``frame_cap_hit``,
+  ``seconds_phase1``, ``seconds_phase2``, ``encoder``, ``key_dim``,
+  ``package_version``, ``config_hash`` and ``schema_version``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation import __version__
+from mirror_imitation.core.joints import MOVING_DOF, as_postures, nmae_per_posture
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.phase2 import Imitation
+from mirror_imitation.experiment.testsets import TestSets
+from mirror_imitation.posture.codec import PostureCodec
+
+SCHEMA_VERSION = 1
+"""Version of the ``metrics.json`` keys (see the module docstring)."""
+
+
+@dataclass(frozen=True)
+class TestSetResult:
+    """The imitation error on one test set, in percent NMAE (10 DoF unless said)."""
+
+    key: str
+    errors_percent: tuple[float, ...]
+    nmae_percent: float
+    nmae_moving_percent: float
+    nmae_raw_percent: float | None
+    mean_baseline_percent: float
+
+
+@dataclass(frozen=True)
+class Timings:
+    """Wall-clock seconds of the two phases."""
+
+    phase1_s: float
+    phase2_s: float
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """What made the numbers: the encoder's name and key dimension, the package, the config's hash."""
+
+    encoder: str
+    key_dim: int
+    package_version: str
+    config_hash: str
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Everything a run measured."""
+
+    main: str
+    sets: dict[str, TestSetResult]
+    pairs: int
+    frames: int
+    frame_cap_hit: bool
+    timings: Timings
+    provenance: Provenance
+
+    @property
+    def headline(self) -> TestSetResult:
+        """The result on the main test set."""
+        return self.sets[self.main]
+
+    @property
+    def n_postures(self) -> int:
+        """The number of postures of the main test set."""
+        return len(self.headline.errors_percent)
+
+    def metrics(self) -> dict[str, Any]:
+        """The ``metrics.json`` content (see the module docstring for every key)."""
+        out: dict[str, Any] = {}
+        for key, res in self.sets.items():
+            prefix = "nmae" if key == self.main else f"nmae_{key}"
+            out[f"{prefix}_percent"] = res.nmae_percent
+            out[f"{prefix}_moving_percent"] = res.nmae_moving_percent
+            out[f"errors_{key}_percent"] = list(res.errors_percent)
+            if res.nmae_raw_percent is not None:
+                out[f"{prefix}_raw_percent"] = res.nmae_raw_percent
+            out[f"{prefix}_mean_baseline_percent"] = res.mean_baseline_percent
+        out.update(
+            n_postures=self.n_postures,
+            pairs=self.pairs,
+            frames=self.frames,
+            frame_cap_hit=self.frame_cap_hit,
+            seconds_phase1=round(self.timings.phase1_s, 2),
+            seconds_phase2=round(self.timings.phase2_s, 2),
+            encoder=self.provenance.encoder,
+            key_dim=self.provenance.key_dim,
+            package_version=self.provenance.package_version,
+            config_hash=self.provenance.config_hash,
+            schema_version=SCHEMA_VERSION,
+        )
+        return out
+
+
+def score_test_sets(
+    sets: TestSets, imitations: dict[str, Imitation], memory: AssociativeMemory, codec: PostureCodec
+) -> dict[str, TestSetResult]:
+    """The NMAE of each test set's imitation, per posture and overall, with the mean-answer baseline."""
+    mean_answer = as_postures(codec.decode(memory.values.mean(axis=0)))
+    results = {}
+    for key, ts in sets.items():
+        taken = imitations[key].taken
+        per = nmae_per_posture(taken, ts.target)
+        baseline = nmae_per_posture(np.broadcast_to(mean_answer, ts.target.shape), ts.target)
+        results[key] = TestSetResult(
+            key=key,
+            errors_percent=tuple(round(float(e), 4) for e in per),
+            nmae_percent=float(per.mean()),
+            nmae_moving_percent=float(nmae_per_posture(taken, ts.target, MOVING_DOF).mean()),
+            nmae_raw_percent=None if ts.raw is None else float(nmae_per_posture(taken, ts.raw).mean()),
+            mean_baseline_percent=float(baseline.mean()),
+        )
+    return results
+
+
+def provenance(encoder_name: str, key_dim: int, config_hash: str) -> Provenance:
+    """The provenance of a run made by this package version."""
+    return Provenance(encoder_name, key_dim, __version__, config_hash)

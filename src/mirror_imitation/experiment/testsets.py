@@ -1,0 +1,135 @@
+"""The postures of phase 2: what the twin shows and what the imitator should take.
+
+Mirror convention: a mirror swaps left and right, so the robot that learned
+at a mirror imitates like a mirror image (it lifts its left arm when the twin
+facing it lifts its right). The correct imitation of a twin in posture x is
+therefore ``mirror_posture(x)``; held-out postures are made so that this
+target lies on the VAE's manifold (the twin shows the mirror image of G(H(x))).
+With ``mirror=False`` phase 1 sees an unflipped front view and the target is x.
+
+Every run has the ``showcase`` set (the 8 postures of Fig. 2) and one main
+set: ``heldout`` (postures of the babbling test split) or ``postures`` (the
+user's file). :attr:`TestSets.main` names it; nothing else decides that.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mirror_imitation.core.joints import N_DOF, as_postures, mirror_posture
+from mirror_imitation.posture.codec import PostureCodec
+
+
+@dataclass(frozen=True)
+class TestSet:
+    """Postures for phase 2: what the twin ``shown``, the ``target`` the imitator should take,
+    the ``raw`` babbling postures they were made from (held-out only) and their ``latents``."""
+
+    name: str
+    shown: np.ndarray
+    target: np.ndarray
+    raw: np.ndarray | None = None
+    latents: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class TestSets:
+    """The test sets of a run by key (``showcase`` and the main one), and which one is main."""
+
+    sets: dict[str, TestSet]
+    main: str
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.sets)
+
+    def __getitem__(self, key: str) -> TestSet:
+        return self.sets[key]
+
+    def items(self) -> Iterator[tuple[str, TestSet]]:
+        """(key, test set) pairs, showcase first."""
+        return iter(self.sets.items())
+
+    @property
+    def n_shown(self) -> int:
+        """The number of postures the twin shows over all sets."""
+        return sum(len(s.shown) for s in self.sets.values())
+
+
+def load_postures_file(path: str | Path) -> np.ndarray:
+    """Read a JSON list of postures (each 10 angles in degrees, paper joint order); validated, not clamped."""
+    p = Path(path)
+    what = f"a JSON list of {N_DOF}-angle lists in degrees"
+    if p.is_dir():
+        raise ValueError(f"postures file {p} is a folder; give {what}")
+    if not p.is_file():
+        raise FileNotFoundError(f"postures file not found: {p} ({what})")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as err:
+        raise ValueError(f"postures file {p} is not text ({err}); it must be {what}") from err
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{p} is not valid JSON ({err}); it must be {what}") from err
+    if not isinstance(data, list) or not data or not all(isinstance(row, list) for row in data):
+        raise ValueError(f"{p} must hold a non-empty JSON list of postures, each a list of {N_DOF} angles in degrees")
+    for i, row in enumerate(data):
+        if len(row) != N_DOF:
+            raise ValueError(f"{p}: posture {i} has {len(row)} angles; every posture needs {N_DOF} (right arm then left arm, degrees)")
+        for j, angle in enumerate(row):
+            if isinstance(angle, bool) or not isinstance(angle, (int, float)) or not math.isfinite(angle):
+                raise ValueError(f"{p}: posture {i}, angle {j} is {json.dumps(angle)}; every angle must be a finite number of degrees")
+    return as_postures(data, clamp=False)
+
+
+def heldout_indices(n_split: int, n: int, test_seed: int) -> dict[str, np.ndarray]:
+    """Disjoint indices into the babbling test split: ``test`` and ``validation`` sets of ``n`` each."""
+    if 2 * n > n_split:
+        raise ValueError(
+            f"n_test={n} (--n-test) needs {2 * n} postures in the babbling test split, which has {n_split}; "
+            f"use --n-test {n_split // 2} or less"
+        )
+    order = np.random.default_rng(test_seed).permutation(n_split)
+    return {"test": np.sort(order[:n]), "validation": np.sort(order[n : 2 * n])}
+
+
+def _from_targets(name: str, targets: np.ndarray, mirror: bool, raw: np.ndarray | None = None, latents: np.ndarray | None = None) -> TestSet:
+    target = as_postures(targets)
+    return TestSet(name, mirror_posture(target) if mirror else target, target, raw, latents)
+
+
+def build_test_sets(
+    codec: PostureCodec,
+    *,
+    mirror: bool,
+    postures_file: str | None = None,
+    split_postures: np.ndarray | None = None,
+    n_test: int = 100,
+    test_seed: int = 0,
+    split: str = "test",
+) -> TestSets:
+    """The showcase postures and the held-out (or the user's) postures of phase 2.
+
+    Args:
+        codec: the posture codec (its showcase points; the held-out projection).
+        mirror: phase 1 saw a mirror (the target is the mirrored posture).
+        postures_file: the user's postures (the twin takes them as given).
+        split_postures: the babbling test split, when there is no postures file.
+        n_test, test_seed, split: which held-out postures (see :func:`heldout_indices`).
+    """
+    showcase = codec.showcase_latents()
+    sets = {"showcase": _from_targets("showcase", codec.decode(showcase), mirror, latents=showcase)}
+    if postures_file:
+        shown = as_postures(load_postures_file(postures_file))
+        sets["postures"] = TestSet("postures", shown, mirror_posture(shown) if mirror else shown)
+        return TestSets(sets, "postures")
+    if split_postures is None:
+        raise ValueError("held-out postures need the babbling test split (split_postures) or a postures file")
+    raw = split_postures[heldout_indices(len(split_postures), n_test, test_seed)[split]]
+    latents = codec.encode(raw)
+    sets["heldout"] = _from_targets(split, codec.decode(latents), mirror, raw=raw, latents=latents)
+    return TestSets(sets, "heldout")

@@ -1,0 +1,224 @@
+"""Training the posture VAE with PyTorch and exporting its encoder and decoder to ONNX.
+
+The architecture is the paper's: 10 -> 6 (ReLU) -> 2 means + 2 log-sigmas;
+2 -> 6 (ReLU) -> 10 (tanh); joint angles are divided by 180 so they lie in
+[-1, 1]. Training follows the authors' code (Adam, lr 0.005, latent sampling
+noise std 0.1) with the paper's 10 epochs and batch 32. torch is needed only
+here (``pip install 'mirror-imitation[train]'``); the exported ONNX files are
+run by :class:`mirror_imitation.posture.PostureCodec` with onnxruntime.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation import __version__, fileio
+from mirror_imitation.posture.babbling import BabblingConfig, BabblingDataset
+from mirror_imitation.core.joints import MOVING_DOF, N_DOF, nmae_percent
+from mirror_imitation.posture.codec import DECODER_FILE, ENCODER_FILE, LATENT_DIM, METRICS_FILE, SHOWCASE_FILE, PostureCodec, choose_showcase
+
+ANGLE_SCALE = 180.0
+
+
+@dataclass(frozen=True)
+class VAEConfig:
+    """Knobs of VAE training (defaults: the paper's and the authors' code's)."""
+
+    epochs: int = 10
+    batch_size: int = 32
+    lr: float = 0.005
+    hidden: int = 6
+    noise_std: float = 0.1
+    kl_weight: float = 0.03
+    cycle_weight: float = 1.0
+    seed: int = 0
+    dataset: BabblingConfig = field(default_factory=BabblingConfig)
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1 or self.batch_size < 1 or self.hidden < 1:
+            raise ValueError("epochs, batch_size and hidden must be >= 1")
+        if not self.lr > 0 or self.noise_std < 0 or self.kl_weight < 0 or self.cycle_weight < 0:
+            raise ValueError("lr must be > 0; noise_std, kl_weight and cycle_weight must be >= 0")
+
+
+def _require_torch() -> Any:
+    try:
+        import torch
+    except ModuleNotFoundError as err:
+        raise ModuleNotFoundError("training the VAE needs PyTorch: pip install 'mirror-imitation[train]' (torch==2.13.0)") from err
+    return torch
+
+
+def build_model(hidden: int = 6) -> Any:
+    """The VAE as a ``torch.nn.Module`` with ``encode(x) -> (mu, log_sigma)`` and ``decode(z)``.
+
+    Inputs and outputs are angles divided by 180.
+    """
+    torch = _require_torch()
+    nn = torch.nn
+
+    class PostureVAE(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.enc_hidden = nn.Linear(N_DOF, hidden)
+            self.enc_mu = nn.Linear(hidden, LATENT_DIM)
+            self.enc_log_sigma = nn.Linear(hidden, LATENT_DIM)
+            self.dec_hidden = nn.Linear(LATENT_DIM, hidden)
+            self.dec_out = nn.Linear(hidden, N_DOF)
+
+        def encode(self, x: Any) -> tuple[Any, Any]:
+            h = torch.relu(self.enc_hidden(x))
+            return self.enc_mu(h), self.enc_log_sigma(h)
+
+        def decode(self, z: Any) -> Any:
+            return torch.tanh(self.dec_out(torch.relu(self.dec_hidden(z))))
+
+    return PostureVAE()
+
+
+def train_model(train: np.ndarray, config: VAEConfig, log: Callable[[str], None] | None = None) -> tuple[Any, list[float]]:
+    """Train the VAE on postures (N, 10) in degrees; returns the model and the loss of each epoch."""
+    torch = _require_torch()
+    torch.manual_seed(config.seed)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # a 10-6-2 network runs fastest and deterministically on one thread
+    try:
+        model = build_model(config.hidden)
+        optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+        x_all = torch.tensor(train / ANGLE_SCALE, dtype=torch.float32)
+        gen = torch.Generator().manual_seed(config.seed)
+        losses: list[float] = []
+        for epoch in range(config.epochs):
+            order = torch.randperm(len(x_all), generator=gen)
+            total = 0.0
+            for start in range(0, len(x_all), config.batch_size):
+                x = x_all[order[start : start + config.batch_size]]
+                mu, log_sigma = model.encode(x)
+                z = mu + torch.exp(log_sigma) * torch.randn(mu.shape, generator=gen) * config.noise_std
+                recon = ((model.decode(z) - x) ** 2).sum(dim=1).mean()
+                kl = (-0.5 * (1 + 2 * log_sigma - mu**2 - torch.exp(2 * log_sigma)).sum(dim=1)).mean()
+                loss = recon + config.kl_weight * kl
+                if config.cycle_weight > 0:
+                    zr = torch.rand((len(x), LATENT_DIM), generator=gen) * 2 - 1
+                    loss = loss + config.cycle_weight * ((model.encode(model.decode(zr))[0] - zr) ** 2).sum(dim=1).mean()
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+                total += float(loss.detach()) * len(x)
+            losses.append(total / len(x_all))
+            if log:
+                log(f"epoch {epoch + 1}/{config.epochs}: loss {losses[-1]:.5f}")
+        return model.eval(), losses
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _dense(name: str, inp: str, out: str, layer: Any, nodes: list[Any], inits: list[Any]) -> None:
+    from onnx import helper, numpy_helper
+
+    w = layer.weight.detach().numpy().astype(np.float32)
+    b = layer.bias.detach().numpy().astype(np.float32)
+    inits += [numpy_helper.from_array(w, f"{name}.W"), numpy_helper.from_array(b, f"{name}.b")]
+    nodes.append(helper.make_node("Gemm", [inp, f"{name}.W", f"{name}.b"], [out], transB=1, name=name))
+
+
+def _graph_model(name: str, inp: tuple[str, int], out: tuple[str, int], nodes: list[Any], inits: list[Any]) -> Any:
+    from onnx import TensorProto, checker, helper
+
+    graph = helper.make_graph(
+        nodes,
+        name,
+        [helper.make_tensor_value_info(inp[0], TensorProto.FLOAT, ["N", inp[1]])],
+        [helper.make_tensor_value_info(out[0], TensorProto.FLOAT, ["N", out[1]])],
+        inits,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)], producer_name="mirror-imitation")
+    model.ir_version = 8
+    checker.check_model(model)
+    return model
+
+
+def export_onnx(model: Any, folder: str | Path) -> None:
+    """Write the encoder (posture in degrees -> latent mean) and decoder (latent -> degrees) as ONNX files."""
+    from onnx import helper, numpy_helper
+
+    scale = np.array(1.0 / ANGLE_SCALE, np.float32)
+    nodes: list[Any] = [helper.make_node("Mul", ["posture", "scale"], ["x"])]
+    inits: list[Any] = [numpy_helper.from_array(scale, "scale")]
+    _dense("enc_hidden", "x", "h_pre", model.enc_hidden, nodes, inits)
+    nodes.append(helper.make_node("Relu", ["h_pre"], ["h"]))
+    _dense("enc_mu", "h", "latent", model.enc_mu, nodes, inits)
+    encoder = _graph_model("posture_encoder", ("posture", N_DOF), ("latent", LATENT_DIM), nodes, inits)
+
+    nodes = []
+    inits = [numpy_helper.from_array(np.array(ANGLE_SCALE, np.float32), "scale")]
+    _dense("dec_hidden", "latent", "h_pre", model.dec_hidden, nodes, inits)
+    nodes.append(helper.make_node("Relu", ["h_pre"], ["h"]))
+    _dense("dec_out", "h", "y_pre", model.dec_out, nodes, inits)
+    nodes += [helper.make_node("Tanh", ["y_pre"], ["y"]), helper.make_node("Mul", ["y", "scale"], ["posture"])]
+    decoder = _graph_model("posture_decoder", ("latent", LATENT_DIM), ("posture", N_DOF), nodes, inits)
+
+    out = Path(folder)
+    fileio.write_bytes(out / ENCODER_FILE, encoder.SerializeToString())
+    fileio.write_bytes(out / DECODER_FILE, decoder.SerializeToString())
+
+
+def evaluate_codec(codec: PostureCodec, test: np.ndarray, seed: int = 0, n_latent: int = 10_000) -> dict[str, float]:
+    """The codec's quality: NMAE of G(H(x)) against x on ``test``, and the latent round trip.
+
+    ``latent_roundtrip`` is the mean ||H(G(z)) - z|| over z uniform in [-1, 1]^2,
+    the accuracy the paper suggests also caring about.
+    """
+    recon = codec.project(test)
+    z = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(n_latent, LATENT_DIM))
+    roundtrip = np.linalg.norm(codec.encode(codec.decode(z)) - z, axis=1)
+    return {
+        "test_nmae_percent": round(nmae_percent(recon, test), 4),
+        "test_nmae_moving_percent": round(nmae_percent(recon, test, MOVING_DOF), 4),
+        "latent_roundtrip": round(float(roundtrip.mean()), 5),
+    }
+
+
+def train_vae(
+    out: str | Path, config: VAEConfig = VAEConfig(), data: BabblingDataset | None = None, log: Callable[[str], None] | None = None
+) -> dict[str, Any]:
+    """Train, export and evaluate a VAE into folder ``out``; returns the metrics written.
+
+    Writes ``encoder.onnx``, ``decoder.onnx``, ``metrics.json`` (with the
+    config and seed) and ``latent.png`` (the paper's Fig. 1 left).
+    """
+    from mirror_imitation.posture.babbling import load_or_build
+    from mirror_imitation.figures import plot_latent_plane
+
+    torch = _require_torch()
+    data = data or load_or_build(config.dataset, log=log)
+    t0 = time.perf_counter()
+    model, losses = train_model(data.train, config, log)
+    seconds = time.perf_counter() - t0
+    out = Path(out)
+    export_onnx(model, out)
+    codec = PostureCodec(out)
+    metrics: dict[str, Any] = {
+        **evaluate_codec(codec, data.test, seed=config.seed),
+        "train_seconds": round(seconds, 2),
+        "epoch_losses": [round(v, 6) for v in losses],
+        "n_train": int(len(data.train)),
+        "n_test": int(len(data.test)),
+        "config": asdict(config),
+        "torch_version": torch.__version__,
+        "package_version": __version__,
+    }
+    fileio.write_json(out / METRICS_FILE, metrics)
+    # Showcase postures: the most different of the codes of 2,000 real training postures.
+    candidates = codec.encode(data.train[:2000])
+    candidates = candidates[np.all(np.abs(candidates) <= 1.0, axis=1)]
+    showcase = choose_showcase(codec, candidates)
+    fileio.write_json(out / SHOWCASE_FILE, {"latents": showcase.round(6).tolist(), "how": choose_showcase.__doc__.splitlines()[0]})
+    plot_latent_plane(PostureCodec(out), out / "latent.png")
+    return metrics

@@ -1,0 +1,149 @@
+"""One small registry type for every swappable part: encoders, rules, poolings, bodies.
+
+A :class:`Registry` maps a name to an :class:`Entry`. An entry's target is
+either the object itself or a lazy ``"module:attr"`` string that is imported
+only when the entry is first used, so an optional extra (say, MuJoCo) costs
+nothing until somebody asks for it. Each entry declares what it accepts in
+``accepts`` (an encoder its poolings and whether it takes ``:arg``), so
+configs ask the registry instead of hard-coding plugin knowledge.
+
+Third-party packages add entries without editing this package through
+package entry points: a distribution that declares, in its
+``pyproject.toml``::
+
+    [project.entry-points."mirror_imitation.rules"]
+    softdot = "my_package.rules:SOFTDOT"
+
+makes ``softdot`` known to :data:`mirror_imitation.core.rules.RULES` (the
+group is the registry's ``group``). Entry points are read on the first
+lookup that the built-in entries cannot answer.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Generic, TypeVar
+
+T = TypeVar("T")
+
+
+def load_target(target: str) -> Any:
+    """Import ``"package.module:attr"`` (``attr`` may be dotted) and return the attribute."""
+    module_name, sep, attr = target.partition(":")
+    if not sep or not module_name or not attr:
+        raise ValueError(f"a lazy registry target is 'module:attr', got {target!r}")
+    obj: Any = importlib.import_module(module_name)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+@dataclass
+class Entry(Generic[T]):
+    """A registered part: its name, its (possibly lazy) target, what it accepts, a one-line doc."""
+
+    name: str
+    target: Any
+    accepts: Mapping[str, Any] = field(default_factory=dict)
+    doc: str = ""
+    source: str = "builtin"
+    _loaded: Any = field(default=None, repr=False, compare=False)
+
+    def load(self) -> T:
+        """The target object (imported on first use when the target is a ``"module:attr"`` string)."""
+        if self._loaded is None:
+            self._loaded = load_target(self.target) if isinstance(self.target, str) else self.target
+            extra = getattr(self._loaded, "accepts", None)
+            if isinstance(extra, Mapping):
+                self.accepts = MappingProxyType({**extra, **self.accepts})
+        return self._loaded  # type: ignore[no-any-return]
+
+
+class Registry(Generic[T]):
+    """Named entries of one kind (``kind`` is used in messages, ``group`` names the entry-point group).
+
+    Example::
+
+        RULES = Registry("association rule", "mirror_imitation.rules")
+        RULES.register("dot", DOT, doc="the paper's q K^T / d")
+        RULES.load("dot")                 # the Rule object
+        RULES.register("mine", "my_pkg.rules:MINE")   # imported on first use
+    """
+
+    def __init__(self, kind: str, group: str) -> None:
+        self.kind = kind
+        self.group = group
+        self._entries: dict[str, Entry[T]] = {}
+        self._entry_points_read = False
+
+    def register(
+        self,
+        name: str,
+        target: Any,
+        *,
+        accepts: Mapping[str, Any] | None = None,
+        doc: str = "",
+        replace: bool = False,
+    ) -> Entry[T]:
+        """Add ``target`` (an object or ``"module:attr"``) under ``name``.
+
+        Raises:
+            ValueError: ``name`` is empty, holds ``:`` or whitespace, or is taken (unless ``replace``).
+        """
+        if not isinstance(name, str) or not name or ":" in name or any(c.isspace() for c in name):
+            raise ValueError(f"a {self.kind} name is a non-empty string without ':' or spaces, got {name!r}")
+        if name in self._entries and not replace:
+            raise ValueError(f"{self.kind} {name!r} is already registered; pass replace=True to override it")
+        entry: Entry[T] = Entry(name, target, MappingProxyType(dict(accepts or {})), doc)
+        self._entries[name] = entry
+        return entry
+
+    def unregister(self, name: str) -> None:
+        """Remove ``name`` (used by tests and by plugins that replace a part)."""
+        self._entries.pop(name, None)
+
+    def _read_entry_points(self) -> None:
+        if self._entry_points_read:
+            return
+        self._entry_points_read = True
+        for ep in importlib.metadata.entry_points(group=self.group):
+            if ep.name not in self._entries:
+                entry = self.register(ep.name, ep.value, doc=f"from {ep.value}")
+                entry.source = f"entry point {self.group}"
+
+    def get(self, name: str) -> Entry[T]:
+        """The entry called ``name``; the error lists every known name."""
+        if name not in self._entries:
+            self._read_entry_points()
+        if name not in self._entries:
+            raise ValueError(f"unknown {self.kind} {name!r}; known: {', '.join(self.names())}")
+        return self._entries[name]
+
+    def load(self, name: str) -> T:
+        """The object registered under ``name`` (imported now if it was lazy)."""
+        return self.get(name).load()
+
+    def names(self) -> list[str]:
+        """Every registered name (built-in and from entry points), sorted."""
+        self._read_entry_points()
+        return sorted(self._entries)
+
+    def __contains__(self, name: object) -> bool:
+        if not isinstance(name, str):
+            return False
+        if name not in self._entries:
+            self._read_entry_points()
+        return name in self._entries
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
+
+    def __len__(self) -> int:
+        return len(self.names())
+
+    def __repr__(self) -> str:
+        return f"Registry({self.kind!r}, {self.names()})"

@@ -1,0 +1,104 @@
+"""Body backends: something that takes a posture and shows what a camera sees of it.
+
+A body follows the :class:`Body` protocol (``posture``, ``set_posture``,
+``render``, ``close``) and is built by name from :data:`BODIES` with
+:func:`make_body`; ``pybullet-icub`` (the iCub in headless PyBullet) is the
+first backend. :func:`check_body` checks a backend against the contract, as
+Gymnasium's ``check_env`` does for environments. Smooth movement lives in
+:mod:`mirror_imitation.sim.motion`, not in the backends.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from mirror_imitation.core.joints import N_DOF, PAPER_RANGES_DEG, REST_POSTURE
+from mirror_imitation.registry import Registry
+from mirror_imitation.sim.scene import Appearance, Camera
+
+DEFAULT_BODY = "pybullet-icub"
+
+
+@runtime_checkable
+class Body(Protocol):
+    """A robot body posed kinematically and seen through its camera."""
+
+    appearance: Appearance
+    camera: Camera
+
+    @property
+    def posture(self) -> np.ndarray:
+        """The current posture: 10 angles in degrees, paper order (a copy)."""
+        ...
+
+    def set_posture(self, posture: object) -> np.ndarray:
+        """Take ``posture`` at once (clamped into the paper's ranges); return the posture taken."""
+        ...
+
+    def render(self) -> np.ndarray:
+        """The camera's image: (size, size, 3) uint8 RGB, flipped left-right if the camera mirrors."""
+        ...
+
+    def close(self) -> None:
+        """Release the backend's resources (idempotent)."""
+        ...
+
+
+BodyFactory = Callable[[Appearance, Camera], Body]
+"""``factory(appearance, camera) -> Body``."""
+
+BODIES: Registry[BodyFactory] = Registry("body backend", "mirror_imitation.bodies")
+"""Body backends by name."""
+BODIES.register("pybullet-icub", "mirror_imitation.sim.pybullet_icub:PyBulletICub", doc="the iCub in headless PyBullet")
+
+
+def make_body(name: str = DEFAULT_BODY, appearance: Appearance = Appearance(), camera: Camera = Camera()) -> Body:
+    """Build the body backend ``name`` with this appearance and camera."""
+    return BODIES.load(name)(appearance, camera)
+
+
+def background_fraction(image: np.ndarray, appearance: Appearance) -> float:
+    """The fraction of an image's pixels that are exactly the background colour."""
+    colour = np.round(np.array(appearance.background) * 255).astype(np.uint8)
+    return float(np.all(image == colour, axis=-1).mean())
+
+
+def check_body(body: object) -> None:
+    """Check that ``body`` follows the :class:`Body` contract; the error says what to fix.
+
+    It starts at the rest pose, takes a posture and reports it back, clamps
+    out-of-range angles, renders (size, size, 3) uint8 images in which the
+    robot is visible, renders the same posture to the same pixels, and
+    closes twice without error.
+    """
+    for name in ("posture", "set_posture", "render", "close", "camera", "appearance"):
+        if not hasattr(body, name):
+            raise TypeError(f"a body needs a {name!r} attribute (see mirror_imitation.sim.Body); {type(body).__name__} has none")
+    assert isinstance(body, Body)
+    if not np.array_equal(body.posture, REST_POSTURE):
+        raise ValueError(f"a new body must start at the rest pose {REST_POSTURE.tolist()}, got {body.posture.tolist()}")
+    pose = np.array([-60.0, 90.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 45.0, 0.0])
+    taken = np.asarray(body.set_posture(pose))
+    if taken.shape != (N_DOF,) or not np.array_equal(taken, pose) or not np.array_equal(body.posture, pose):
+        raise ValueError("set_posture(p) must take p and return it; posture must then report p")
+    clamped = body.set_posture(pose + np.where(np.arange(N_DOF) == 0, -500.0, 0.0))
+    if clamped[0] != PAPER_RANGES_DEG[0, 0]:
+        raise ValueError(f"set_posture must clamp angles into the paper's ranges; r_shoulder_pitch -560 gave {clamped[0]}")
+    body.set_posture(pose)
+    image = body.render()
+    size = body.camera.size
+    if not isinstance(image, np.ndarray) or image.shape != (size, size, 3) or image.dtype != np.uint8:
+        got = getattr(image, "shape", None), getattr(image, "dtype", None)
+        raise ValueError(f"render() must give a ({size}, {size}, 3) uint8 image, got {got}")
+    if background_fraction(image, body.appearance) > 0.995:
+        raise ValueError("render() shows no robot with the default camera; check the camera and the backend's scene")
+    if not np.array_equal(body.render(), image):
+        raise ValueError("render() must be deterministic: the same posture must give the same pixels")
+    body.set_posture(REST_POSTURE)
+    if np.array_equal(body.render(), image):
+        raise ValueError("render() must show the posture: two postures gave the same image")
+    body.close()
+    body.close()

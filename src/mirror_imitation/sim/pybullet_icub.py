@@ -1,0 +1,204 @@
+"""The first body backend: the iCub in a headless PyBullet simulator, posed kinematically.
+
+Each :class:`PyBulletICub` owns one PyBullet DIRECT client (no display, no
+physics steps) holding one iCub loaded from the icub-models URDF with its
+base fixed. Postures are set with ``resetJointState``: exact and instant.
+Only the paper's 10 arm joints move; every other joint stays at 0. Its
+:class:`~mirror_imitation.sim.scene.Camera` renders RGB uint8 images with
+PyBullet's software renderer, deterministically (the same posture gives the
+same pixels); ``mirror=True`` flips the image left-right, which is what a
+real mirror shows. Registered in :data:`mirror_imitation.sim.BODIES` as
+``pybullet-icub``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from mirror_imitation import fileio
+from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
+from mirror_imitation.core.kinematics import urdf_path
+from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
+
+log = logging.getLogger(__name__)
+
+_RED_RGBA_TEXT = 'rgba="0.635 0.137 0.114 1"'
+
+
+@contextmanager
+def _quiet_fds() -> Iterator[None]:
+    """Silence C-level stdout/stderr (the URDF loader prints thousands of warnings)."""
+    saved = [os.dup(1), os.dup(2)]
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+        yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, null):
+            os.close(fd)
+
+
+def _colored_urdf(color: tuple[float, float, float], *, rebuild: bool = False) -> Path:
+    """The iCub URDF with its red cover material recoloured, cached by colour.
+
+    A cached file that is not a whole URDF (a crash or a full disk cut it) is
+    written again; ``rebuild`` forces that.
+    """
+    src = urdf_path()
+    if np.allclose(color, ICUB_RED, atol=1e-4):
+        return src
+    rgba = 'rgba="{:.4f} {:.4f} {:.4f} 1"'.format(*color)
+    tag = hashlib.sha256(f"{src}|{rgba}".encode()).hexdigest()[:10]
+    dest = fileio.cache_dir() / "urdf" / f"icub-{tag}.urdf"
+    if dest.is_file() and not rebuild and not _whole_urdf(dest):
+        log.warning("the cached recoloured URDF %s is damaged; writing it again", dest)
+        rebuild = True
+    if rebuild or not dest.is_file():
+        text = src.read_text(encoding="utf-8")
+        if _RED_RGBA_TEXT not in text:
+            raise RuntimeError(f"{src} has no red cover material to recolour; is icub-models==3.2.0 installed?")
+        # PyBullet resolves package:// only next to the URDF, so point the meshes at their absolute path.
+        text = text.replace(_RED_RGBA_TEXT, rgba).replace("package://", src.parents[3].as_posix() + "/")
+        fileio.write_bytes(dest, text.encode("utf-8"))
+    return dest
+
+
+def _whole_urdf(path: Path) -> bool:
+    """Whether ``path`` ends with the closing ``</robot>`` tag of a URDF."""
+    try:
+        with path.open("rb") as f:
+            f.seek(max(0, path.stat().st_size - 64))
+            return f.read().rstrip().endswith(b"</robot>")
+    except OSError:
+        return False
+
+
+class PyBulletICub:
+    """One iCub in its own headless PyBullet client: a :class:`~mirror_imitation.sim.Body`.
+
+    Example::
+
+        robot = PyBulletICub(Appearance(color=parse_color("blue")), Camera(mirror=True))
+        robot.set_posture([0, 90, 0, 50, 0] + [-30, 30, 0, 45, 0])
+        image = robot.render()          # (224, 224, 3) uint8
+        robot.named_posture()["r_shoulder_roll"]   # 90.0
+    """
+
+    def __init__(self, appearance: Appearance = Appearance(), camera: Camera = Camera()) -> None:
+        import pybullet as pb
+
+        self._pb = pb
+        self.appearance = appearance
+        self.camera = camera
+        self._client: int | None = pb.connect(pb.DIRECT)
+        original = urdf_path()
+        pb.setAdditionalSearchPath(str(original.parents[3]), physicsClientId=self._client)
+        self._body = self._load(pb, _colored_urdf(appearance.color))
+        info = (pb.getJointInfo(self._body, j, physicsClientId=self._client) for j in range(pb.getNumJoints(self._body, physicsClientId=self._client)))
+        index = {i[1].decode(): i[0] for i in info}
+        missing = [n for n in JOINT_NAMES if n not in index]
+        if missing:
+            raise RuntimeError(f"the iCub URDF lacks joints {missing}; is icub-models==3.2.0 installed?")
+        self._joints = [index[n] for n in JOINT_NAMES]
+        self._posture = REST_POSTURE.copy()
+        self._view, self._projection = self._matrices(camera)
+        self.set_posture(REST_POSTURE)
+
+    def _load(self, pb: object, path: Path) -> int:
+        """Load the URDF; a cached recoloured file that PyBullet cannot read is written again once."""
+        flags = self._pb.URDF_MERGE_FIXED_LINKS
+        try:
+            with _quiet_fds():
+                return int(self._pb.loadURDF(str(path), useFixedBase=True, flags=flags, physicsClientId=self._client))
+        except self._pb.error as err:
+            if path == urdf_path():
+                raise RuntimeError(f"PyBullet cannot load the iCub URDF {path} ({err}); reinstall icub-models==3.2.0") from err
+            log.warning("PyBullet cannot load the cached URDF %s (%s); writing it again", path, err)
+            fresh = _colored_urdf(self.appearance.color, rebuild=True)
+            with _quiet_fds():
+                return int(self._pb.loadURDF(str(fresh), useFixedBase=True, flags=flags, physicsClientId=self._client))
+
+    def _matrices(self, cam: Camera) -> tuple[list[float], list[float]]:
+        eye = np.add(cam.eye, cam.offset).tolist()
+        target = np.add(cam.target, cam.offset).tolist()
+        view = self._pb.computeViewMatrix(eye, target, [0.0, 0.0, 1.0], physicsClientId=self._client)
+        proj = self._pb.computeProjectionMatrixFOV(cam.fov_deg, 1.0, 0.05, 10.0, physicsClientId=self._client)
+        return view, proj
+
+    @property
+    def posture(self) -> np.ndarray:
+        """The current posture (10 angles in degrees, paper order); a copy."""
+        return self._posture.copy()
+
+    def named_posture(self) -> dict[str, float]:
+        """The current angle of each joint, by name: ``{'r_shoulder_pitch': ..., ...}``."""
+        return dict(zip(JOINT_NAMES, self._posture.tolist(), strict=True))
+
+    def link_position(self, joint: str) -> np.ndarray:
+        """World position (metres) of the frame of the link that joint ``joint`` moves, as PyBullet computes it.
+
+        Raises:
+            ValueError: the URDF has no joint of that name.
+        """
+        pb, cid = self._pb, self._client
+        names = [pb.getJointInfo(self._body, j, physicsClientId=cid)[1].decode() for j in range(pb.getNumJoints(self._body, physicsClientId=cid))]
+        if joint not in names:
+            raise ValueError(f"the iCub URDF has no joint {joint!r}")
+        state = pb.getLinkState(self._body, names.index(joint), computeForwardKinematics=True, physicsClientId=cid)
+        return np.array(state[4], dtype=np.float64)
+
+    def set_posture(self, posture: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Take ``posture`` at once (degrees, paper order), clamped into the paper's ranges.
+
+        Returns:
+            The posture actually taken (after clamping).
+
+        Raises:
+            ValueError: not 10 finite angles.
+        """
+        p = as_posture(posture)
+        for joint, angle in zip(self._joints, np.deg2rad(p), strict=True):
+            self._pb.resetJointState(self._body, joint, float(angle), physicsClientId=self._client)
+        self._posture = p
+        return p.copy()
+
+    def render(self) -> np.ndarray:
+        """The camera's image of the robot: (size, size, 3) uint8 RGB, mirrored if the camera is."""
+        pb, size = self._pb, self.camera.size
+        _, _, rgba, _, seg = pb.getCameraImage(
+            size, size, self._view, self._projection, renderer=pb.ER_TINY_RENDERER, physicsClientId=self._client
+        )
+        image = np.asarray(rgba, dtype=np.uint8).reshape(size, size, 4)[:, :, :3].copy()
+        background = np.asarray(seg).reshape(size, size) < 0
+        image[background] = np.round(np.array(self.appearance.background) * 255).astype(np.uint8)
+        if self.camera.mirror:
+            image = np.ascontiguousarray(image[:, ::-1])
+        return image
+
+    def close(self) -> None:
+        """Disconnect the simulator client (idempotent)."""
+        if self._client is not None and self._pb.isConnected(self._client):
+            self._pb.disconnect(self._client)
+        self._client = None
+
+    def __enter__(self) -> PyBulletICub:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass

@@ -1,0 +1,123 @@
+"""End to end: a small real experiment (simulator, ViT, VAE, memory), its files, determinism and resuming."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from mirror_imitation.apps.run import RunInterrupted, run_experiment
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.pipeline import Pipeline
+
+pytestmark = pytest.mark.e2e
+
+SMALL = dict(t=5, n_test=3, dataset_n=240, max_frames=300, step_deg=6.0)
+TIMING = ("seconds_phase1", "seconds_phase2")
+
+
+def _strip(metrics: dict) -> dict:
+    return {k: v for k, v in metrics.items() if k not in TIMING}
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "a"
+    config = ExperimentConfig.from_preset("paper", **SMALL)
+    return config, out, run_experiment(config, out, progress=False).metrics()
+
+
+def test_small_run_writes_every_output(first_run) -> None:
+    config, out, metrics = first_run
+    for name in ("config.json", "metrics.json", "memory.npz", "phase1.npz", "fig1_pairs.png", "fig2_showcase.png", "phase2_latents.png"):
+        assert (out / name).is_file(), name
+    assert ExperimentConfig.from_dict(json.loads((out / "config.json").read_text())) == config
+    assert json.loads((out / "metrics.json").read_text()) == json.loads(json.dumps(metrics))
+    assert metrics["pairs"] == 5 and metrics["frames"] >= 5 and not metrics["frame_cap_hit"]
+    assert metrics["n_postures"] == 3 and len(metrics["errors_heldout_percent"]) == 3
+    assert len(metrics["errors_showcase_percent"]) == 8
+    for key in ("nmae_percent", "nmae_moving_percent", "nmae_showcase_percent", "nmae_raw_percent"):
+        assert 0.0 <= metrics[key] < 100.0
+    assert metrics["nmae_percent"] == pytest.approx(np.mean(metrics["errors_heldout_percent"]), abs=1e-3)
+    assert metrics["schema_version"] == 1 and metrics["config_hash"] == config.config_hash()
+    memory = AssociativeMemory.load(out / "memory.npz", expected_key_dim=384)
+    assert len(memory) == 5 and memory.rule == "dot" and memory.eps == 0.2
+    with np.load(out / "phase1.npz") as z:
+        assert int(z["kept"].sum()) == 5 and z["kept"][0]
+
+
+def test_same_config_and_seed_give_identical_metrics(first_run, tmp_path) -> None:
+    config, _, metrics = first_run
+    again = run_experiment(config, tmp_path / "b", progress=False).metrics()
+    assert _strip(again) == _strip(metrics)
+
+
+def test_an_existing_folder_is_never_overwritten(first_run) -> None:
+    config, out, _ = first_run
+    with pytest.raises(FileExistsError, match="never overwritten"):
+        run_experiment(config, out, progress=False)
+
+
+def test_resume_reuses_phase_1_and_gives_the_same_metrics(first_run, tmp_path, monkeypatch) -> None:
+    config, out, metrics = first_run
+    broken = tmp_path / "c"
+    shutil.copytree(out, broken)
+    for name in ("metrics.json", "fig2_showcase.png"):
+        (broken / name).unlink()
+
+    def no_phase1(*args: object, **kwargs: object) -> None:
+        raise AssertionError("resume ran phase 1 again although its memory was saved")
+
+    monkeypatch.setattr(Pipeline, "phase1", no_phase1)
+    resumed = run_experiment(config, broken, progress=False, resume=True).metrics()
+    assert _strip(resumed) == _strip(metrics)
+
+
+def test_resume_refuses_a_config_edited_after_phase_1(first_run, tmp_path) -> None:
+    config, out, _ = first_run
+    broken = tmp_path / "e"
+    shutil.copytree(out, broken)
+    (broken / "metrics.json").unlink()
+    edited = config.override({"t": 4, "rule": "cosine"})
+    with pytest.raises(ValueError, match=r"changed after phase 1 ran .*memory.t: 5 -> 4"):
+        run_experiment(edited, broken, progress=False, resume=True)
+
+
+def test_resume_runs_phase_1_again_when_its_files_are_damaged(first_run, tmp_path) -> None:
+    config, out, metrics = first_run
+    broken = tmp_path / "d"
+    shutil.copytree(out, broken)
+    (broken / "metrics.json").unlink()
+    (broken / "phase1.npz").write_bytes(b"PK\x03\x04 not a whole zip")
+    resumed = run_experiment(config, broken, progress=False, resume=True).metrics()
+    assert _strip(resumed) == _strip(metrics)
+
+
+def test_ctrl_c_says_how_to_resume(tmp_path, monkeypatch) -> None:
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Pipeline, "phase1", interrupted)
+    config = ExperimentConfig.from_preset("paper", encoder="pixels:8", **SMALL)
+    with pytest.raises(RunInterrupted, match=r"--resume .*f"):
+        run_experiment(config, tmp_path / "f", progress=False)
+    assert (tmp_path / "f" / "config.json").is_file()
+
+
+def test_user_postures_are_taken_as_given(tmp_path) -> None:
+    postures = [[-60.0, 90.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 45.0, 0.0], [-30.0, 30.0, 0.0, 45.0, 0.0, -80.0, 40.0, 10.0, 90.0, 0.0]]
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(postures))
+    config = ExperimentConfig.from_preset("paper", postures_file=str(path), encoder="pixels", **SMALL)
+    m = run_experiment(config, tmp_path / "u", progress=False).metrics()
+    assert m["n_postures"] == 2 and len(m["errors_postures_percent"]) == 2
+    assert "nmae_raw_percent" not in m
+
+
+def test_bad_settings_fail_before_the_folder_is_made(tmp_path) -> None:
+    with pytest.raises(ValueError, match="n_test=100000"):
+        run_experiment(ExperimentConfig.from_preset("paper", encoder="pixels:8", **{**SMALL, "n_test": 100_000}), tmp_path / "g")
+    with pytest.raises(ValueError, match="grid:100 asks for more cells"):
+        run_experiment(ExperimentConfig.from_preset("paper", pooling="grid:100", **SMALL), tmp_path / "g")
+    assert not (tmp_path / "g").exists()

@@ -1,0 +1,53 @@
+"""The postures of phase 2: held-out indices, the user's postures file, the main set."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mirror_imitation.core.joints import mirror_posture
+from mirror_imitation.experiment.testsets import build_test_sets, heldout_indices, load_postures_file
+from mirror_imitation.posture.codec import PostureCodec
+
+
+def test_heldout_and_validation_sets_are_disjoint() -> None:
+    sets = heldout_indices(10_000, 100, test_seed=0)
+    assert len(set(sets["test"]) | set(sets["validation"])) == 200
+    np.testing.assert_array_equal(heldout_indices(10_000, 100, 0)["test"], sets["test"])
+    with pytest.raises(ValueError, match="needs 200 postures.*--n-test 75"):
+        heldout_indices(150, 100, 0)
+
+
+def test_postures_file_errors_name_the_file_and_the_posture(tmp_path) -> None:
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps([[0.0] * 10, [0.0] * 9]))
+    with pytest.raises(ValueError, match="posture 1 has 9 angles; every posture needs 10"):
+        load_postures_file(path)
+    path.write_text("not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        load_postures_file(path)
+    path.write_text(json.dumps([[0.0] * 9 + [None]]))
+    with pytest.raises(ValueError, match="posture 0, angle 9 is null"):
+        load_postures_file(path)
+    path.write_bytes(bytes(range(256)))
+    with pytest.raises(ValueError, match=r"p\.json is not text"):
+        load_postures_file(path)
+    with pytest.raises(ValueError, match="is a folder"):
+        load_postures_file(tmp_path)
+    with pytest.raises(FileNotFoundError, match="postures file not found"):
+        load_postures_file(tmp_path / "none.json")
+    path.write_text(json.dumps([[0.0] * 10]))
+    assert load_postures_file(path).shape == (1, 10)
+
+
+def test_the_main_set_is_named_once(tmp_path) -> None:
+    codec = PostureCodec.default()
+    split = codec.decode(np.random.default_rng(0).uniform(-1, 1, (20, 2)))
+    sets = build_test_sets(codec, mirror=True, split_postures=split, n_test=4)
+    assert sets.main == "heldout" and list(sets) == ["showcase", "heldout"] and sets.n_shown == 12
+    np.testing.assert_array_equal(sets["heldout"].shown, mirror_posture(sets["heldout"].target))
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps([[-60, 90, 0, 50, 0, -30, 30, 0, 45, 0]]))
+    mine = build_test_sets(codec, mirror=False, postures_file=str(path))
+    assert mine.main == "postures" and mine["postures"].raw is None
+    np.testing.assert_array_equal(mine["postures"].shown, mine["postures"].target)
