@@ -71,7 +71,12 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=50)
     parser.add_argument("--targets", type=int, default=5000)
     args = parser.parse_args()
-    result = {"load_at_start": os.getloadavg()[0], **bench_render(args.frames), **bench_ik(args.targets), "load_at_end": os.getloadavg()[0]}
+    result = {
+        "load_at_start": os.getloadavg()[0],
+        **bench_render(args.frames),
+        **bench_ik(args.targets),
+        "load_at_end": os.getloadavg()[0],
+    }
     fileio.write_json(Path(args.out), result)
     for k, v in result.items():
         print(f"{k:34s} {v}")

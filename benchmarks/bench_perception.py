@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 
 import mirror_imitation
-from mirror_imitation.fileio import write_json
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.core.rules import RULES
+from mirror_imitation.fileio import write_json
 from mirror_imitation.perception import ImageEncoder, make_encoder, time_encoder
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "perception.json"

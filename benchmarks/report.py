@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.apps.run import METRICS_FILE, run_experiment
+from mirror_imitation.experiment.config import ExperimentConfig
 
 CONDITIONS: dict[str, dict[str, object]] = {
     "red twin": {},
@@ -51,11 +51,36 @@ def main() -> None:
                     metrics = json.loads((folder / METRICS_FILE).read_text())
                 else:
                     if folder.exists():
-                        raise FileExistsError(f"{folder} holds an unfinished run; resume it (mirror-imitation run --resume {folder}) or delete it")
+                        raise FileExistsError(
+                            f"{folder} holds an unfinished run; resume it (mirror-imitation run --resume {folder}) or delete it"
+                        )
                     config = ExperimentConfig.from_preset(preset, seed=seed, **changes)
                     metrics = run_experiment(config, folder, progress=False)
-                per_seed.append({"seed": seed, "command": command(preset, seed, changes), "folder": str(folder), **{k: metrics[k] for k in ("nmae_percent", "nmae_moving_percent", "nmae_showcase_percent", "nmae_raw_percent", "pairs", "frames", "seconds_phase1", "seconds_phase2")}})
-                print(f"{preset:5s} {label:13s} seed {seed}: NMAE {metrics['nmae_percent']:.2f}% showcase {metrics['nmae_showcase_percent']:.2f}%", file=sys.stderr, flush=True)
+                per_seed.append(
+                    {
+                        "seed": seed,
+                        "command": command(preset, seed, changes),
+                        "folder": str(folder),
+                        **{
+                            k: metrics[k]
+                            for k in (
+                                "nmae_percent",
+                                "nmae_moving_percent",
+                                "nmae_showcase_percent",
+                                "nmae_raw_percent",
+                                "pairs",
+                                "frames",
+                                "seconds_phase1",
+                                "seconds_phase2",
+                            )
+                        },
+                    }
+                )
+                print(
+                    f"{preset:5s} {label:13s} seed {seed}: NMAE {metrics['nmae_percent']:.2f}% showcase {metrics['nmae_showcase_percent']:.2f}%",
+                    file=sys.stderr,
+                    flush=True,
+                )
             cells.append(
                 {
                     "preset": preset,
@@ -70,7 +95,9 @@ def main() -> None:
     print("| preset | condition | held-out NMAE (mean ± sd over seeds) | showcase NMAE | seed-0 command |")
     print("|---|---|---|---|---|")
     for c in cells:
-        print(f"| {c['preset']} | {c['condition']} | {c['nmae_percent_mean']:.2f} ± {c['nmae_percent_std']:.2f}% | {c['nmae_showcase_percent_mean']:.2f}% | `{c['runs'][0]['command']}` |")
+        print(
+            f"| {c['preset']} | {c['condition']} | {c['nmae_percent_mean']:.2f} ± {c['nmae_percent_std']:.2f}% | {c['nmae_showcase_percent_mean']:.2f}% | `{c['runs'][0]['command']}` |"
+        )
 
 
 if __name__ == "__main__":

@@ -25,9 +25,9 @@ import numpy as np
 
 from mirror_imitation import fileio
 from mirror_imitation.core.joints import as_postures, nmae_per_posture
-from mirror_imitation.experiment.config import ExperimentConfig
-from mirror_imitation.experiment import babbling_postures, load_codec, mirror_robot, test_sets, twin_robot
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment import babbling_postures, load_codec, mirror_robot, test_sets, twin_robot
+from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.perception import make_encoder
 from mirror_imitation.perception.vit_onnx import pool_tokens
 
@@ -47,11 +47,20 @@ def features_of(images: np.ndarray, encoders: dict[str, object]) -> dict[str, np
     return out
 
 
-def collect_frames(config: ExperimentConfig, n_frames: int, encoders: dict[str, object]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def collect_frames(
+    config: ExperimentConfig, n_frames: int, encoders: dict[str, object]
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """The first ``n_frames`` frames of phase 1 for ``config.seed``: postures and features."""
     codec = load_codec(config)
     robot = mirror_robot(config)
-    stream = babbling_postures(robot, codec, np.random.default_rng(config.seed), config.step_deg, path=config.path, latent_range=config.latent_range)
+    stream = babbling_postures(
+        robot,
+        codec,
+        np.random.default_rng(config.seed),
+        config.step_deg,
+        path=config.path,
+        latent_range=config.latent_range,
+    )
     postures, feats = [], {}
     while len(postures) < n_frames:
         chunk, images = [], []
@@ -86,10 +95,12 @@ def collect_twin(config: ExperimentConfig, encoders: dict[str, object]) -> dict[
     return result
 
 
-def replay(values: np.ndarray, keys: np.ndarray, rule: str, d: float | str, eps: float, t: int) -> tuple[AssociativeMemory, int]:
+def replay(
+    values: np.ndarray, keys: np.ndarray, rule: str, d: float | str, eps: float, t: int
+) -> tuple[AssociativeMemory, int]:
     """Phase 1 on recorded frames: the memory after t pairs (or all frames) and the frames used."""
     memory = AssociativeMemory(keys.shape[1], 2, rule=rule, d=d, eps=eps, capacity=t)
-    for i, (k, v) in enumerate(zip(keys, values)):
+    for i, (k, v) in enumerate(zip(keys, values, strict=False)):
         memory.offer(k, v)
         if memory.full:
             return memory, i + 1
@@ -111,7 +122,11 @@ def main() -> None:
     parser.add_argument("--path", default="joint", help="babbling path: joint or latent")
     parser.add_argument("--latent-range", type=float, default=1.0, help="babbling goals in [-r, r]^2")
     parser.add_argument("--features", default="", help="comma-separated feature names to replay (default all)")
-    parser.add_argument("--recording", default=str(fileio.cache_dir() / "tune-recording.npz"), help="recorded frames and twin features (reused if present)")
+    parser.add_argument(
+        "--recording",
+        default=str(fileio.cache_dir() / "tune-recording.npz"),
+        help="recorded frames and twin features (reused if present)",
+    )
     args = parser.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     colors = args.colors.split(",")
@@ -137,8 +152,24 @@ def main() -> None:
             for key, arrays in collect_twin(base.with_(color=c), encoders).items():
                 data.update({f"twin/{c}/{key}/{k}": v for k, v in arrays.items()})
         fileio.write_npz(recording, **data)
-    frames = {s: (data[f"frames/{s}/postures"], {k.split("/", 2)[2]: v for k, v in data.items() if k.startswith(f"frames/{s}/") and not k.endswith("/postures")}) for s in seeds}
-    twins = {c: {key: {k.split("/", 3)[3]: v for k, v in data.items() if k.startswith(f"twin/{c}/{key}/")} for key in ("heldout", "showcase")} for c in colors}
+    frames = {
+        s: (
+            data[f"frames/{s}/postures"],
+            {
+                k.split("/", 2)[2]: v
+                for k, v in data.items()
+                if k.startswith(f"frames/{s}/") and not k.endswith("/postures")
+            },
+        )
+        for s in seeds
+    }
+    twins = {
+        c: {
+            key: {k.split("/", 3)[3]: v for k, v in data.items() if k.startswith(f"twin/{c}/{key}/")}
+            for key in ("heldout", "showcase")
+        }
+        for c in colors
+    }
     print(f"recorded in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     feature_names = sorted(next(iter(frames.values()))[1])
     if args.features:
@@ -173,9 +204,15 @@ def main() -> None:
             for k in per_seed[0]:
                 row[k] = float(np.mean([r[k] for r in per_seed]))
             rows.append(row)
-        print(f"{feat} {rule} eps={eps} t={t}: best red_validation {min(r['red_validation'] for r in rows if r['features'] == feat and r['rule'] == rule):.2f}", file=sys.stderr)
+        print(
+            f"{feat} {rule} eps={eps} t={t}: best red_validation {min(r['red_validation'] for r in rows if r['features'] == feat and r['rule'] == rule):.2f}",
+            file=sys.stderr,
+        )
     rows.sort(key=lambda r: r["red_validation"])
-    fileio.write_json(Path(args.out), {"seeds": seeds, "frames_per_seed": args.frames, "seconds": round(time.perf_counter() - t0, 1), "rows": rows})
+    fileio.write_json(
+        Path(args.out),
+        {"seeds": seeds, "frames_per_seed": args.frames, "seconds": round(time.perf_counter() - t0, 1), "rows": rows},
+    )
     for r in rows[:25]:
         print(json.dumps(r))
 

@@ -13,7 +13,22 @@ POSE = "-60,90,0,50,0,-30,30,0,45,0"
 
 def test_render_writes_the_image(tmp_path, capsys) -> None:
     out = tmp_path / "r.png"
-    assert main(["render", f"--posture={POSE}", "--color", "blue", "--mirror", "--camera-offset", "0,0.05,0", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "render",
+                f"--posture={POSE}",
+                "--color",
+                "blue",
+                "--mirror",
+                "--camera-offset",
+                "0,0.05,0",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     image = np.asarray(Image.open(out))
     assert image.shape == (224, 224, 3)
     assert "wrote" in capsys.readouterr().out
@@ -64,7 +79,19 @@ def test_run_then_repeat_from_its_config(tmp_path, capsys) -> None:
     path = tmp_path / "p.json"
     path.write_text(json.dumps([[-60, 90, 0, 50, 0, -30, 30, 0, 45, 0]]))
     first, again = tmp_path / "a", tmp_path / "b"
-    common = ["--no-progress", "--encoder", "pixels:8", "--rule", "cosine", "--d", "0.05", "--t", "4", "--step-deg", "8"]
+    common = [
+        "--no-progress",
+        "--encoder",
+        "pixels:8",
+        "--rule",
+        "cosine",
+        "--d",
+        "0.05",
+        "--t",
+        "4",
+        "--step-deg",
+        "8",
+    ]
     assert main(["run", "--postures", str(path), "--out", str(first), *common]) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("NMAE ") and "over 1 postures (t=4, d=0.05, eps=0.2, rule=cosine, encoder=pixels:8)" in last

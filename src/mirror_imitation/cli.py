@@ -74,7 +74,9 @@ def _cmd_render(args: argparse.Namespace) -> None:
     from mirror_imitation.sim import background_fraction
 
     if background_fraction(image, appearance) == 1.0:
-        logging.getLogger(__name__).warning("the robot is not in view (camera offset %s): the image is only background", args.camera_offset)
+        logging.getLogger(__name__).warning(
+            "the robot is not in view (camera offset %s): the image is only background", args.camera_offset
+        )
     save_image(out, image)
     print(f"wrote {out} (posture {', '.join(f'{a:g}' for a in taken)})")
 
@@ -108,8 +110,12 @@ def _cmd_train_vae(args: argparse.Namespace) -> None:
     if out.exists() and any(out.iterdir()) and not args.force:
         raise FileExistsError(f"{out} exists and is not empty; choose another --out or add --force")
     data = BabblingDataset.load(args.postures) if args.postures else None
-    knobs = {k: getattr(args, k) for k in ("epochs", "batch_size", "lr", "kl_weight", "noise_std", "cycle_weight", "seed")}
-    config = VAEConfig(**{k: v for k, v in knobs.items() if v is not None}, dataset=data.config if data else BabblingConfig())
+    knobs = {
+        k: getattr(args, k) for k in ("epochs", "batch_size", "lr", "kl_weight", "noise_std", "cycle_weight", "seed")
+    }
+    config = VAEConfig(
+        **{k: v for k, v in knobs.items() if v is not None}, dataset=data.config if data else BabblingConfig()
+    )
     m = train_vae(out, config, data=data, log=print)
     print(
         f"test NMAE {m['test_nmae_percent']:.2f}% (8 moving DoF: {m['test_nmae_moving_percent']:.2f}%), "
@@ -126,7 +132,9 @@ def _cmd_encode(args: argparse.Namespace) -> None:
     t0 = time.perf_counter()
     features = encoder.encode(images)
     ms = (time.perf_counter() - t0) * 1000 / len(images)
-    print(f"encoder {encoder.name}: {features.shape[1]} features per image, {ms:.1f} ms per image over {len(images)} image(s)")
+    print(
+        f"encoder {encoder.name}: {features.shape[1]} features per image, {ms:.1f} ms per image over {len(images)} image(s)"
+    )
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
@@ -144,19 +152,39 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--postures", default=None, dest="postures_file", help="JSON list of 10-angle postures for the twin")
     p.add_argument("--test-seed", type=int, default=None, help="seed that draws the held-out postures (default 0)")
     p.add_argument("--n-test", type=int, default=None, help="number of held-out postures (default 100)")
-    p.add_argument("--split", default=None, choices=SPLITS, help="draw held-out postures from test (default) or validation")
+    p.add_argument(
+        "--split", default=None, choices=SPLITS, help="draw held-out postures from test (default) or validation"
+    )
     p.add_argument("--color", default=None, help="the twin's cover colour: red, blue, ..., '#rrggbb'")
     p.add_argument("--background", default=None, help="the twin's background colour")
     p.add_argument("--camera-offset", type=_floats3, default=None, help="shift of the view of the twin, x,y,z metres")
-    p.add_argument("--present-test", action="store_true", default=None, help="present the showcase postures in phase 1 first")
+    p.add_argument(
+        "--present-test", action="store_true", default=None, help="present the showcase postures in phase 1 first"
+    )
     p.add_argument("--step-deg", type=float, default=None, help="joint step per frame while babbling (default 3)")
-    p.add_argument("--path", default=None, choices=PATHS, help="babbling moves in a straight line in joint space (default) or latent space")
-    p.add_argument("--latent-range", type=float, default=None, help="babbling goals G(z) with z uniform in [-r, r]^2 (default 1, the paper's)")
+    p.add_argument(
+        "--path",
+        default=None,
+        choices=PATHS,
+        help="babbling moves in a straight line in joint space (default) or latent space",
+    )
+    p.add_argument(
+        "--latent-range",
+        type=float,
+        default=None,
+        help="babbling goals G(z) with z uniform in [-r, r]^2 (default 1, the paper's)",
+    )
     p.add_argument("--max-frames", type=int, default=None, help="safety cap on phase-1 frames (default 5000)")
-    p.add_argument("--no-mirror", action="store_false", default=None, dest="mirror", help="phase 1 sees an unflipped front view")
+    p.add_argument(
+        "--no-mirror", action="store_false", default=None, dest="mirror", help="phase 1 sees an unflipped front view"
+    )
     p.add_argument("--vae", default=None, dest="vae_dir", help="VAE folder (default: the packaged VAE)")
     p.add_argument("--config", default=None, dest="config_file", help="repeat the run of a saved config.json")
-    p.add_argument("--resume", default=None, help="finish an interrupted run in this folder from its config.json (no other options)")
+    p.add_argument(
+        "--resume",
+        default=None,
+        help="finish an interrupted run in this folder from its config.json (no other options)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -169,7 +197,9 @@ def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
         from mirror_imitation.fileio import read_json
 
         if args.preset is not None:
-            raise ValueError("--config repeats a saved run with its own preset; drop --preset (other options still apply)")
+            raise ValueError(
+                "--config repeats a saved run with its own preset; drop --preset (other options still apply)"
+            )
         return ExperimentConfig.from_dict(read_json(args.config_file)).override(overrides)
     return ExperimentConfig.from_preset(args.preset or "paper", **overrides)
 
@@ -178,7 +208,13 @@ def _given_run_options(args: argparse.Namespace) -> list[str]:
     """The ``run`` options given on the command line (besides --resume and the output switches)."""
     given = [name for name in FIELDS if getattr(args, name, None) is not None]
     given += [name for name in ("preset", "out", "config_file") if getattr(args, name, None) is not None]
-    return ["--" + {"postures_file": "postures", "vae_dir": "vae", "config_file": "config", "mirror": "no-mirror"}.get(n, n).replace("_", "-") for n in given]
+    return [
+        "--"
+        + {"postures_file": "postures", "vae_dir": "vae", "config_file": "config", "mirror": "no-mirror"}.get(
+            n, n
+        ).replace("_", "-")
+        for n in given
+    ]
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
@@ -229,7 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
     p.set_defaults(func=_cmd_dataset)
 
-    p = sub.add_parser("train-vae", parents=[common], help="train the posture VAE and export its encoder and decoder to ONNX")
+    p = sub.add_parser(
+        "train-vae", parents=[common], help="train the posture VAE and export its encoder and decoder to ONNX"
+    )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--postures", default=None, help="a dataset .npz (default: the default dataset, built and cached)")
     p.add_argument("--epochs", type=int, default=None, help="training epochs (default 10, the paper's)")
@@ -242,9 +280,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="write into --out even if it is not empty")
     p.set_defaults(func=_cmd_train_vae)
 
-    p = sub.add_parser("encode", parents=[common], help="encode images with an image encoder; print the dimension and speed")
+    p = sub.add_parser(
+        "encode", parents=[common], help="encode images with an image encoder; print the dimension and speed"
+    )
     p.add_argument("images", nargs="+", help="image files (PNG, JPEG, ...)")
-    p.add_argument("--encoder", default="dinov2-vits14", help="encoder name (dinov2-vits14, pixels, random-vit, onnx:PATH)")
+    p.add_argument(
+        "--encoder", default="dinov2-vits14", help="encoder name (dinov2-vits14, pixels, random-vit, onnx:PATH)"
+    )
     p.add_argument("--pooling", default="cls", help="token pooling of ViT encoders (cls, mean, grid:G, cls+mean)")
     p.set_defaults(func=_cmd_encode)
 
@@ -270,7 +312,10 @@ def setup_logging(verbose: bool, quiet: bool) -> None:
 
 def _os_error_message(err: OSError) -> str:
     where = f" {err.filename}" if err.filename else ""
-    hints = {28: "free some disk space", 30: "the file system is read-only: choose another --out or MIRROR_IMITATION_CACHE"}
+    hints = {
+        28: "free some disk space",
+        30: "the file system is read-only: choose another --out or MIRROR_IMITATION_CACHE",
+    }
     hint = hints.get(err.errno or 0, "check the path and its permissions (or set MIRROR_IMITATION_CACHE for the cache)")
     return f"cannot use{where}: {err.strerror or err}; {hint}"
 

@@ -23,7 +23,15 @@ from mirror_imitation.sim.scene import Appearance, Camera, parse_color
 CLOSE_UP = dict(eye=(-1.0, 0.0, 0.28), target=(0.0, 0.0, 0.25), fov_deg=50.0, size=160)
 """Camera settings of the small renderings in figures: the upper body, larger."""
 
-IMAGE_FORMATS: dict[str, str] = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".bmp": "BMP", ".tif": "TIFF", ".tiff": "TIFF", ".webp": "WEBP"}
+IMAGE_FORMATS: dict[str, str] = {
+    ".png": "PNG",
+    ".jpg": "JPEG",
+    ".jpeg": "JPEG",
+    ".bmp": "BMP",
+    ".tif": "TIFF",
+    ".tiff": "TIFF",
+    ".webp": "WEBP",
+}
 """File suffixes :func:`save_image` writes, and the PIL format of each."""
 
 
@@ -42,7 +50,11 @@ def _save(fig: Any, path: str | Path) -> None:
 
 
 def render_postures(
-    postures: np.ndarray, color: str | Sequence[float] = "red", crop: bool = True, mirror: bool = False, body: str = DEFAULT_BODY
+    postures: np.ndarray,
+    color: str | Sequence[float] = "red",
+    crop: bool = True,
+    mirror: bool = False,
+    body: str = DEFAULT_BODY,
 ) -> list[np.ndarray]:
     """Small renderings of the robot in each posture (upper-body close-up; flipped if ``mirror``)."""
     images = []
@@ -75,7 +87,7 @@ def plot_latent_plane(codec: PostureCodec, path: str | Path, grid: int = 5, reso
     fig.colorbar(im, ax=ax, label="right wrist height (cm); contours: left wrist height (cm)")
     points = np.linspace(-0.8, 0.8, grid)
     centres = np.array([(x, y) for y in points for x in points])
-    for (x, y), img in zip(centres, render_postures(codec.decode(centres))):
+    for (x, y), img in zip(centres, render_postures(codec.decode(centres)), strict=True):
         ax.add_artist(AnnotationBbox(OffsetImage(img, zoom=0.33), (x, y), frameon=True, pad=0.05))
     ax.set_xlim(-1, 1)
     ax.set_ylim(-1, 1)
@@ -106,7 +118,9 @@ def plot_pairs(values: np.ndarray, kept: np.ndarray, path: str | Path) -> None:
     fig = _figure((6.5, 6))
     ax = fig.subplots()
     ax.plot(values[:, 0], values[:, 1], color="0.8", lw=0.6, zorder=1, label="babbling path")
-    ax.scatter(values[~kept, 0], values[~kept, 1], s=9, c="tab:green", zorder=2, label=f"redundant ({int((~kept).sum())})")
+    ax.scatter(
+        values[~kept, 0], values[~kept, 1], s=9, c="tab:green", zorder=2, label=f"redundant ({int((~kept).sum())})"
+    )
     ax.scatter(values[kept, 0], values[kept, 1], s=22, c="tab:red", zorder=3, label=f"kept ({int(kept.sum())})")
     ax.set_xlim(-1.05, 1.05)
     ax.set_ylim(-1.05, 1.05)
@@ -154,7 +168,17 @@ def plot_phase2_latents(stored: np.ndarray, targets: np.ndarray, answers: np.nda
     fig = _figure((6.5, 6))
     ax = fig.subplots()
     ax.scatter(stored[:, 0], stored[:, 1], s=14, c="tab:red", alpha=0.5, label="stored values")
-    ax.quiver(targets[:, 0], targets[:, 1], answers[:, 0] - targets[:, 0], answers[:, 1] - targets[:, 1], angles="xy", scale_units="xy", scale=1, width=0.003, color="tab:blue")
+    ax.quiver(
+        targets[:, 0],
+        targets[:, 1],
+        answers[:, 0] - targets[:, 0],
+        answers[:, 1] - targets[:, 1],
+        angles="xy",
+        scale_units="xy",
+        scale=1,
+        width=0.003,
+        color="tab:blue",
+    )
     ax.scatter(targets[:, 0], targets[:, 1], s=10, c="k", label="targets H(x)")
     lim = max(1.05, float(np.abs(np.vstack([stored, targets, answers])).max()) + 0.05)
     ax.add_patch(Rectangle((-1, -1), 2, 2, fill=False, ls="--", lw=0.8, ec="0.5"))

@@ -30,7 +30,15 @@ def first_run(tmp_path_factory):
 
 def test_small_run_writes_every_output(first_run) -> None:
     config, out, metrics = first_run
-    for name in ("config.json", "metrics.json", "memory.npz", "phase1.npz", "fig1_pairs.png", "fig2_showcase.png", "phase2_latents.png"):
+    for name in (
+        "config.json",
+        "metrics.json",
+        "memory.npz",
+        "phase1.npz",
+        "fig1_pairs.png",
+        "fig2_showcase.png",
+        "phase2_latents.png",
+    ):
         assert (out / name).is_file(), name
     assert ExperimentConfig.from_dict(json.loads((out / "config.json").read_text())) == config
     assert json.loads((out / "metrics.json").read_text()) == json.loads(json.dumps(metrics))
@@ -106,7 +114,10 @@ def test_ctrl_c_says_how_to_resume(tmp_path, monkeypatch) -> None:
 
 
 def test_user_postures_are_taken_as_given(tmp_path) -> None:
-    postures = [[-60.0, 90.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 45.0, 0.0], [-30.0, 30.0, 0.0, 45.0, 0.0, -80.0, 40.0, 10.0, 90.0, 0.0]]
+    postures = [
+        [-60.0, 90.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 45.0, 0.0],
+        [-30.0, 30.0, 0.0, 45.0, 0.0, -80.0, 40.0, 10.0, 90.0, 0.0],
+    ]
     path = tmp_path / "p.json"
     path.write_text(json.dumps(postures))
     config = ExperimentConfig.from_preset("paper", postures_file=str(path), encoder="pixels", **SMALL)
@@ -117,7 +128,9 @@ def test_user_postures_are_taken_as_given(tmp_path) -> None:
 
 def test_bad_settings_fail_before_the_folder_is_made(tmp_path) -> None:
     with pytest.raises(ValueError, match="n_test=100000"):
-        run_experiment(ExperimentConfig.from_preset("paper", encoder="pixels:8", **{**SMALL, "n_test": 100_000}), tmp_path / "g")
+        run_experiment(
+            ExperimentConfig.from_preset("paper", encoder="pixels:8", **{**SMALL, "n_test": 100_000}), tmp_path / "g"
+        )
     with pytest.raises(ValueError, match="grid:100 asks for more cells"):
         run_experiment(ExperimentConfig.from_preset("paper", pooling="grid:100", **SMALL), tmp_path / "g")
     assert not (tmp_path / "g").exists()

@@ -10,7 +10,6 @@ from mirror_imitation.core.joints import (
     RANGE_SPAN_DEG,
     REST_POSTURE,
     as_posture,
-    as_postures,
     mirror_posture,
     nmae_per_posture,
     nmae_percent,
@@ -22,8 +21,16 @@ from mirror_imitation.core.joints import (
 
 def test_joint_names_are_the_papers_ten_in_order() -> None:
     assert JOINT_NAMES == (
-        "r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow", "r_wrist_prosup",
-        "l_shoulder_pitch", "l_shoulder_roll", "l_shoulder_yaw", "l_elbow", "l_wrist_prosup",
+        "r_shoulder_pitch",
+        "r_shoulder_roll",
+        "r_shoulder_yaw",
+        "r_elbow",
+        "r_wrist_prosup",
+        "l_shoulder_pitch",
+        "l_shoulder_roll",
+        "l_shoulder_yaw",
+        "l_elbow",
+        "l_wrist_prosup",
     )
     assert list(MOVING_DOF) == [0, 1, 2, 3, 5, 6, 7, 8]
 
@@ -44,7 +51,11 @@ def test_out_of_range_angles_are_clamped() -> None:
 
 @pytest.mark.parametrize(
     "bad, message",
-    [([1.0] * 9, "got 9 angle"), ([1.0] * 11, "got 11 angle"), ([0.0] * 4 + [np.nan] + [0.0] * 5, "non-finite angle nan for r_wrist_prosup")],
+    [
+        ([1.0] * 9, "got 9 angle"),
+        ([1.0] * 11, "got 11 angle"),
+        ([0.0] * 4 + [np.nan] + [0.0] * 5, "non-finite angle nan for r_wrist_prosup"),
+    ],
 )
 def test_bad_postures_say_what_is_wrong(bad: list[float], message: str) -> None:
     with pytest.raises(ValueError, match=message):
@@ -54,7 +65,9 @@ def test_bad_postures_say_what_is_wrong(bad: list[float], message: str) -> None:
 def test_parse_posture_and_named_access() -> None:
     p = parse_posture("0, 90, 0, 50, 0, -30, 30, 0, 45, 0")
     assert posture_to_dict(p)["r_shoulder_roll"] == 90.0
-    np.testing.assert_array_equal(posture_from_dict({"r_shoulder_roll": 90.0, "r_elbow": 50.0}, base=np.zeros(10))[:4], [0, 90, 0, 50])
+    np.testing.assert_array_equal(
+        posture_from_dict({"r_shoulder_roll": 90.0, "r_elbow": 50.0}, base=np.zeros(10))[:4], [0, 90, 0, 50]
+    )
     with pytest.raises(ValueError, match="10 comma-separated numbers"):
         parse_posture("1,2,x")
     with pytest.raises(ValueError, match="unknown joint"):

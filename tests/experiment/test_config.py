@@ -92,7 +92,9 @@ def test_hand_edited_files_fail_clearly(data: object, message: str) -> None:
 
 
 def test_files_of_another_machine_load_and_then_say_what_is_missing(tmp_path) -> None:
-    config = ExperimentConfig.from_preset("paper", encoder=f"onnx:{tmp_path / 'none.onnx'}", vae_dir=str(tmp_path / "vae"))
+    config = ExperimentConfig.from_preset(
+        "paper", encoder=f"onnx:{tmp_path / 'none.onnx'}", vae_dir=str(tmp_path / "vae")
+    )
     again = ExperimentConfig.from_dict(json.loads(json.dumps(config.to_dict())))
     with pytest.raises(FileNotFoundError, match="encoder file not found"):
         again.check_files()

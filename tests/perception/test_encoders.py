@@ -11,15 +11,14 @@ import numpy as np
 import pytest
 
 from mirror_imitation import perception
-from mirror_imitation.perception import vit_onnx
 from mirror_imitation.perception import (
     ENCODERS,
     ImageEncoder,
     available_encoders,
-    check_encoder,
     load_images,
     make_encoder,
     time_encoder,
+    vit_onnx,
 )
 from mirror_imitation.perception.pixels import PixelEncoder
 from mirror_imitation.perception.pooling import pool_tokens

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from mirror_imitation.posture.babbling import BabblingConfig, BabblingDataset, build_dataset, load_or_build
 from mirror_imitation.core.joints import ARM_REST_DEG, PAPER_RANGES_DEG
 from mirror_imitation.core.kinematics import ArmKinematics
+from mirror_imitation.posture.babbling import BabblingConfig, BabblingDataset, build_dataset, load_or_build
 
 SMALL = BabblingConfig(n=200, n_test=40, seed=5, batch=500)
 

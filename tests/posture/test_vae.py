@@ -42,7 +42,7 @@ def test_onnx_export_gives_the_torch_outputs(tmp_path, data) -> None:
 def test_training_is_seeded(data) -> None:
     a, _ = train_model(data.train, VAEConfig(epochs=1, seed=7, dataset=SMALL))
     b, _ = train_model(data.train, VAEConfig(epochs=1, seed=7, dataset=SMALL))
-    for pa, pb in zip(a.parameters(), b.parameters()):
+    for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
         assert torch.equal(pa, pb)
 
 

@@ -72,9 +72,13 @@ def check_new_out(out: str | Path) -> Path:
     if path.exists() and not path.is_dir():
         raise FileExistsError(f"{path} is a file, not a folder; choose another --out")
     if path.is_dir() and any(path.iterdir()):
-        raise FileExistsError(f"{path} exists and is not empty; results are never overwritten: choose another --out (or --resume {path})")
+        raise FileExistsError(
+            f"{path} exists and is not empty; results are never overwritten: choose another --out (or --resume {path})"
+        )
     if not writable(path):
-        raise PermissionError(f"cannot write into {path}: the folder (or its parent) is not writable; choose another --out")
+        raise PermissionError(
+            f"cannot write into {path}: the folder (or its parent) is not writable; choose another --out"
+        )
     return path
 
 
@@ -88,7 +92,9 @@ def locked(out: Path) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as err:
             if err.errno in (errno.EAGAIN, errno.EACCES):
-                raise FileExistsError(f"another run is writing into {out} right now; wait for it or choose another folder") from err
+                raise FileExistsError(
+                    f"another run is writing into {out} right now; wait for it or choose another folder"
+                ) from err
             raise
         try:
             yield
@@ -125,7 +131,12 @@ def _save_phase1(out: Path, config: ExperimentConfig, memory: AssociativeMemory,
 
 
 def _changed(saved: dict[str, Any], now: dict[str, Any]) -> list[str]:
-    return [f"{s}.{k}: {saved.get(s, {}).get(k)!r} -> {v!r}" for s, sec in now.items() for k, v in sec.items() if saved.get(s, {}).get(k) != v]
+    return [
+        f"{s}.{k}: {saved.get(s, {}).get(k)!r} -> {v!r}"
+        for s, sec in now.items()
+        for k, v in sec.items()
+        if saved.get(s, {}).get(k) != v
+    ]
 
 
 def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[AssociativeMemory, Phase1Record] | None:
@@ -135,9 +146,13 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
     try:
         with np.load(out / PHASE1_FILE, allow_pickle=False) as z:
             cap_hit, seconds = z["info"]
-            record = Phase1Record(np.array(z["postures"]), np.array(z["values"]), np.array(z["kept"]), bool(cap_hit), float(seconds))
+            record = Phase1Record(
+                np.array(z["postures"]), np.array(z["values"]), np.array(z["kept"]), bool(cap_hit), float(seconds)
+            )
             saved = json.loads(str(z["config"])) if "config" in z.files else None
-        memory = AssociativeMemory.load(out / MEMORY_FILE, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.encoder.name)
+        memory = AssociativeMemory.load(
+            out / MEMORY_FILE, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.encoder.name
+        )
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
         log.warning("the saved phase 1 in %s is damaged (%s); running phase 1 again", out, err)
         return None
@@ -157,7 +172,9 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
     return memory, record
 
 
-def run_experiment(config: ExperimentConfig, out: str | Path, *, progress: bool = True, resume: bool = False) -> RunResult:
+def run_experiment(
+    config: ExperimentConfig, out: str | Path, *, progress: bool = True, resume: bool = False
+) -> RunResult:
     """Run both phases into folder ``out``; return the result (also written to ``metrics.json``).
 
     Args:
@@ -200,7 +217,12 @@ def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool) -> RunResult:
                 record = pipe.phase1(learner, memory, [tick])
             _save_phase1(out, config, memory, record)
         if record.cap_hit:
-            log.warning("phase 1 stopped at the safety cap of %d frames with %d of %d pairs", config.phase1.max_frames, len(memory), config.memory.t)
+            log.warning(
+                "phase 1 stopped at the safety cap of %d frames with %d of %d pairs",
+                config.phase1.max_frames,
+                len(memory),
+                config.memory.t,
+            )
         with bars.bar(pipe.test_sets.n_shown, "phase 2: twin", "posture") as bar:
             imitations, seconds2 = pipe.phase2(twin, learner, memory, bar.update)
         result = pipe.score(memory, record, imitations, seconds2)
@@ -212,7 +234,9 @@ def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool) -> RunResult:
         learner.close()
 
 
-def _figures(out: Path, pipe: Pipeline, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation]) -> None:
+def _figures(
+    out: Path, pipe: Pipeline, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation]
+) -> None:
     from mirror_imitation.figures import plot_imitations, plot_pairs, plot_phase2_latents
 
     config, sets = pipe.config, pipe.test_sets
@@ -242,7 +266,10 @@ def summary_line(result: RunResult, config: ExperimentConfig) -> str:
 
 def detail_line(result: RunResult, out: Path) -> str:
     """The line before the summary: pairs, frames, the other metrics, the folder."""
-    extra = [f"showcase {result.sets['showcase'].nmae_percent:.2f}%", f"8 moving DoF {result.headline.nmae_moving_percent:.2f}%"]
+    extra = [
+        f"showcase {result.sets['showcase'].nmae_percent:.2f}%",
+        f"8 moving DoF {result.headline.nmae_moving_percent:.2f}%",
+    ]
     if result.headline.nmae_raw_percent is not None:
         extra.append(f"vs raw postures {result.headline.nmae_raw_percent:.2f}%")
     return f"pairs {result.pairs} from {result.frames} frames; " + ", ".join(extra) + f"; results in {out}"
@@ -256,7 +283,9 @@ def resume_config(out: str | Path) -> ExperimentConfig:
     if not (path / CONFIG_FILE).is_file():
         raise FileNotFoundError(f"{path} has no {CONFIG_FILE} to resume from")
     if (path / METRICS_FILE).is_file():
-        raise FileExistsError(f"{path} is a finished run ({METRICS_FILE} exists); repeat it with --config {path / CONFIG_FILE} --out NEW")
+        raise FileExistsError(
+            f"{path} is a finished run ({METRICS_FILE} exists); repeat it with --config {path / CONFIG_FILE} --out NEW"
+        )
     return ExperimentConfig.from_dict(fileio.read_json(path / CONFIG_FILE))
 
 

@@ -72,7 +72,9 @@ def as_postures(x: object, *, clamp: bool = True) -> np.ndarray:
     bad = ~np.isfinite(arr)
     if bad.any():
         row, col = map(int, np.argwhere(bad)[0])
-        raise ValueError(f"posture {row} has a non-finite angle {arr[row, col]} for {JOINT_NAMES[col]}; give a number in degrees")
+        raise ValueError(
+            f"posture {row} has a non-finite angle {arr[row, col]} for {JOINT_NAMES[col]}; give a number in degrees"
+        )
     if clamp:
         np.clip(arr, PAPER_RANGES_DEG[:, 0], PAPER_RANGES_DEG[:, 1], out=arr)
     return arr
@@ -102,7 +104,7 @@ def parse_posture(text: str) -> np.ndarray:
 def posture_to_dict(posture: Sequence[float] | np.ndarray) -> dict[str, float]:
     """Name each angle of a posture: ``{'r_shoulder_pitch': ..., ...}``."""
     p = as_posture(posture, clamp=False)
-    return {name: float(a) for name, a in zip(JOINT_NAMES, p)}
+    return {name: float(a) for name, a in zip(JOINT_NAMES, p, strict=True)}
 
 
 def posture_from_dict(angles: Mapping[str, float], base: Sequence[float] | np.ndarray = REST_POSTURE) -> np.ndarray:

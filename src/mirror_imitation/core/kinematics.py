@@ -200,7 +200,9 @@ class ArmKinematics:
             todo = todo[err[todo] > tolerance_m]
         return q, err
 
-    def _dls(self, tgt: np.ndarray, start: np.ndarray, iterations: int, damping: float, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    def _dls(
+        self, tgt: np.ndarray, start: np.ndarray, iterations: int, damping: float, tol: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One damped-least-squares run from ``start``; gives up on targets that stop improving."""
         lo, hi = PAPER_RANGES_DEG[:4, 0], PAPER_RANGES_DEG[:4, 1]
         q = np.repeat(start[None, :], len(tgt), axis=0)

@@ -41,7 +41,15 @@ FORMAT_VERSION = 2
 
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {"t": 100, "d": "sqrt", "eps": 0.2, "rule": "dot", "encoder": "dinov2-vits14", "pooling": "cls"},
-    "best": {"t": 100, "d": 0.02, "eps": 0.12, "rule": "cosine", "encoder": "pixels:32", "pooling": "cls", "path": "latent"},
+    "best": {
+        "t": 100,
+        "d": 0.02,
+        "eps": 0.12,
+        "rule": "cosine",
+        "encoder": "pixels:32",
+        "pooling": "cls",
+        "path": "latent",
+    },
     "best-vit": {"t": 100, "d": 0.05, "eps": 0.2, "rule": "cosine", "encoder": "dinov2-vits14", "pooling": "grid:4"},
 }
 """Named settings (flat field names); explicit options override them."""
@@ -234,7 +242,9 @@ SECTIONS: dict[str, type] = {
 }
 """The sections of an :class:`ExperimentConfig`, by name."""
 
-FIELDS: dict[str, tuple[str, str]] = {f.name: (section, f.name) for section, cls in SECTIONS.items() for f in fields(cls)}
+FIELDS: dict[str, tuple[str, str]] = {
+    f.name: (section, f.name) for section, cls in SECTIONS.items() for f in fields(cls)
+}
 """Flat alias -> (section, field): the names presets, command-line options and version-1 files use."""
 FIELDS["body"] = FIELDS.pop("backend")
 
@@ -283,7 +293,9 @@ class ExperimentConfig:
             else:
                 section, name = FIELDS.get(key, ("", key))
             if section not in SECTIONS or name not in {f.name for f in fields(SECTIONS[section])}:
-                raise ValueError(f"unknown config field {key!r}; fields: {', '.join(sorted(FIELDS))} (or section.field)")
+                raise ValueError(
+                    f"unknown config field {key!r}; fields: {', '.join(sorted(FIELDS))} (or section.field)"
+                )
             grouped.setdefault(section, {})[name] = value
         sections = {name: replace(getattr(self, name), **vals) for name, vals in grouped.items()}
         return replace(self, **top, **sections)
@@ -312,7 +324,9 @@ class ExperimentConfig:
         if version == 1:
             values = migrate_v1(values)
         elif version != FORMAT_VERSION:
-            raise ValueError(f"config format_version {version!r} is not known to this package (it reads 1 and {FORMAT_VERSION})")
+            raise ValueError(
+                f"config format_version {version!r} is not known to this package (it reads 1 and {FORMAT_VERSION})"
+            )
         unknown = sorted(set(values) - {"preset", *SECTIONS})
         if unknown:
             raise ValueError(f"unknown config section(s) {unknown}; sections: preset, {', '.join(SECTIONS)}")
@@ -324,7 +338,9 @@ class ExperimentConfig:
             known = {f.name for f in fields(section)}
             extra = sorted(set(raw) - known)
             if extra:
-                raise ValueError(f"unknown field(s) {extra} in config section {name!r}; fields: {', '.join(sorted(known))}")
+                raise ValueError(
+                    f"unknown field(s) {extra} in config section {name!r}; fields: {', '.join(sorted(known))}"
+                )
             items = dict(raw)
             if name == "phase2" and isinstance(items.get("camera_offset"), list):
                 items["camera_offset"] = tuple(items["camera_offset"])
@@ -340,13 +356,17 @@ class ExperimentConfig:
         """
         name, arg = check_encoder_spec(self.perception.encoder, self.perception.pooling)
         if name == "onnx" and arg is not None and not Path(arg).is_file():
-            raise FileNotFoundError(f"encoder file not found: {arg!r} (give onnx:PATH to an existing ONNX image backbone)")
+            raise FileNotFoundError(
+                f"encoder file not found: {arg!r} (give onnx:PATH to an existing ONNX image backbone)"
+            )
         if self.phase2.postures_file is not None:
             from mirror_imitation.experiment.testsets import load_postures_file
 
             load_postures_file(self.phase2.postures_file)
         if self.posture.vae_dir is not None and not Path(self.posture.vae_dir).is_dir():
-            raise FileNotFoundError(f"VAE folder not found: {self.posture.vae_dir} (make one with mirror-imitation train-vae --out DIR)")
+            raise FileNotFoundError(
+                f"VAE folder not found: {self.posture.vae_dir} (make one with mirror-imitation train-vae --out DIR)"
+            )
 
     def phase1_dict(self) -> dict[str, Any]:
         """The sections that decide phase 1 (its memory and frames); phase 2 may change without them."""

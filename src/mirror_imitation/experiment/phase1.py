@@ -115,7 +115,9 @@ class Phase1Recorder:
         return Phase1Record(np.stack(self.postures), np.stack(self.values), np.array(self.kept), cap_hit, seconds)
 
 
-def latent_path(codec: PostureCodec, start: np.ndarray, goal: np.ndarray, step_deg: float, resolution: int = 256) -> np.ndarray:
+def latent_path(
+    codec: PostureCodec, start: np.ndarray, goal: np.ndarray, step_deg: float, resolution: int = 256
+) -> np.ndarray:
     """Postures G(z) along the straight latent segment start -> goal, about ``step_deg`` apart.
 
     The segment is decoded finely and a posture is kept whenever some joint
@@ -171,7 +173,13 @@ def babbling_postures(
 
 
 def observe(
-    body: Body, encoder: ImageEncoder, codec: PostureCodec, postures: Iterable[np.ndarray], *, limit: int, chunk: int = ENCODE_CHUNK
+    body: Body,
+    encoder: ImageEncoder,
+    codec: PostureCodec,
+    postures: Iterable[np.ndarray],
+    *,
+    limit: int,
+    chunk: int = ENCODE_CHUNK,
 ) -> Iterator[Frame]:
     """Frames of a posture stream that moves ``body``: render each posture, encode images in chunks.
 

@@ -78,7 +78,13 @@ class Pipeline:
         """An empty memory for the config's t, rule, d and eps, keyed by this encoder."""
         m = self.config.memory
         return AssociativeMemory(
-            self.encoder.dim, self.codec.latent_dim, rule=m.rule, d=m.d, eps=m.eps, capacity=m.t, encoder=self.encoder.name
+            self.encoder.dim,
+            self.codec.latent_dim,
+            rule=m.rule,
+            d=m.d,
+            eps=m.eps,
+            capacity=m.t,
+            encoder=self.encoder.name,
         )
 
     def phase1(self, learner: Body, memory: AssociativeMemory, sinks: Sequence[Sink] = ()) -> Phase1Record:
@@ -109,7 +115,9 @@ class Pipeline:
             out[key] = imitate(TwinSource(twin, ts.shown), imitator, self.encoder, self.codec, memory, progress)
         return out, time.perf_counter() - t0
 
-    def score(self, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation], phase2_s: float) -> RunResult:
+    def score(
+        self, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation], phase2_s: float
+    ) -> RunResult:
         """The typed result of a run."""
         return RunResult(
             main=self.test_sets.main,

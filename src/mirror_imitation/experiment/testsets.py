@@ -79,10 +79,14 @@ def load_postures_file(path: str | Path) -> np.ndarray:
         raise ValueError(f"{p} must hold a non-empty JSON list of postures, each a list of {N_DOF} angles in degrees")
     for i, row in enumerate(data):
         if len(row) != N_DOF:
-            raise ValueError(f"{p}: posture {i} has {len(row)} angles; every posture needs {N_DOF} (right arm then left arm, degrees)")
+            raise ValueError(
+                f"{p}: posture {i} has {len(row)} angles; every posture needs {N_DOF} (right arm then left arm, degrees)"
+            )
         for j, angle in enumerate(row):
             if isinstance(angle, bool) or not isinstance(angle, (int, float)) or not math.isfinite(angle):
-                raise ValueError(f"{p}: posture {i}, angle {j} is {json.dumps(angle)}; every angle must be a finite number of degrees")
+                raise ValueError(
+                    f"{p}: posture {i}, angle {j} is {json.dumps(angle)}; every angle must be a finite number of degrees"
+                )
     return as_postures(data, clamp=False)
 
 
@@ -97,7 +101,9 @@ def heldout_indices(n_split: int, n: int, test_seed: int) -> dict[str, np.ndarra
     return {"test": np.sort(order[:n]), "validation": np.sort(order[n : 2 * n])}
 
 
-def _from_targets(name: str, targets: np.ndarray, mirror: bool, raw: np.ndarray | None = None, latents: np.ndarray | None = None) -> TestSet:
+def _from_targets(
+    name: str, targets: np.ndarray, mirror: bool, raw: np.ndarray | None = None, latents: np.ndarray | None = None
+) -> TestSet:
     target = as_postures(targets)
     return TestSet(name, mirror_posture(target) if mirror else target, target, raw, latents)
 

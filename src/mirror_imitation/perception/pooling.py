@@ -55,7 +55,9 @@ def pool_grid(tokens: np.ndarray, arg: str | None) -> np.ndarray:
     if side * side != t - 1:
         raise ValueError(f"grid pooling needs a square patch grid after the CLS token, but the model gives {t} tokens")
     if g > side:
-        raise ValueError(f"grid:{g} asks for more cells than the model's {side}x{side} patch grid; use grid:G with G <= {side}")
+        raise ValueError(
+            f"grid:{g} asks for more cells than the model's {side}x{side} patch grid; use grid:G with G <= {side}"
+        )
     patches = tokens[:, 1:].reshape(n, side, side, d)
     bounds = [(i * side // g, -(-(i + 1) * side // g)) for i in range(g)]
     cells = [patches[:, r0:r1, c0:c1].mean(axis=(1, 2)) for r0, r1 in bounds for c0, c1 in bounds]
@@ -67,7 +69,10 @@ POOLINGS: Registry[PoolingFn] = Registry("pooling", "mirror_imitation.poolings")
 POOLINGS.register("cls", pool_cls, doc="the CLS token")
 POOLINGS.register("mean", pool_mean, doc="the mean patch token")
 POOLINGS.register(
-    "grid", pool_grid, accepts={"arg": "G: the grid side", "check_arg": grid_size}, doc="patch tokens averaged on a GxG grid"
+    "grid",
+    pool_grid,
+    accepts={"arg": "G: the grid side", "check_arg": grid_size},
+    doc="patch tokens averaged on a GxG grid",
 )
 POOLINGS.register("cls+mean", pool_cls_mean, doc="CLS and the mean patch token")
 
@@ -78,7 +83,9 @@ def check_pooling_spec(pooling: object) -> str:
         raise ValueError(f"pooling must be a name such as 'cls', 'mean', 'grid:4' or 'cls+mean', got {pooling!r}")
     name, sep, arg = pooling.partition(":")
     if name not in POOLINGS:
-        raise ValueError(f"unknown pooling {pooling!r}; valid poolings: {', '.join(POOLINGS.names())} (grid takes grid:G)")
+        raise ValueError(
+            f"unknown pooling {pooling!r}; valid poolings: {', '.join(POOLINGS.names())} (grid takes grid:G)"
+        )
     accepts = POOLINGS.get(name).accepts
     if "arg" not in accepts and sep:
         _no_pool_arg(name, arg)

@@ -55,7 +55,7 @@ class BabblingConfig:
             raise ValueError(f"n must be a positive multiple of 4 (the four modes equally often), got {self.n}")
         if not 0 <= self.n_test < self.n:
             raise ValueError(f"n_test must be in [0, n={self.n}), got {self.n_test}")
-        if any(lo >= hi for lo, hi in zip(self.box_min_mm, self.box_max_mm)):
+        if any(lo >= hi for lo, hi in zip(self.box_min_mm, self.box_max_mm, strict=True)):
             raise ValueError(f"box_min_mm {self.box_min_mm} must be below box_max_mm {self.box_max_mm} in every axis")
         if self.tolerance_mm <= 0 or self.batch < 1:
             raise ValueError("tolerance_mm must be > 0 and batch >= 1")
@@ -89,7 +89,7 @@ class BabblingDataset:
         )
 
     @classmethod
-    def load(cls, path: str | Path) -> "BabblingDataset":
+    def load(cls, path: str | Path) -> BabblingDataset:
         """Read a dataset written by :meth:`save`."""
         p = Path(path)
         if not p.is_file():
@@ -107,7 +107,13 @@ class BabblingDataset:
 
 
 def _reach(
-    kin: ArmKinematics, count: int, lo: np.ndarray, hi: np.ndarray, cfg: BabblingConfig, rng: np.random.Generator, tally: dict[str, float]
+    kin: ArmKinematics,
+    count: int,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    cfg: BabblingConfig,
+    rng: np.random.Generator,
+    tally: dict[str, float],
 ) -> np.ndarray:
     """Draw targets uniformly in the box until ``count`` are reached; the reached arm postures."""
     found: list[np.ndarray] = []
@@ -123,7 +129,9 @@ def _reach(
     return np.concatenate(found)[:count]
 
 
-def build_dataset(config: BabblingConfig = BabblingConfig(), log: Callable[[str], None] | None = None) -> BabblingDataset:
+def build_dataset(
+    config: BabblingConfig = BabblingConfig(), log: Callable[[str], None] | None = None
+) -> BabblingDataset:
     """Build the babbling dataset (deterministic for a given config).
 
     Args:
@@ -161,7 +169,9 @@ def build_dataset(config: BabblingConfig = BabblingConfig(), log: Callable[[str]
     return BabblingDataset(postures[:n_train], postures[n_train:], modes[:n_train], modes[n_train:], config, tally)
 
 
-def load_or_build(config: BabblingConfig = BabblingConfig(), cache: Path | None = None, log: Callable[[str], None] | None = None) -> BabblingDataset:
+def load_or_build(
+    config: BabblingConfig = BabblingConfig(), cache: Path | None = None, log: Callable[[str], None] | None = None
+) -> BabblingDataset:
     """The dataset for ``config`` from the cache folder, building and caching it if missing."""
     path = (cache or fileio.cache_dir()) / f"babbling-{config.key()}.npz"
     if path.is_file():

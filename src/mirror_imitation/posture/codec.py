@@ -40,7 +40,9 @@ def _session(path: Path) -> object:
     try:
         return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
     except Exception as err:
-        raise ValueError(f"{path} is not a readable ONNX model ({err}); train the VAE again with mirror-imitation train-vae") from err
+        raise ValueError(
+            f"{path} is not a readable ONNX model ({err}); train the VAE again with mirror-imitation train-vae"
+        ) from err
 
 
 class PostureCodec:
@@ -70,7 +72,7 @@ class PostureCodec:
         """The dimension of the latent space (the values of the memory)."""
 
     @classmethod
-    def default(cls) -> "PostureCodec":
+    def default(cls) -> PostureCodec:
         """The VAE that ships with the package."""
         return cls(default_vae_dir())
 
@@ -94,7 +96,9 @@ class PostureCodec:
         single = z.ndim == 1
         z2 = np.atleast_2d(z)
         if z2.ndim != 2 or z2.shape[1] != LATENT_DIM or not np.isfinite(z2).all():
-            raise ValueError(f"latent points must be finite arrays of shape (N, {LATENT_DIM}) or ({LATENT_DIM},), got shape {z.shape}")
+            raise ValueError(
+                f"latent points must be finite arrays of shape (N, {LATENT_DIM}) or ({LATENT_DIM},), got shape {z.shape}"
+            )
         (p,) = self._decoder.run(None, {"latent": z2.astype(np.float32)})  # type: ignore[attr-defined]
         p = np.asarray(p, dtype=np.float64)
         return p[0] if single else p

@@ -19,9 +19,17 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import __version__, fileio
-from mirror_imitation.posture.babbling import BabblingConfig, BabblingDataset
 from mirror_imitation.core.joints import MOVING_DOF, N_DOF, nmae_percent
-from mirror_imitation.posture.codec import DECODER_FILE, ENCODER_FILE, LATENT_DIM, METRICS_FILE, SHOWCASE_FILE, PostureCodec, choose_showcase
+from mirror_imitation.posture.babbling import BabblingConfig, BabblingDataset
+from mirror_imitation.posture.codec import (
+    DECODER_FILE,
+    ENCODER_FILE,
+    LATENT_DIM,
+    METRICS_FILE,
+    SHOWCASE_FILE,
+    PostureCodec,
+    choose_showcase,
+)
 
 ANGLE_SCALE = 180.0
 
@@ -51,7 +59,9 @@ def _require_torch() -> Any:
     try:
         import torch
     except ModuleNotFoundError as err:
-        raise ModuleNotFoundError("training the VAE needs PyTorch: pip install 'mirror-imitation[train]' (torch==2.13.0)") from err
+        raise ModuleNotFoundError(
+            "training the VAE needs PyTorch: pip install 'mirror-imitation[train]' (torch==2.13.0)"
+        ) from err
     return torch
 
 
@@ -82,7 +92,9 @@ def build_model(hidden: int = 6) -> Any:
     return PostureVAE()
 
 
-def train_model(train: np.ndarray, config: VAEConfig, log: Callable[[str], None] | None = None) -> tuple[Any, list[float]]:
+def train_model(
+    train: np.ndarray, config: VAEConfig, log: Callable[[str], None] | None = None
+) -> tuple[Any, list[float]]:
     """Train the VAE on postures (N, 10) in degrees; returns the model and the loss of each epoch."""
     torch = _require_torch()
     torch.manual_seed(config.seed)
@@ -106,7 +118,9 @@ def train_model(train: np.ndarray, config: VAEConfig, log: Callable[[str], None]
                 loss = recon + config.kl_weight * kl
                 if config.cycle_weight > 0:
                     zr = torch.rand((len(x), LATENT_DIM), generator=gen) * 2 - 1
-                    loss = loss + config.cycle_weight * ((model.encode(model.decode(zr))[0] - zr) ** 2).sum(dim=1).mean()
+                    loss = (
+                        loss + config.cycle_weight * ((model.encode(model.decode(zr))[0] - zr) ** 2).sum(dim=1).mean()
+                    )
                 optimiser.zero_grad()
                 loss.backward()
                 optimiser.step()
@@ -186,15 +200,18 @@ def evaluate_codec(codec: PostureCodec, test: np.ndarray, seed: int = 0, n_laten
 
 
 def train_vae(
-    out: str | Path, config: VAEConfig = VAEConfig(), data: BabblingDataset | None = None, log: Callable[[str], None] | None = None
+    out: str | Path,
+    config: VAEConfig = VAEConfig(),
+    data: BabblingDataset | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Train, export and evaluate a VAE into folder ``out``; returns the metrics written.
 
     Writes ``encoder.onnx``, ``decoder.onnx``, ``metrics.json`` (with the
     config and seed) and ``latent.png`` (the paper's Fig. 1 left).
     """
-    from mirror_imitation.posture.babbling import load_or_build
     from mirror_imitation.figures import plot_latent_plane
+    from mirror_imitation.posture.babbling import load_or_build
 
     torch = _require_torch()
     data = data or load_or_build(config.dataset, log=log)
@@ -219,6 +236,8 @@ def train_vae(
     candidates = codec.encode(data.train[:2000])
     candidates = candidates[np.all(np.abs(candidates) <= 1.0, axis=1)]
     showcase = choose_showcase(codec, candidates)
-    fileio.write_json(out / SHOWCASE_FILE, {"latents": showcase.round(6).tolist(), "how": choose_showcase.__doc__.splitlines()[0]})
+    fileio.write_json(
+        out / SHOWCASE_FILE, {"latents": showcase.round(6).tolist(), "how": choose_showcase.__doc__.splitlines()[0]}
+    )
     plot_latent_plane(PostureCodec(out), out / "latent.png")
     return metrics

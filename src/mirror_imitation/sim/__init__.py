@@ -76,7 +76,9 @@ def check_body(body: object) -> None:
     """
     for name in ("posture", "set_posture", "render", "close", "camera", "appearance"):
         if not hasattr(body, name):
-            raise TypeError(f"a body needs a {name!r} attribute (see mirror_imitation.sim.Body); {type(body).__name__} has none")
+            raise TypeError(
+                f"a body needs a {name!r} attribute (see mirror_imitation.sim.Body); {type(body).__name__} has none"
+            )
     assert isinstance(body, Body)
     if not np.array_equal(body.posture, REST_POSTURE):
         raise ValueError(f"a new body must start at the rest pose {REST_POSTURE.tolist()}, got {body.posture.tolist()}")
@@ -86,7 +88,9 @@ def check_body(body: object) -> None:
         raise ValueError("set_posture(p) must take p and return it; posture must then report p")
     clamped = body.set_posture(pose + np.where(np.arange(N_DOF) == 0, -500.0, 0.0))
     if clamped[0] != PAPER_RANGES_DEG[0, 0]:
-        raise ValueError(f"set_posture must clamp angles into the paper's ranges; r_shoulder_pitch -560 gave {clamped[0]}")
+        raise ValueError(
+            f"set_posture must clamp angles into the paper's ranges; r_shoulder_pitch -560 gave {clamped[0]}"
+        )
     body.set_posture(pose)
     image = body.render()
     size = body.camera.size

@@ -23,7 +23,9 @@ def check_step(step_deg: object) -> float:
         raise ValueError(f"step_deg (the joint step per frame, degrees) must be a number, got {step_deg!r}")
     step = float(step_deg)
     if not (math.isfinite(step) and 0.0 < step <= MAX_STEP_DEG):
-        raise ValueError(f"step_deg (the joint step per frame) must be in (0, {MAX_STEP_DEG:g}] degrees, got {step_deg!r}")
+        raise ValueError(
+            f"step_deg (the joint step per frame) must be in (0, {MAX_STEP_DEG:g}] degrees, got {step_deg!r}"
+        )
     return step
 
 

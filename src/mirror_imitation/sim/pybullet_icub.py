@@ -104,7 +104,10 @@ class PyBulletICub:
         original = urdf_path()
         pb.setAdditionalSearchPath(str(original.parents[3]), physicsClientId=self._client)
         self._body = self._load(pb, _colored_urdf(appearance.color))
-        info = (pb.getJointInfo(self._body, j, physicsClientId=self._client) for j in range(pb.getNumJoints(self._body, physicsClientId=self._client)))
+        info = (
+            pb.getJointInfo(self._body, j, physicsClientId=self._client)
+            for j in range(pb.getNumJoints(self._body, physicsClientId=self._client))
+        )
         index = {i[1].decode(): i[0] for i in info}
         missing = [n for n in JOINT_NAMES if n not in index]
         if missing:
@@ -122,7 +125,9 @@ class PyBulletICub:
                 return int(self._pb.loadURDF(str(path), useFixedBase=True, flags=flags, physicsClientId=self._client))
         except self._pb.error as err:
             if path == urdf_path():
-                raise RuntimeError(f"PyBullet cannot load the iCub URDF {path} ({err}); reinstall icub-models==3.2.0") from err
+                raise RuntimeError(
+                    f"PyBullet cannot load the iCub URDF {path} ({err}); reinstall icub-models==3.2.0"
+                ) from err
             log.warning("PyBullet cannot load the cached URDF %s (%s); writing it again", path, err)
             fresh = _colored_urdf(self.appearance.color, rebuild=True)
             with _quiet_fds():
@@ -151,7 +156,10 @@ class PyBulletICub:
             ValueError: the URDF has no joint of that name.
         """
         pb, cid = self._pb, self._client
-        names = [pb.getJointInfo(self._body, j, physicsClientId=cid)[1].decode() for j in range(pb.getNumJoints(self._body, physicsClientId=cid))]
+        names = [
+            pb.getJointInfo(self._body, j, physicsClientId=cid)[1].decode()
+            for j in range(pb.getNumJoints(self._body, physicsClientId=cid))
+        ]
         if joint not in names:
             raise ValueError(f"the iCub URDF has no joint {joint!r}")
         state = pb.getLinkState(self._body, names.index(joint), computeForwardKinematics=True, physicsClientId=cid)

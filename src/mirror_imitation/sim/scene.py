@@ -25,6 +25,7 @@ COLORS: dict[str, tuple[float, float, float]] = {
 }
 """Named cover colours (RGB in [0, 1]) accepted by :func:`parse_color`."""
 
+
 def parse_color(value: str | Sequence[float]) -> tuple[float, float, float]:
     """A colour from a name in :data:`COLORS`, ``"#rrggbb"``, ``"r,g,b"`` or an RGB sequence.
 
