@@ -208,7 +208,10 @@ def test_random_vit_differs_from_dinov2(images: np.ndarray) -> None:
     assert encoder.dim == 384 and encoder.name == "random-vit[cls,seed=0]"
     feats = check_features(encoder, images)
     assert not np.allclose(feats, make_encoder("dinov2-vits14").encode(images), rtol=0.1)
-    assert vit_onnx.random_vit_path(0) == vit_onnx.random_vit_path(0)
+    path = vit_onnx.random_vit_path(0)
+    made = path.read_bytes()
+    path.unlink()  # made again from the seed alone: the same weights, byte for byte
+    assert vit_onnx.random_vit_path(0).read_bytes() == made
     with pytest.raises(ValueError, match="seed"):
         make_encoder("random-vit", seed=-1)
 

@@ -1,5 +1,9 @@
 """The packaged posture codec (onnxruntime) and the showcase points."""
 
+import json
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -69,4 +73,12 @@ def test_showcase_points_are_distinct_and_fixed(codec: PostureCodec) -> None:
     gaps = [np.abs(p[i] - p[j]).sum() for i in range(8) for j in range(i + 1, 8)]
     assert min(gaps) > 20.0, "showcase postures must differ clearly"
     grid = np.stack(np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5)), -1).reshape(-1, 2)
-    np.testing.assert_array_equal(choose_showcase(codec, grid, 4), choose_showcase(codec, grid, 4))
+    here = choose_showcase(codec, grid, 4)
+    assert len({tuple(z) for z in here}) == 4
+    script = (
+        "import json, numpy as np; from mirror_imitation.posture.codec import PostureCodec, choose_showcase; "
+        "g = np.stack(np.meshgrid(np.linspace(-1, 1, 5), np.linspace(-1, 1, 5)), -1).reshape(-1, 2); "
+        "print(json.dumps(choose_showcase(PostureCodec.default(), g, 4).tolist()))"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
+    np.testing.assert_array_equal(np.array(json.loads(out)), here)  # another process picks the same points
