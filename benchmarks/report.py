@@ -55,7 +55,7 @@ def main() -> None:
                             f"{folder} holds an unfinished run; resume it (mirror-imitation run --resume {folder}) or delete it"
                         )
                     config = ExperimentConfig.from_preset(preset, seed=seed, **changes)
-                    metrics = run_experiment(config, folder, progress=False)
+                    metrics = run_experiment(config, folder, progress=False).metrics()
                 per_seed.append(
                     {
                         "seed": seed,

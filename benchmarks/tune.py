@@ -26,85 +26,92 @@ import numpy as np
 from mirror_imitation import fileio
 from mirror_imitation.core.joints import as_postures, nmae_per_posture
 from mirror_imitation.core.memory import AssociativeMemory
-from mirror_imitation.experiment import babbling_postures, load_codec, mirror_robot, test_sets, twin_robot
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.phase1 import Frame, babbling_postures, observe
+from mirror_imitation.experiment.phase1 import replay as replay_frames
+from mirror_imitation.experiment.phase2 import TwinSource
+from mirror_imitation.experiment.pipeline import load_codec, load_test_sets
 from mirror_imitation.perception import make_encoder
-from mirror_imitation.perception.vit_onnx import pool_tokens
+from mirror_imitation.perception.pooling import pool_tokens
+from mirror_imitation.sim import make_body
+from mirror_imitation.sim.scene import Appearance, Camera, parse_color
 
 POOLINGS = ("cls", "mean", "cls+mean", "grid:2", "grid:4")
 
 
-def features_of(images: np.ndarray, encoders: dict[str, object]) -> dict[str, np.ndarray]:
-    """Every feature variant of a batch of images: ViT poolings from one pass, plus the other encoders."""
-    out: dict[str, np.ndarray] = {}
-    vit = encoders["dinov2-vits14"]
-    tokens = vit.tokens(images)  # type: ignore[attr-defined]
-    for pooling in POOLINGS:
-        out[f"dinov2-vits14[{pooling}]"] = pool_tokens(tokens, pooling).astype(np.float32)
-    for name, enc in encoders.items():
-        if name != "dinov2-vits14":
-            out[name] = enc.encode(images)  # type: ignore[attr-defined]
-    return out
+class AllFeatures:
+    """An image encoder whose key is every feature variant side by side (ViT poolings from one pass)."""
+
+    def __init__(self, encoders: dict[str, object]) -> None:
+        self.encoders = encoders
+        probe = self.variants(np.zeros((1, 224, 224, 3), np.uint8))
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for name, feats in probe.items():
+            self.slices[name] = slice(start, start + feats.shape[1])
+            start += feats.shape[1]
+        self.name, self.dim = "all-features", start
+
+    def variants(self, images: np.ndarray) -> dict[str, np.ndarray]:
+        """Every feature variant of a batch of images."""
+        out: dict[str, np.ndarray] = {}
+        tokens = self.encoders["dinov2-vits14"].tokens(images)  # type: ignore[attr-defined]
+        for pooling in POOLINGS:
+            out[f"dinov2-vits14[{pooling}]"] = pool_tokens(tokens, pooling).astype(np.float32)
+        for name, enc in self.encoders.items():
+            if name != "dinov2-vits14":
+                out[name] = enc.encode(images)  # type: ignore[attr-defined]
+        return out
+
+    def encode(self, images: np.ndarray) -> np.ndarray:
+        """All variants concatenated; :attr:`slices` cuts them apart again."""
+        return np.concatenate(list(self.variants(images).values()), axis=1)
+
+    def split(self, keys: np.ndarray) -> dict[str, np.ndarray]:
+        """The variants of keys made by :meth:`encode`."""
+        return {name: keys[:, cut] for name, cut in self.slices.items()}
 
 
 def collect_frames(
-    config: ExperimentConfig, n_frames: int, encoders: dict[str, object]
+    config: ExperimentConfig, n_frames: int, features: AllFeatures
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """The first ``n_frames`` frames of phase 1 for ``config.seed``: postures and features."""
+    """The first ``n_frames`` frames of phase 1 for the config's seed (through ``observe``): postures and features."""
+    p1 = config.phase1
     codec = load_codec(config)
-    robot = mirror_robot(config)
+    body = make_body(config.body.backend, Appearance(), Camera(mirror=p1.mirror))
     stream = babbling_postures(
-        robot,
-        codec,
-        np.random.default_rng(config.seed),
-        config.step_deg,
-        path=config.path,
-        latent_range=config.latent_range,
+        body, codec, np.random.default_rng(p1.seed), p1.step_deg, path=p1.path, latent_range=p1.latent_range
     )
-    postures, feats = [], {}
-    while len(postures) < n_frames:
-        chunk, images = [], []
-        for p in stream:
-            chunk.append(p)
-            images.append(robot.render())
-            if len(chunk) == 8:
-                break
-        postures.extend(chunk)
-        for k, v in features_of(np.stack(images), encoders).items():
-            feats.setdefault(k, []).append(v)
-        print(f"  seed {config.seed}: {len(postures)} frames", file=sys.stderr, flush=True)
-    return np.stack(postures), {k: np.concatenate(v) for k, v in feats.items()}
+    frames = list(observe(body, features, codec, stream, limit=n_frames))
+    body.close()
+    print(f"  seed {p1.seed}: {len(frames)} frames", file=sys.stderr, flush=True)
+    return np.stack([f.posture for f in frames]), features.split(np.stack([f.key for f in frames]))
 
 
-def collect_twin(config: ExperimentConfig, encoders: dict[str, object]) -> dict[str, dict[str, np.ndarray]]:
-    """Features of the twin showing every validation and showcase posture, per test set."""
+def collect_twin(config: ExperimentConfig, features: AllFeatures) -> dict[str, dict[str, np.ndarray]]:
+    """Features of the twin (a :class:`TwinSource`) showing every validation and showcase posture, per test set."""
     codec = load_codec(config)
-    twin = twin_robot(config)
-    sets = test_sets(config, codec)
+    p2 = config.phase2
+    twin = make_body(
+        config.body.backend,
+        Appearance(parse_color(p2.color), parse_color(p2.background)),
+        Camera(offset=p2.camera_offset),
+    )
     result = {}
-    for key, ts in sets.items():
-        images = []
-        for p in ts.shown:
-            twin.set_posture(p)
-            images.append(twin.render())
-        feats = {}
-        for i in range(0, len(images), 8):
-            for k, v in features_of(np.stack(images[i : i + 8]), encoders).items():
-                feats.setdefault(k, []).append(v)
-        result[key] = {"target": ts.target, **{k: np.concatenate(v) for k, v in feats.items()}}
+    for key, ts in load_test_sets(config, codec).items():
+        keys = features.encode(np.stack(list(TwinSource(twin, ts.shown))))
+        result[key] = {"target": ts.target, **features.split(keys)}
+    twin.close()
     return result
 
 
 def replay(
     values: np.ndarray, keys: np.ndarray, rule: str, d: float | str, eps: float, t: int
 ) -> tuple[AssociativeMemory, int]:
-    """Phase 1 on recorded frames: the memory after t pairs (or all frames) and the frames used."""
-    memory = AssociativeMemory(keys.shape[1], 2, rule=rule, d=d, eps=eps, capacity=t)
-    for i, (k, v) in enumerate(zip(keys, values, strict=False)):
-        memory.offer(k, v)
-        if memory.full:
-            return memory, i + 1
-    return memory, len(keys)
+    """Phase 1 on recorded frames through the package's per-frame step: the memory and the frames used."""
+    memory = AssociativeMemory(keys.shape[1], values.shape[1], rule=rule, d=d, eps=eps, capacity=t)
+    frames = (Frame(i, np.zeros(10), v, k) for i, (k, v) in enumerate(zip(keys, values, strict=True)))
+    return memory, replay_frames(frames, memory)
 
 
 def evaluate(memory: AssociativeMemory, codec, queries: np.ndarray, target: np.ndarray) -> float:
@@ -131,11 +138,13 @@ def main() -> None:
     seeds = [int(s) for s in args.seeds.split(",")]
     colors = args.colors.split(",")
     t0 = time.perf_counter()
-    encoders = {
-        "dinov2-vits14": make_encoder("dinov2-vits14"),
-        "pixels:16": make_encoder("pixels:16"),
-        "pixels:32": make_encoder("pixels:32"),
-    }
+    features = AllFeatures(
+        {
+            "dinov2-vits14": make_encoder("dinov2-vits14"),
+            "pixels:16": make_encoder("pixels:16"),
+            "pixels:32": make_encoder("pixels:32"),
+        }
+    )
     base = ExperimentConfig.from_preset("paper", split="validation", path=args.path, latent_range=args.latent_range)
     codec = load_codec(base)
     recording = Path(args.recording)
@@ -145,11 +154,11 @@ def main() -> None:
     else:
         data = {}
         for s in seeds:
-            postures, feats = collect_frames(base.with_(seed=s), args.frames, encoders)
+            postures, feats = collect_frames(base.override({"seed": s}), args.frames, features)
             data[f"frames/{s}/postures"] = postures
             data.update({f"frames/{s}/{k}": v for k, v in feats.items()})
         for c in colors:
-            for key, arrays in collect_twin(base.with_(color=c), encoders).items():
+            for key, arrays in collect_twin(base.override({"color": c}), features).items():
                 data.update({f"twin/{c}/{key}/{k}": v for k, v in arrays.items()})
         fileio.write_npz(recording, **data)
     frames = {

@@ -53,7 +53,11 @@ def _imports(path: Path, module: str) -> set[str]:
             for alias in node.names:
                 candidate = f"{base}.{alias.name}"
                 found.add(candidate if (ROOT.parent / (candidate.replace(".", "/") + ".py")).is_file() else base)
-        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value.startswith("mirror_imitation."):
+        elif (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, str)
+            and node.value.startswith("mirror_imitation.")
+        ):
             found.add(node.value.partition(":")[0])
     return {m for m in found if m == "mirror_imitation" or m.startswith("mirror_imitation.")}
 
@@ -99,7 +103,9 @@ def test_no_import_cycles() -> None:
 def test_the_checker_sees_a_cycle_and_an_upward_import(tmp_path: Path) -> None:
     """The walk must find what it is there to find: a lazy import inside a function and a registry target."""
     src = tmp_path / "m.py"
-    src.write_text("def f():\n    from mirror_imitation.apps.run import run_experiment\nX = 'mirror_imitation.cli:main'\n")
+    src.write_text(
+        "def f():\n    from mirror_imitation.apps.run import run_experiment\nX = 'mirror_imitation.cli:main'\n"
+    )
     assert {"mirror_imitation.apps.run", "mirror_imitation.cli"} <= _imports(src, "mirror_imitation.core.m")
     assert _layer("mirror_imitation.apps.run") > _layer("mirror_imitation.core.m")
     perception = ROOT / "perception"

@@ -41,7 +41,9 @@ def test_lazy_targets_are_imported_on_first_use() -> None:
         reg.load("missing")
 
 
-def test_a_third_party_package_adds_a_rule_through_an_entry_point(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_third_party_package_adds_a_rule_through_an_entry_point(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """A real installed-distribution layout (dist-info with entry_points.txt) on sys.path."""
     pkg = tmp_path / "softrules"
     pkg.mkdir()

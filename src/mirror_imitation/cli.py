@@ -230,6 +230,8 @@ def _cmd_run(args: argparse.Namespace) -> None:
         out = Path(args.resume)
         config = resume_config(out)
     else:
+        if args.out is not None and not args.out.strip():
+            raise ValueError("--out is empty; give a folder name (or leave --out out for a new folder under runs/)")
         config = config_from_args(args)
         out = Path(args.out) if args.out is not None else new_run_dir("runs", config.preset)
     print(f"results: {out}", file=sys.stderr)
@@ -335,11 +337,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
         return 130
-    except (ValueError, FileNotFoundError, FileExistsError, ModuleNotFoundError, PermissionError, MemoryError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"error: {_os_error_message(err)}", file=sys.stderr)
+    except (ValueError, OSError, ModuleNotFoundError, MemoryError) as err:
+        raised_by_os = isinstance(err, OSError) and err.errno is not None
+        print(f"error: {_os_error_message(err) if raised_by_os else err}", file=sys.stderr)  # type: ignore[arg-type]
         return 2
     return 0
 

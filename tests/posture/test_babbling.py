@@ -60,3 +60,16 @@ def test_bad_config_and_missing_file(tmp_path) -> None:
         BabblingConfig(n=8, n_test=8)
     with pytest.raises(FileNotFoundError, match="mirror-imitation dataset --out"):
         BabblingDataset.load(tmp_path / "none.npz")
+
+
+def test_a_damaged_cache_file_is_named_and_rebuilt(small: BabblingDataset, tmp_path, caplog) -> None:
+    load_or_build(SMALL, cache=tmp_path)
+    (path,) = tmp_path.glob("babbling-*.npz")
+    path.write_bytes(path.read_bytes()[:300])  # a crash or a full disk cut it short
+    with pytest.raises(ValueError, match=rf"{path.name} is not a babbling dataset"):
+        BabblingDataset.load(path)
+    with caplog.at_level("WARNING", logger="mirror_imitation"):
+        again = load_or_build(SMALL, cache=tmp_path)
+    assert again.train.tobytes() == small.train.tobytes()
+    assert "damaged" in caplog.text and path.name in caplog.text
+    assert BabblingDataset.load(path).train.tobytes() == small.train.tobytes()

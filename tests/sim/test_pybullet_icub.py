@@ -87,3 +87,17 @@ def test_colours_parse_and_fail_clearly() -> None:
         parse_color("purplish")
     with pytest.raises(ValueError, match="3 non-negative"):
         parse_color([1.0, 2.0])
+
+
+def test_a_damaged_recoloured_urdf_is_written_again(tmp_path, monkeypatch, caplog) -> None:
+    monkeypatch.setenv("MIRROR_IMITATION_CACHE", str(tmp_path))
+    blue = Appearance(color=parse_color("blue"))
+    with Robot(blue) as r:
+        r.set_posture(POSE)
+        expected = r.render()
+    (urdf,) = (tmp_path / "urdf").glob("*.urdf")
+    urdf.write_bytes(urdf.read_bytes()[:5000])
+    with caplog.at_level("WARNING", logger="mirror_imitation"), Robot(blue) as r:
+        r.set_posture(POSE)
+        np.testing.assert_array_equal(r.render(), expected)
+    assert "damaged" in caplog.text and urdf.name in caplog.text

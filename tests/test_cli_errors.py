@@ -1,0 +1,153 @@
+"""Bad input as a new user types it: each gives one clear ``error:`` line, loses nothing, and hangs never."""
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from mirror_imitation.apps.run import locked
+from mirror_imitation.cli import join_negative_values, main
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.pipeline import Pipeline
+
+NEG = "-40,60,20,80,0,-10,120,-20,30,0"
+FAST = ["--no-progress", "--encoder", "pixels:8", "--rule", "cosine", "--d", "0.05", "--t", "3", "--step-deg", "8"]
+
+
+@pytest.fixture
+def postures(tmp_path: Path) -> Path:
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps([[-60, 90, 0, 50, 0, -30, 30, 0, 45, 0]]))
+    return path
+
+
+def _fails(argv: list[str], capsys: pytest.CaptureFixture[str], pattern: str) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and re.search(pattern, err), err
+    assert "Traceback" not in err
+    return err
+
+
+@pytest.mark.parametrize("form", ["separate", "equals"])
+def test_a_negative_first_angle_works_with_or_without_equals(form: str, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "n.png"
+    posture = ["--posture", NEG] if form == "separate" else [f"--posture={NEG}"]
+    assert main(["render", *posture, "--out", str(out)]) == 0
+    assert "posture -40, 60, 20, 80" in capsys.readouterr().out
+    assert join_negative_values(["--camera-offset", "-0.1,0,0", "--t", "-3"]) == [
+        "--camera-offset=-0.1,0,0",
+        "--t",
+        "-3",
+    ]
+
+
+def test_render_writes_the_format_its_name_asks_for(tmp_path: Path, capsys) -> None:
+    assert main(["render", f"--posture={NEG}", "--out", str(tmp_path / "x.jpg")]) == 0
+    with Image.open(tmp_path / "x.jpg") as image:
+        assert image.format == "JPEG"
+    _fails(["render", f"--posture={NEG}", "--out", str(tmp_path / "x.xyz")], capsys, r"one of \.bmp.*\.png")
+    _fails(["render", f"--posture={NEG}", "--out", str(tmp_path)], capsys, "is a folder")
+
+
+def test_a_view_that_misses_the_robot_is_reported(tmp_path: Path, capsys) -> None:
+    assert main(["render", f"--posture={NEG}", "--camera-offset", "0,5,0", "--out", str(tmp_path / "m.png")]) == 0
+    assert "not in view" in capsys.readouterr().err
+
+
+def test_encode_names_a_truncated_image_and_refuses_huge_pixels(tmp_path: Path, capsys) -> None:
+    good = tmp_path / "i.png"
+    Image.fromarray(np.random.default_rng(0).integers(0, 255, (64, 64, 3), dtype=np.uint8)).save(good)
+    cut = tmp_path / "cut.png"
+    cut.write_bytes(good.read_bytes()[:200])
+    _fails(["encode", str(cut), "--encoder", "pixels:8"], capsys, r"cut\.png could not be read as an image")
+    _fails(["encode", str(good), "--encoder", "pixels:100000"], capsys, "from 1 to 512")
+
+
+def test_an_infinite_step_fails_at_once_instead_of_hanging(tmp_path: Path, capsys, postures: Path) -> None:
+    out = tmp_path / "inf"
+    _fails(["run", "--step-deg", "inf", "--postures", str(postures), "--out", str(out), *FAST[:-2]], capsys, "step_deg")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "extra, pattern",
+    [
+        (["--pooling", "grid:0"], "grid:G"),
+        (["--encoder", "dinov2-vits14", "--pooling", "grid:100"], "grid:100 asks for more cells"),
+        (["--t", "6000"], r"--max-frames"),
+        (["--t", "1000000"], r"--t.*at most"),
+        (["--body", "nope"], "unknown body backend"),
+    ],
+)
+def test_late_checks_run_before_the_folder_is_made(
+    extra: list[str], pattern: str, tmp_path: Path, capsys, postures: Path
+) -> None:
+    out = tmp_path / "late"
+    _fails(["run", "--postures", str(postures), "--out", str(out), *FAST, *extra], capsys, pattern)
+    assert not out.exists()
+
+
+def test_too_many_test_postures_fail_before_the_folder_is_made(tmp_path: Path, capsys) -> None:
+    config = tmp_path / "c.json"
+    data = ExperimentConfig.from_preset("paper", encoder="pixels:8", t=3, n_test=100_000, dataset_n=240).to_dict()
+    config.write_text(json.dumps(data))
+    _fails(["run", "--config", str(config), "--out", str(tmp_path / "o"), "--no-progress"], capsys, "n_test=100000")
+    assert not (tmp_path / "o").exists()
+
+
+def test_out_must_name_a_usable_folder(tmp_path: Path, capsys, postures: Path) -> None:
+    _fails(["run", "--postures", str(postures), "--out", "", *FAST], capsys, "--out is empty")
+    regular = tmp_path / "f.txt"
+    regular.write_text("x")
+    _fails(["run", "--postures", str(postures), "--out", str(regular), *FAST], capsys, "is a file, not a folder")
+
+
+def test_an_unusable_cache_says_so_before_phase_1(tmp_path: Path, capsys, postures: Path, monkeypatch) -> None:
+    blocker = tmp_path / "cache"
+    blocker.mkdir()
+    (blocker / "urdf").write_text("a file where the cache wants a folder")
+    monkeypatch.setenv("MIRROR_IMITATION_CACHE", str(blocker))
+    out = tmp_path / "ro"
+    _fails(
+        ["run", "--postures", str(postures), "--out", str(out), "--color", "blue", *FAST], capsys, r"cannot use .*urdf"
+    )
+    assert not (out / "phase1.npz").exists(), "the simulator's cache is checked before phase 1 runs"
+
+
+def test_hand_edited_config_files_fail_clearly(tmp_path: Path, capsys) -> None:
+    path = tmp_path / "c.json"
+    for text, pattern in (
+        (json.dumps([1, 2]), "JSON object"),
+        (json.dumps({"eps": "abc"}), "eps must be a finite number"),
+    ):
+        path.write_text(text)
+        _fails(["run", "--config", str(path), "--out", str(tmp_path / "x")], capsys, pattern)
+    assert not (tmp_path / "x").exists()
+
+
+def test_resume_takes_no_other_options_and_locks_its_folder(
+    tmp_path: Path, capsys, postures: Path, monkeypatch
+) -> None:
+    out = tmp_path / "r"
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Pipeline, "phase1", interrupted)
+    assert main(["run", "--postures", str(postures), "--out", str(out), *FAST]) == 130
+    err = capsys.readouterr().err
+    assert f"mirror-imitation run --resume {out}" in err and "Traceback" not in err
+    _fails(
+        ["run", "--resume", str(out), "--t", "5", "--color", "blue"],
+        capsys,
+        r"no other run options \(got --t, --color\)",
+    )
+    with locked(out):
+        _fails(["run", "--resume", str(out), "--no-progress"], capsys, "another run is writing into")
+    monkeypatch.undo()
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1].startswith("NMAE ")
