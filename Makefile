@@ -4,7 +4,7 @@
 VENV ?= .venv
 PYTHON ?= python3
 BIN := $(VENV)/bin
-EXTRAS ?= train,test
+EXTRAS ?= train,test,ray
 comma := ,
 STAMP := $(BIN)/.installed-$(subst $(comma),-,$(EXTRAS))
 

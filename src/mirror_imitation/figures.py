@@ -35,7 +35,7 @@ IMAGE_FORMATS: dict[str, str] = {
 """File suffixes :func:`save_image` writes, and the PIL format of each."""
 
 
-def _figure(figsize: tuple[float, float]) -> Any:
+def new_figure(figsize: tuple[float, float]) -> Any:
     """A new figure on its own Agg canvas (no pyplot, no global backend)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -45,7 +45,8 @@ def _figure(figsize: tuple[float, float]) -> Any:
     return fig
 
 
-def _save(fig: Any, path: str | Path) -> None:
+def save_figure_png(fig: Any, path: str | Path) -> None:
+    """Write a figure as a PNG file, atomically."""
     fileio.save_figure(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png"))
 
 
@@ -79,7 +80,7 @@ def plot_latent_plane(codec: PostureCodec, path: str | Path, grid: int = 5, reso
     postures = codec.decode(zz)
     right = ArmKinematics("r").forward(postures[:, :5])[:, 2].reshape(resolution, resolution) * 100
     left = ArmKinematics("l").forward(postures[:, 5:])[:, 2].reshape(resolution, resolution) * 100
-    fig = _figure((7.5, 6.5))
+    fig = new_figure((7.5, 6.5))
     ax = fig.subplots()
     im = ax.imshow(right, origin="lower", extent=(-1, 1, -1, 1), cmap="viridis", alpha=0.85)
     cs = ax.contour(axis, axis, left, levels=8, colors="k", linewidths=0.7)
@@ -94,7 +95,7 @@ def plot_latent_plane(codec: PostureCodec, path: str | Path, grid: int = 5, reso
     ax.set_xlabel("latent z1")
     ax.set_ylabel("latent z2")
     ax.set_title("Posture latent space: G(z) over [-1, 1]^2")
-    _save(fig, path)
+    save_figure_png(fig, path)
 
 
 def save_image(path: str | Path, image: np.ndarray) -> None:
@@ -115,7 +116,7 @@ def save_image(path: str | Path, image: np.ndarray) -> None:
 
 def plot_pairs(values: np.ndarray, kept: np.ndarray, path: str | Path) -> None:
     """Fig. 1 right: the value H(p) of every phase-1 frame; kept pairs red, redundant ones green."""
-    fig = _figure((6.5, 6))
+    fig = new_figure((6.5, 6))
     ax = fig.subplots()
     ax.plot(values[:, 0], values[:, 1], color="0.8", lw=0.6, zorder=1, label="babbling path")
     ax.scatter(
@@ -129,7 +130,7 @@ def plot_pairs(values: np.ndarray, kept: np.ndarray, path: str | Path) -> None:
     ax.set_ylabel("latent z2")
     ax.set_title(f"Phase 1: {len(values)} frames at the mirror")
     ax.legend(loc="upper right", fontsize=8)
-    _save(fig, path)
+    save_figure_png(fig, path)
 
 
 def plot_imitations(
@@ -146,7 +147,7 @@ def plot_imitations(
     bottom = render_postures(taken, "red", mirror=mirror, body=body)
     errors = nmae_per_posture(taken, target)
     n = len(top)
-    fig = _figure((1.9 * n, 3.9))
+    fig = new_figure((1.9 * n, 3.9))
     axes = fig.subplots(2, n, squeeze=False)
     for i in range(n):
         axes[0, i].imshow(top[i])
@@ -158,14 +159,14 @@ def plot_imitations(
     axes[0, 0].set_ylabel("twin", fontsize=9)
     axes[1, 0].set_ylabel("imitator" + (" (mirror)" if mirror else ""), fontsize=9)
     fig.suptitle(f"Showcase postures: mean NMAE {errors.mean():.2f}%", fontsize=10)
-    _save(fig, path)
+    save_figure_png(fig, path)
 
 
 def plot_phase2_latents(stored: np.ndarray, targets: np.ndarray, answers: np.ndarray, path: str | Path) -> None:
     """Where the memory answered: an arrow from each target's latent point H(target) to the answer A(q)."""
     from matplotlib.patches import Rectangle
 
-    fig = _figure((6.5, 6))
+    fig = new_figure((6.5, 6))
     ax = fig.subplots()
     ax.scatter(stored[:, 0], stored[:, 1], s=14, c="tab:red", alpha=0.5, label="stored values")
     ax.quiver(
@@ -189,4 +190,4 @@ def plot_phase2_latents(stored: np.ndarray, targets: np.ndarray, answers: np.nda
     ax.set_ylabel("latent z2")
     ax.set_title("Phase 2: target latent -> memory answer")
     ax.legend(loc="upper right", fontsize=8)
-    _save(fig, path)
+    save_figure_png(fig, path)

@@ -63,7 +63,7 @@ def write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
 
 def write_json(path: str | os.PathLike[str], obj: Any) -> None:
     """Write ``obj`` as indented JSON to ``path`` atomically."""
-    text = json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n"
+    text = json.dumps(obj, indent=2, sort_keys=False, default=json_default) + "\n"
     write_bytes(path, text.encode("utf-8"))
 
 
@@ -88,7 +88,8 @@ def save_figure(path: str | os.PathLike[str], save: Callable[[Path], None]) -> N
         save(tmp)
 
 
-def _json_default(obj: Any) -> Any:
+def json_default(obj: Any) -> Any:
+    """JSON for numpy scalars and arrays and paths (the ``default`` of ``json.dumps``)."""
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):

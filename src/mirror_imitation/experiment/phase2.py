@@ -15,6 +15,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from mirror_imitation.core.joints import as_postures
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
@@ -68,6 +69,12 @@ class Imitation:
     taken: np.ndarray
 
 
+def answer(keys: np.ndarray, memory: AssociativeMemory, codec: PostureCodec) -> Imitation:
+    """What the memory answers for keys (N, n): the latents A(q) and the postures G(A(q)), clamped into range."""
+    answers, _ = memory.query(keys)
+    return Imitation(answers, as_postures(codec.decode(answers)))
+
+
 def imitate(
     source: Iterable[np.ndarray],
     imitator: Body,
@@ -82,7 +89,7 @@ def imitate(
         images.append(image)
         if progress:
             progress(1)
-    keys = encoder.encode(np.stack(images))
-    answers, _ = memory.query(keys)
-    taken = np.stack([imitator.set_posture(p) for p in codec.decode(answers)])
-    return Imitation(answers, taken)
+    result = answer(encoder.encode(np.stack(images)), memory, codec)
+    for posture in result.taken:
+        imitator.set_posture(posture)
+    return result

@@ -18,7 +18,7 @@ from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, run_phase1
 from mirror_imitation.experiment.phase2 import Imitation, TwinSource, imitate
-from mirror_imitation.experiment.results import RunResult, Timings, provenance, score_test_sets
+from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets, build_test_sets
 from mirror_imitation.perception import ImageEncoder, make_encoder
 from mirror_imitation.posture.codec import PostureCodec
@@ -119,15 +119,7 @@ class Pipeline:
         self, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation], phase2_s: float
     ) -> RunResult:
         """The typed result of a run."""
-        return RunResult(
-            main=self.test_sets.main,
-            sets=score_test_sets(self.test_sets, imitations, memory, self.codec),
-            pairs=len(memory),
-            frames=int(len(record.kept)),
-            frame_cap_hit=bool(record.cap_hit),
-            timings=Timings(record.seconds, phase2_s),
-            provenance=provenance(self.encoder.name, self.encoder.dim, self.config.config_hash()),
-        )
+        return make_result(self.test_sets, imitations, memory, self.codec, record, phase2_s, self.config.config_hash())
 
 
 def build(config: ExperimentConfig) -> Pipeline:

@@ -25,6 +25,7 @@ import numpy as np
 from mirror_imitation import __version__
 from mirror_imitation.core.joints import MOVING_DOF, as_postures, nmae_per_posture
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.phase1 import Phase1Record
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.posture.codec import PostureCodec
@@ -136,3 +137,24 @@ def score_test_sets(
 def provenance(encoder_name: str, key_dim: int, config_hash: str) -> Provenance:
     """The provenance of a run made by this package version."""
     return Provenance(encoder_name, key_dim, __version__, config_hash)
+
+
+def make_result(
+    sets: TestSets,
+    imitations: dict[str, Imitation],
+    memory: AssociativeMemory,
+    codec: PostureCodec,
+    record: Phase1Record,
+    phase2_s: float,
+    config_hash: str,
+) -> RunResult:
+    """The typed result of a run from what its two phases produced (the memory names its encoder)."""
+    return RunResult(
+        main=sets.main,
+        sets=score_test_sets(sets, imitations, memory, codec),
+        pairs=len(memory),
+        frames=int(len(record.kept)),
+        frame_cap_hit=bool(record.cap_hit),
+        timings=Timings(record.seconds, phase2_s),
+        provenance=provenance(memory.encoder, memory.key_dim, config_hash),
+    )

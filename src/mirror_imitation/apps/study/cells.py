@@ -1,0 +1,125 @@
+"""A study cell: one run config, replayed from recordings through the same steps as ``run``.
+
+Phase 1 feeds the recorded frames through :func:`~mirror_imitation.experiment.phase1.replay`
+(the one per-frame step); phase 2 answers the recorded twin keys with
+:func:`~mirror_imitation.experiment.phase2.answer`; the result is made by
+:func:`~mirror_imitation.experiment.results.make_result`. So a replayed cell
+gives, bit for bit, the metrics of ``mirror-imitation run --config`` of the
+same config (the timings aside). A cell whose memory is not full when the
+recording runs out (and whose frame cap lies beyond it) asks for a longer
+recording instead of a result.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from mirror_imitation.apps.study.recording import (
+    StreamRecording,
+    TwinRecording,
+    load_stream,
+    load_twin,
+    spec_hash,
+    twin_spec,
+)
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.phase1 import Phase1Recorder, replay
+from mirror_imitation.experiment.phase2 import answer
+from mirror_imitation.experiment.pipeline import load_codec, load_test_sets
+from mirror_imitation.experiment.results import RunResult, make_result
+from mirror_imitation.experiment.testsets import TestSets
+from mirror_imitation.posture.codec import PostureCodec
+
+
+@dataclass(frozen=True)
+class NeedsFrames:
+    """A cell that ran out of recorded frames: it needs a recording of at least ``frames``."""
+
+    cell: str
+    frames: int
+
+
+@dataclass
+class CellContext:
+    """What a worker reuses across the cells it replays: codecs and test sets, by the settings that make them."""
+
+    codecs: dict[str | None, PostureCodec] = field(default_factory=dict)
+    test_sets: dict[str, TestSets] = field(default_factory=dict)
+    twins: dict[str, TwinRecording] = field(default_factory=dict)
+
+    def twin(self, config: ExperimentConfig) -> TwinRecording:
+        """The config's recorded twin keys (read once per twin spec; they must be recorded already)."""
+        key = spec_hash(twin_spec(config))
+        if key not in self.twins:
+            found = load_twin(config)
+            if found is None:
+                raise RuntimeError(f"the twin recording {key} is missing from the cache; record it first")
+            self.twins[key] = found
+        return self.twins[key]
+
+    def codec(self, config: ExperimentConfig) -> PostureCodec:
+        """The config's posture codec (loaded once per VAE folder)."""
+        vae = config.posture.vae_dir
+        if vae not in self.codecs:
+            self.codecs[vae] = load_codec(config)
+        return self.codecs[vae]
+
+    def sets(self, config: ExperimentConfig) -> TestSets:
+        """The config's test sets (built once per posture and phase-2 settings)."""
+        data = config.to_dict()
+        key = repr((data["posture"], data["phase2"], config.phase1.mirror))
+        if key not in self.test_sets:
+            self.test_sets[key] = load_test_sets(config, self.codec(config))
+        return self.test_sets[key]
+
+
+def replay_cell(
+    config: ExperimentConfig, stream: StreamRecording, twin: TwinRecording, context: CellContext
+) -> RunResult | None:
+    """Replay one cell; ``None`` if the recording ended before the memory filled (and before the cap)."""
+    codec = context.codec(config)
+    m, cap = config.memory, config.phase1.max_frames
+    memory = AssociativeMemory(
+        stream.keys.shape[1], codec.latent_dim, rule=m.rule, d=m.d, eps=m.eps, capacity=m.t, encoder=stream.encoder
+    )
+    recorder = Phase1Recorder()
+    t0 = time.perf_counter()
+    replay(stream.frames()[:cap], memory, [recorder])
+    if not memory.full and len(stream) < cap:
+        return None
+    record = recorder.record(not memory.full, time.perf_counter() - t0)
+    t2 = time.perf_counter()
+    sets = context.sets(config)
+    imitations = {key: answer(twin.keys[key], memory, codec) for key in sets}
+    return make_result(sets, imitations, memory, codec, record, time.perf_counter() - t2, config.config_hash())
+
+
+def run_cells(cells: list[tuple[str, dict[str, Any]]], stream_frames: int) -> list[Any]:
+    """Replay cells that share one babbling stream (a worker task).
+
+    Args:
+        cells: (cell id, config as :meth:`ExperimentConfig.to_dict`) pairs.
+        stream_frames: the length of their recorded stream.
+
+    Returns:
+        For each cell, ``(cell id, metrics, seconds)`` or a :class:`NeedsFrames`.
+    """
+    context = CellContext()
+    out: list[Any] = []
+    configs = [(cid, ExperimentConfig.from_dict(data)) for cid, data in cells]
+    stream = load_stream(configs[0][1], stream_frames)
+    if stream is None:
+        raise RuntimeError(
+            f"the recording of {stream_frames} frames for cell {configs[0][0]} is missing from the cache"
+        )
+    for cid, config in configs:
+        t0 = time.perf_counter()
+        result = replay_cell(config, stream, context.twin(config), context)
+        if result is None:
+            out.append(NeedsFrames(cid, min(config.phase1.max_frames, 2 * len(stream))))
+        else:
+            out.append((cid, result.metrics(), time.perf_counter() - t0))
+    return out

@@ -1,0 +1,206 @@
+"""Recordings: what a study computes once and replays in many cells, in a content-addressed cache.
+
+A phase-1 key is a pure function of (posture, scene, camera, encoder,
+pooling), and the babbling stream is a pure function of (seed, step, path,
+latent range, mirror, present-test, VAE, body). So the first N frames of a
+stream, as (posture, value, key), serve every cell that shares those
+settings, whatever its t, d, eps or rule. Likewise the twin's keys for the
+test sets serve every cell that shares (test set, twin appearance and view,
+encoder, pooling, VAE, body).
+
+Each recording is named by the hash of everything that determines it
+(:func:`stream_spec`, :func:`twin_spec`) and written atomically as one
+``.npz`` under ``<cache>/recordings/``; a damaged file is recorded again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation import __version__, fileio
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.phase1 import Frame, babbling_postures, observe
+from mirror_imitation.experiment.phase2 import TwinSource
+from mirror_imitation.experiment.pipeline import Pipeline, build
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1
+
+
+def recordings_dir() -> Path:
+    """The folder of the study recordings inside the package's cache."""
+    return fileio.cache_dir() / "recordings"
+
+
+def stream_spec(config: ExperimentConfig) -> dict[str, Any]:
+    """Everything that decides a config's phase-1 frames (not t, d, eps, rule, max_frames)."""
+    p1 = config.phase1
+    return {
+        "kind": "stream",
+        "format": FORMAT_VERSION,
+        "package": __version__,
+        "body": config.body.backend,
+        "encoder": config.perception.encoder,
+        "pooling": config.perception.pooling,
+        "posture": config.to_dict()["posture"] | {"dataset_seed": None, "dataset_n": None},
+        "seed": p1.seed,
+        "step_deg": p1.step_deg,
+        "path": p1.path,
+        "latent_range": p1.latent_range,
+        "mirror": p1.mirror,
+        "present_test": p1.present_test,
+    }
+
+
+def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
+    """Everything that decides the twin's keys of a config's test sets."""
+    data = config.to_dict()
+    return {
+        "kind": "twin",
+        "format": FORMAT_VERSION,
+        "package": __version__,
+        "body": config.body.backend,
+        "encoder": config.perception.encoder,
+        "pooling": config.perception.pooling,
+        "posture": data["posture"],
+        "mirror": config.phase1.mirror,
+        "phase2": data["phase2"],
+    }
+
+
+def spec_hash(spec: dict[str, Any]) -> str:
+    """The content address of a recording spec."""
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class StreamRecording:
+    """The first frames of one babbling stream: postures (N, 10), values (N, k), keys (N, n), and the
+    ``encoder`` name that made the keys."""
+
+    postures: np.ndarray
+    values: np.ndarray
+    keys: np.ndarray
+    encoder: str
+
+    def __len__(self) -> int:
+        return len(self.postures)
+
+    def frames(self) -> list[Frame]:
+        """The recorded frames, in order, as :class:`Frame` objects for the phase-1 step."""
+        return [Frame(i, self.postures[i], self.values[i], self.keys[i]) for i in range(len(self))]
+
+
+@dataclass(frozen=True)
+class TwinRecording:
+    """The twin's keys for each test set, by set key (showcase first)."""
+
+    keys: dict[str, np.ndarray]
+
+
+def _load(path: Path) -> dict[str, np.ndarray] | None:
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.array(z[k]) for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        log.warning("the recording %s is damaged (%s); recording it again", path, err)
+        return None
+
+
+def load_stream(config: ExperimentConfig, at_least: int) -> StreamRecording | None:
+    """A cached stream recording of at least ``at_least`` frames, if there is one."""
+    data = _load(recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz")
+    if data is None or len(data["postures"]) < at_least:
+        return None
+    return StreamRecording(data["postures"], data["values"], data["keys"], str(data["encoder"]))
+
+
+def record_stream(config: ExperimentConfig, n_frames: int, pipe: Pipeline | None = None) -> StreamRecording:
+    """Record (or read from the cache) the first ``n_frames`` frames of a config's babbling stream.
+
+    A shorter cached recording is extended, not made again: the postures it
+    holds are passed through without rendering or encoding (they are cheap
+    to regenerate and checked against the cache), and only the new frames
+    are rendered and encoded.
+    """
+    cached = load_stream(config, n_frames)
+    if cached is not None:
+        n = n_frames
+        return StreamRecording(cached.postures[:n], cached.values[:n], cached.keys[:n], cached.encoder)
+    path = recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz"
+    old = _load(path)
+    have = 0 if old is None else len(old["postures"])
+    pipe = pipe or build(config)
+    p1 = config.phase1
+    body = pipe.learner()
+    try:
+        first = pipe.test_sets["showcase"].latents if p1.present_test else None
+        rng = np.random.default_rng(p1.seed)
+        stream = babbling_postures(body, pipe.codec, rng, p1.step_deg, first, p1.path, p1.latent_range)
+        for i in range(have):
+            if not np.array_equal(next(stream), old["postures"][i]):  # type: ignore[index]
+                raise RuntimeError(f"the cached recording {path} does not match its stream; delete it")
+        frames = list(observe(body, pipe.encoder, pipe.codec, stream, limit=n_frames - have))
+    finally:
+        body.close()
+    new = (
+        np.stack([f.posture for f in frames]),
+        np.stack([f.value for f in frames]),
+        np.stack([f.key for f in frames]),
+    )
+    if old is not None:
+        new = tuple(np.concatenate([old[k], part]) for k, part in zip(("postures", "values", "keys"), new, strict=True))
+    rec = StreamRecording(*new, pipe.encoder.name)
+    fileio.write_npz(
+        path,
+        postures=rec.postures,
+        values=rec.values,
+        keys=rec.keys,
+        encoder=np.array(rec.encoder),
+        spec=np.array(json.dumps(stream_spec(config), sort_keys=True)),
+    )
+    return rec
+
+
+def load_twin(config: ExperimentConfig) -> TwinRecording | None:
+    """The cached twin keys of a config's test sets, if recorded."""
+    data = _load(recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz")
+    if data is None:
+        return None
+    return TwinRecording({k.removeprefix("keys/"): v for k, v in data.items() if k.startswith("keys/")})
+
+
+def record_twin(config: ExperimentConfig, pipe: Pipeline | None = None) -> TwinRecording:
+    """Record (or read from the cache) the twin's keys for every test set of a config."""
+    cached = load_twin(config)
+    if cached is not None:
+        return cached
+    path = recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz"
+    pipe = pipe or build(config)
+    twin = pipe.twin()
+    try:
+        keys = {
+            key: pipe.encoder.encode(np.stack(list(TwinSource(twin, ts.shown)))) for key, ts in pipe.test_sets.items()
+        }
+    finally:
+        twin.close()
+    arrays = {f"keys/{k}": v for k, v in keys.items()}
+    fileio.write_npz(path, spec=np.array(json.dumps(twin_spec(config), sort_keys=True)), **arrays)
+    return TwinRecording(keys)
+
+
+def cache_report() -> dict[str, float]:
+    """How many recordings the cache holds and their size in MB."""
+    files = list(recordings_dir().glob("*.npz")) if recordings_dir().is_dir() else []
+    return {"recordings": len(files), "megabytes": round(sum(f.stat().st_size for f in files) / 1e6, 2)}
