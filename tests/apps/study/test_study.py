@@ -42,7 +42,9 @@ def _toy(name: str = "toy", **extra) -> StudySpec:
     return StudySpec.from_mapping(data)
 
 
-@pytest.mark.parametrize("preset, extra", [("best", {}), ("paper", {"present_test": True, "t": 9}), ("best-vit", {"color": "blue"})])
+@pytest.mark.parametrize(
+    "preset, extra", [("best", {}), ("paper", {"present_test": True, "t": 9}), ("best-vit", {"color": "blue"})]
+)
 def test_a_replayed_cell_is_its_run_bit_for_bit(preset: str, extra: dict, tmp_path: Path) -> None:
     config = ExperimentConfig.from_preset(preset, **{"t": 5, **SMALL, **extra})
     ran = run_experiment(config, tmp_path / "run", progress=False).metrics()
@@ -71,7 +73,9 @@ def test_the_interval_is_the_t_interval() -> None:
     assert t_quantile(0.975, 30) == pytest.approx(2.0423, abs=1e-4)
     stats = interval([1.0, 2.0, 4.0])
     sd = np.std([1.0, 2.0, 4.0], ddof=1)
-    assert stats["sd"] == pytest.approx(sd) and stats["ci_high"] - stats["mean"] == pytest.approx(4.3027 * sd / math.sqrt(3), rel=1e-4)
+    assert stats["sd"] == pytest.approx(sd) and stats["ci_high"] - stats["mean"] == pytest.approx(
+        4.3027 * sd / math.sqrt(3), rel=1e-4
+    )
     assert interval([5.0])["ci_low"] == 5.0
 
 
@@ -87,7 +91,9 @@ def test_a_toy_study_tabulates_every_seed_and_its_interval(tmp_path: Path) -> No
         half = 12.7062047 * sd / math.sqrt(2)
         assert s["nmae_percent.mean"] == pytest.approx(mean, rel=1e-12)
         assert s["nmae_percent.sd"] == pytest.approx(sd, rel=1e-9)
-        assert (s["nmae_percent.ci_low"], s["nmae_percent.ci_high"]) == pytest.approx((mean - half, mean + half), rel=1e-6)
+        assert (s["nmae_percent.ci_low"], s["nmae_percent.ci_high"]) == pytest.approx(
+            (mean - half, mean + half), rel=1e-6
+        )
     assert (tmp_path / "s" / "nmae_vs_t.png").stat().st_size > 1000 and (tmp_path / "s" / "results.csv").is_file()
     cell = outcome.cells[0]
     again = run_experiment(cell.config, tmp_path / "again", progress=False).metrics()
@@ -115,8 +121,36 @@ def test_resume_skips_finished_cells(tmp_path: Path, monkeypatch: pytest.MonkeyP
 
 
 def test_the_cli_runs_an_inline_study_and_refuses_bad_specs(tmp_path: Path, capsys) -> None:
-    common = ["--set", "encoder=pixels:8", "--set", "n_test=3", "--set", "dataset_n=240", "--set", "step_deg=6", "--no-progress"]
-    assert main(["study", "--preset", "best", "--grid", "t=3,6", "--seeds", "0-1", "--workers", "1", "--out", str(tmp_path / "c"), *common]) == 0
+    common = [
+        "--set",
+        "encoder=pixels:8",
+        "--set",
+        "n_test=3",
+        "--set",
+        "dataset_n=240",
+        "--set",
+        "step_deg=6",
+        "--no-progress",
+    ]
+    assert (
+        main(
+            [
+                "study",
+                "--preset",
+                "best",
+                "--grid",
+                "t=3,6",
+                "--seeds",
+                "0-1",
+                "--workers",
+                "1",
+                "--out",
+                str(tmp_path / "c"),
+                *common,
+            ]
+        )
+        == 0
+    )
     last = capsys.readouterr().out.splitlines()[-1]
     assert last.startswith(f"study {tmp_path / 'c'}: 4 cells; best best, t=") and "over 2 seeds" in last
     bad = [

@@ -125,6 +125,17 @@ def prepare(spec: StudySpec, out: Path, resume: bool) -> list[Cell]:
     return cells
 
 
+def _warm_cache(cells: list[Cell]) -> None:
+    """Make what every worker would otherwise make at once: the babbling datasets and the encoders' model files."""
+    from mirror_imitation.experiment.pipeline import build_encoder
+    from mirror_imitation.posture.babbling import load_or_build
+
+    for dataset in {c.config.dataset_config() for c in cells if c.config.phase2.postures_file is None}:
+        load_or_build(dataset)
+    for config in {(c.config.perception.encoder, c.config.perception.pooling): c.config for c in cells}.values():
+        build_encoder(config)
+
+
 def _record(backend: Backend, jobs: list[tuple[str, dict[str, Any], int]], progress: bool) -> None:
     if not jobs:
         return
@@ -158,6 +169,8 @@ def run_study(
             for h, cs in by_stream.items()
             if load_stream(cs[0].config, want[h]) is None
         ]
+        if jobs:
+            _warm_cache(todo)
         _record(backend, jobs, progress)
         seconds_recording = time.perf_counter() - t0
         t1, rerecording = time.perf_counter(), 0.0
