@@ -278,7 +278,10 @@ def _cmd_study(args: argparse.Namespace) -> None:
         outcome = run_study(spec, out, backend, progress=not args.no_progress, resume=args.resume is not None)
     finally:
         backend.close()
-    print(f"recordings {outcome.seconds_recording:.1f} s, cells {outcome.seconds_cells:.1f} s")
+    print(
+        f"{outcome.seconds_wall:.1f} s in all; workers spent {outcome.seconds_recording:.1f} s recording "
+        f"and {outcome.seconds_cells:.1f} s replaying cells"
+    )
     print(final_line(outcome))
 
 

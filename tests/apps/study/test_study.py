@@ -108,16 +108,16 @@ def test_resume_skips_finished_cells(tmp_path: Path, monkeypatch: pytest.MonkeyP
     (out / "cells" / f"{lost}.json").unlink()
     (out / "cells" / f"{first.cells[2].id}.json").write_text('{"config": {}, "metr')  # half a file, as after kill -9
     replayed: list[str] = []
-    real = runner.run_cells
+    real = runner.stream_task
 
     def counting(cells, frames):
         replayed.extend(cid for cid, _ in cells)
         return real(cells, frames)
 
-    monkeypatch.setattr(runner, "run_cells", counting)
+    monkeypatch.setattr(runner, "stream_task", counting)
     second = run_study(spec, out, LocalBackend(1), progress=False, resume=True)
     assert sorted(replayed) == sorted([lost, first.cells[2].id])
-    assert second.results == first.results
+    assert {k: _strip(v) for k, v in second.results.items()} == {k: _strip(v) for k, v in first.results.items()}
 
 
 def test_the_cli_runs_an_inline_study_and_refuses_bad_specs(tmp_path: Path, capsys) -> None:

@@ -27,7 +27,6 @@ from mirror_imitation.apps.study.cells import NeedsFrames, run_cells
 from mirror_imitation.apps.study.plots import plot_against, plot_heatmap
 from mirror_imitation.apps.study.recording import (
     cache_report,
-    load_stream,
     load_twin,
     record_stream,
     record_twin,
@@ -58,7 +57,8 @@ def record_task(kind: str, config: dict[str, Any], frames: int) -> str:
 
 @dataclass(frozen=True)
 class StudyOutcome:
-    """A finished study: its folder, its cells, their metrics by cell id, the summary rows, timings."""
+    """A finished study: its folder, its cells, their metrics by cell id, the summary rows, and timings
+    (worker seconds spent recording and replaying cells; wall-clock seconds of the whole study)."""
 
     out: Path
     cells: list[Cell]
@@ -66,6 +66,7 @@ class StudyOutcome:
     summary: list[dict[str, Any]]
     seconds_recording: float
     seconds_cells: float
+    seconds_wall: float
 
     def best(self, metric: str = "nmae_percent") -> dict[str, Any]:
         """The summary row with the lowest mean ``metric``."""
@@ -144,68 +145,77 @@ def _record(backend: Backend, jobs: list[tuple[str, dict[str, Any], int]], progr
             bar.update(1)
 
 
+def stream_task(cells: list[tuple[str, dict[str, Any]]], frames: int) -> tuple[float, list[Any]]:
+    """A worker task: record (or extend) one babbling stream, then replay every cell that shares it.
+
+    Returns the seconds spent recording and, per cell, ``(id, metrics, seconds)`` or a :class:`NeedsFrames`.
+    """
+    t0 = time.perf_counter()
+    record_stream(ExperimentConfig.from_dict(cells[0][1]), frames)
+    return time.perf_counter() - t0, run_cells(cells, frames)
+
+
 def run_study(
     spec: StudySpec, out: str | Path, backend: Backend, *, progress: bool = True, resume: bool = False
 ) -> StudyOutcome:
-    """Run every cell of ``spec`` into folder ``out`` (see the module docstring)."""
+    """Run every cell of ``spec`` into folder ``out`` (see the module docstring).
+
+    The twins are recorded first; then each babbling stream is one task that
+    records it and replays its cells at once, so finished cells reach the
+    folder while other streams are still being recorded. A cell that needs a
+    longer stream goes round again with the stream doubled (up to its cap).
+    """
     out = Path(out)
     cells = prepare(spec, out, resume)
+    t_start = time.perf_counter()
     with locked(out):
         results = {cid: data["metrics"] for cid, data in _finished(out).items()}
         todo = [c for c in cells if c.id not in results]
         by_id = {c.id: c for c in todo}
-        by_stream: dict[str, list[Cell]] = {}
+        pending: dict[str, list[Cell]] = {}
         for cell in todo:
-            by_stream.setdefault(spec_hash(stream_spec(cell.config)), []).append(cell)
-        twins = {spec_hash(twin_spec(c.config)): c.config for c in todo}
-        t0 = time.perf_counter()
+            pending.setdefault(spec_hash(stream_spec(cell.config)), []).append(cell)
         want = {
             h: min(max(c.config.phase1.max_frames for c in cs), max(MIN_FRAMES, 2 * max(c.config.memory.t for c in cs)))
-            for h, cs in by_stream.items()
+            for h, cs in pending.items()
         }
+        twins = {spec_hash(twin_spec(c.config)): c.config for c in todo}
         jobs = [("twin", cfg.to_dict(), 0) for cfg in twins.values() if load_twin(cfg) is None]
-        jobs += [
-            ("stream", cs[0].config.to_dict(), want[h])
-            for h, cs in by_stream.items()
-            if load_stream(cs[0].config, want[h]) is None
-        ]
-        if jobs:
+        if todo:
             _warm_cache(todo)
+        t0 = time.perf_counter()
         _record(backend, jobs, progress)
-        seconds_recording = time.perf_counter() - t0
-        t1, rerecording = time.perf_counter(), 0.0
-        with _bar(progress, len(todo), "cells", "cell") as bar:
-            pending = by_stream
+        seconds_recording, seconds_cells = time.perf_counter() - t0, 0.0
+        with _bar(progress, len(todo), "cells", "cell") as cell_bar:
             while pending:
                 tasks = [([(c.id, c.config.to_dict()) for c in cs], want[h]) for h, cs in pending.items()]
                 more: dict[str, list[Cell]] = {}
-                for answers in backend.run(run_cells, tasks):
-                    for item in answers:
-                        if isinstance(item, NeedsFrames):
-                            cell = by_id[item.cell]
-                            h = spec_hash(stream_spec(cell.config))
-                            more.setdefault(h, []).append(cell)
-                            want[h] = max(want[h], item.frames)
-                            continue
-                        cid, metrics, seconds = item
-                        cell = by_id[cid]
-                        fileio.write_json(
-                            out / CELLS_DIR / f"{cid}.json",
-                            {"config": cell.config.to_dict(), "metrics": metrics, "replay_seconds": seconds},
-                        )
-                        results[cid] = metrics
-                        bar.update(1)
-                t_rec = time.perf_counter()
-                _record(backend, [("stream", cs[0].config.to_dict(), want[h]) for h, cs in more.items()], progress)
-                rerecording += time.perf_counter() - t_rec
+                with _bar(progress, len(tasks), "streams", "stream") as stream_bar:
+                    for recorded, answers in backend.run(stream_task, tasks):
+                        seconds_recording += recorded
+                        stream_bar.update(1)
+                        for item in answers:
+                            if isinstance(item, NeedsFrames):
+                                h = spec_hash(stream_spec(by_id[item.cell].config))
+                                more.setdefault(h, []).append(by_id[item.cell])
+                                want[h] = max(want[h], item.frames)
+                                continue
+                            cid, metrics, seconds = item
+                            record = {
+                                "config": by_id[cid].config.to_dict(),
+                                "metrics": metrics,
+                                "replay_seconds": seconds,
+                            }
+                            fileio.write_json(out / CELLS_DIR / f"{cid}.json", record)
+                            results[cid] = metrics
+                            seconds_cells += seconds
+                            cell_bar.update(1)
                 pending = more
-        seconds_cells = time.perf_counter() - t1 - rerecording
-        seconds_recording += rerecording
         summary = summarize(cells, results)
         _write_tables(out, cells, results, summary)
         _write_figures(out, spec, cells, summary, results)
     log.info("recording cache: %s", cache_report())
-    return StudyOutcome(out, cells, results, summary, seconds_recording, seconds_cells)
+    return StudyOutcome(out, cells, results, summary, seconds_recording, seconds_cells, time.perf_counter() - t_start)
 
 
 def _clean(value: Any) -> Any:
