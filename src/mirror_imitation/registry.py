@@ -123,6 +123,30 @@ class Registry(Generic[T]):
             raise ValueError(f"unknown {self.kind} {name!r}; known: {', '.join(self.names())}")
         return self._entries[name]
 
+    def resolve(self, spec: object, *, example: str) -> tuple[Entry[T], str | None]:
+        """Parse a spec ``name[:arg]`` against the registry: the entry and the arg (``None`` if absent).
+
+        An entry takes ``:arg`` only if its ``accepts`` names an ``arg``; with
+        ``needs_arg`` it must have one.
+
+        Raises:
+            ValueError: not a non-empty string, an unknown name (the message lists
+                the known ones), an arg the entry does not take, or a missing one.
+        """
+        if not isinstance(spec, str) or not spec:
+            raise ValueError(f"{self.kind} must be a name such as {example!r}, got {spec!r}")
+        name, sep, arg = spec.partition(":")
+        if name not in self:
+            raise ValueError(
+                f"unknown {self.kind} {name!r} (spec {spec!r}); known: {', '.join(self.names())}; e.g. {example!r}"
+            )
+        entry = self.get(name)
+        if sep and "arg" not in entry.accepts:
+            raise ValueError(f"{self.kind} {name!r} takes no ':arg' (got {spec}); use plain {name!r}")
+        if entry.accepts.get("needs_arg") and not arg:
+            raise ValueError(f"{self.kind} {name!r} needs {name}:{entry.accepts.get('arg', 'ARG')}")
+        return entry, (arg if sep else None)
+
     def load(self, name: str) -> T:
         """The object registered under ``name`` (imported now if it was lazy)."""
         return self.get(name).load()

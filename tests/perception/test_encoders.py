@@ -184,7 +184,7 @@ def test_onnx_backend_errors(tmp_path: Path, tiny_vits: dict[str, Path]) -> None
         make_encoder(f"onnx:{text}")
     with pytest.raises(ValueError, match="onnx:PATH"):
         make_encoder("onnx")
-    with pytest.raises(ValueError, match=r"unknown pooling 'max'.*cls.*grid.*mean.*grid:G"):
+    with pytest.raises(ValueError, match=r"unknown pooling 'max'.*cls.*grid.*mean"):
         make_encoder(f"onnx:{tiny_vits['tokens']}", pooling="max")
     with pytest.raises(ValueError, match=r"no output 'logits'.*tokens"):
         make_encoder(f"onnx:{tiny_vits['tokens']}", output="logits")

@@ -120,26 +120,13 @@ def check_encoder_spec(spec: object, pooling: object = "cls") -> tuple[str, str 
         ValueError: unknown encoder or pooling, an ``:arg`` the encoder does not
             take or lacks, or a pooling the encoder does not accept.
     """
-    if not isinstance(spec, str) or not spec:
-        raise ValueError(f"encoder must be a name such as {DEFAULT_ENCODER!r} or 'pixels:32', got {spec!r}")
-    name, sep, arg = spec.partition(":")
-    if name not in ENCODERS:
-        raise ValueError(
-            f"unknown encoder {name!r} (spec {spec!r}); available encoders: {', '.join(available_encoders())}; "
-            "spec grammar: name[:arg], e.g. 'pixels:16' or 'onnx:PATH'"
-        )
-    accepts = ENCODERS.get(name).accepts
-    if sep and "arg" not in accepts:
-        raise ValueError(f"encoder {name!r} takes no ':arg' (got {spec}); use plain {name!r}")
-    if accepts.get("needs_arg") and not arg:
-        raise ValueError(
-            f"encoder {name!r} needs {name}:{accepts.get('arg', 'ARG')} (e.g. onnx:models/dino_deits8.onnx)"
-        )
+    entry, arg = ENCODERS.resolve(spec, example="pixels:16 or onnx:models/dino_deits8.onnx")
+    name, accepts = entry.name, entry.accepts
     check_pooling_spec(pooling)
     allowed = accepts.get("poolings", ("cls",))
     if allowed != "tokens" and pooling not in allowed:
         raise ValueError(f"encoder {name!r} has no token pooling {pooling!r}; it accepts {', '.join(allowed)}")
-    return name, (arg if sep else None)
+    return name, arg
 
 
 def make_encoder(

@@ -79,19 +79,11 @@ POOLINGS.register("cls+mean", pool_cls_mean, doc="CLS and the mean patch token")
 
 def check_pooling_spec(pooling: object) -> str:
     """``pooling`` as a valid spec string ``name[:arg]`` (the name must be registered)."""
-    if not isinstance(pooling, str) or not pooling:
-        raise ValueError(f"pooling must be a name such as 'cls', 'mean', 'grid:4' or 'cls+mean', got {pooling!r}")
-    name, sep, arg = pooling.partition(":")
-    if name not in POOLINGS:
-        raise ValueError(
-            f"unknown pooling {pooling!r}; valid poolings: {', '.join(POOLINGS.names())} (grid takes grid:G)"
-        )
-    accepts = POOLINGS.get(name).accepts
-    if "arg" not in accepts and sep:
-        _no_pool_arg(name, arg)
+    entry, arg = POOLINGS.resolve(pooling, example="grid:4")
+    accepts = entry.accepts
     if "check_arg" in accepts:
-        accepts["check_arg"](arg if sep else None)
-    return pooling
+        accepts["check_arg"](arg)
+    return str(pooling)
 
 
 def pool_tokens(tokens: np.ndarray, pooling: str) -> np.ndarray:
