@@ -1,6 +1,6 @@
 """The ``mirror-imitation`` command: parse options, build a config, call an application.
 
-Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``.
+Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``, ``live``.
 ``mirror-imitation <command> --help`` lists each one's options. Errors the
 user can fix are printed as one ``error:`` line (exit 2); Ctrl-C during a run
 says how to resume it (exit 130).
@@ -238,6 +238,64 @@ def _cmd_run(args: argparse.Namespace) -> None:
     print(summary_line(result, config))
 
 
+def _cmd_live(args: argparse.Namespace) -> None:
+    from mirror_imitation.apps.live.app import ServeOptions, run_live, summary_line
+    from mirror_imitation.apps.live.session import LiveConfig
+    from mirror_imitation.apps.run import new_run_dir
+
+    if args.resume is not None:
+        raise ValueError("live runs cannot be resumed; start phase 2 from a saved memory with --memory DIR/memory.npz")
+    if args.source != "twin":
+        raise ValueError(f"--source {args.source!r} is not available yet; the only source is the twin")
+    config = config_from_args(args)
+    knobs = {
+        "joint_speed": args.joint_speed,
+        "clock": args.clock,
+        "duration": args.duration,
+        "hold_s": args.hold,
+        "memory": args.memory,
+        "showcase": args.showcase,
+    }
+    live = LiveConfig(**{k: v for k, v in knobs.items() if v is not None})
+    out = Path(args.out) if args.out is not None else new_run_dir("runs", f"live-{config.preset}")
+    serve = ServeOptions(host=args.host, port=args.port, stay=not args.exit_when_done) if args.serve else None
+    print(f"results: {out}", file=sys.stderr)
+    report = run_live(config, live, out, serve=serve)
+    print(summary_line(report))
+    if report.outcome.status == "failed":
+        failures = "; ".join(f"{f['agent']}: {f['error']}" for f in report.outcome.failures)
+        print(
+            f"error: the live run stopped because an agent failed ({failures}); results so far in {out}",
+            file=sys.stderr,
+        )
+        raise SystemExit(1)
+
+
+def add_live_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``mirror-imitation live`` besides those of ``run``."""
+    p.add_argument(
+        "--joint-speed", type=float, default=None, help="deg/s of the fastest joint of a movement (default 45)"
+    )
+    p.add_argument("--clock", default=None, choices=("wall", "sim"), help="real time (default) or a simulated clock")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many clock seconds at the latest")
+    p.add_argument("--hold", type=float, default=None, help="seconds the twin holds each test posture (default 2)")
+    p.add_argument("--memory", default=None, help="skip phase 1: start phase 2 from this saved memory.npz")
+    p.add_argument(
+        "--no-showcase",
+        action="store_false",
+        default=None,
+        dest="showcase",
+        help="the twin shows only the held-out postures, not the 8 showcase ones first",
+    )
+    p.add_argument("--source", default="twin", help="what the imitator watches in phase 2 (default: the twin)")
+    p.add_argument("--serve", action="store_true", help="show the run on a dashboard in the browser")
+    p.add_argument("--host", default="127.0.0.1", help="address of the dashboard (default 127.0.0.1: this machine)")
+    p.add_argument("--port", type=int, default=8765, help="port of the dashboard (default 8765)")
+    p.add_argument(
+        "--exit-when-done", action="store_true", help="with --serve, stop the dashboard when the run is over"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``mirror-imitation`` command."""
     parser = argparse.ArgumentParser(prog="mirror-imitation", description=(__doc__ or "").splitlines()[0])
@@ -293,6 +351,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", parents=[common], help="run the whole experiment: mirror phase, twin phase, NMAE")
     add_run_arguments(p)
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser(
+        "live", parents=[common], help="the real-time mode: agents on a blackboard, optionally a browser dashboard"
+    )
+    add_run_arguments(p)
+    add_live_arguments(p)
+    p.set_defaults(func=_cmd_live)
     return parser
 
 

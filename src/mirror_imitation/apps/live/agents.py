@@ -1,0 +1,416 @@
+"""The agents of the live run and the values they write on the blackboard.
+
+Phase 1 (at the mirror) and phase 2 (imitating the twin) are made of the
+same kinds of agents:
+
+- :class:`BodyAgent` moves a body towards its latest ``<body>.goal`` at a joint
+  speed (deg/s, fastest joint) and writes ``<body>.posture`` and, on arrival,
+  ``<body>.arrived``;
+- :class:`CameraAgent` takes a picture of a body and writes the frame with the
+  posture and the time at which it was taken;
+- :class:`PerceptionAgent` encodes the newest frame whenever it is free
+  (frames it had no time for are dropped, as in the paper) and writes ``percept``;
+- :class:`AssociationAgent` runs phase 1's :class:`~mirror_imitation.experiment.phase1.Phase1Step`
+  on each percept of the mirror and, in phase 2, sets the imitator's goal G(A(key));
+- :class:`BabblingAgent` gives the learner a new goal G(z) when a movement is done;
+- :class:`TwinDriver` moves the twin through the test postures, holding each,
+  and records what the imitator did.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation.apps.live.blackboard import Blackboard, Entry
+from mirror_imitation.apps.live.clock import PHASE, Agent
+from mirror_imitation.core.joints import as_posture, mirror_posture, nmae_per_posture
+from mirror_imitation.experiment.phase1 import Frame, Phase1Step, latent_path
+from mirror_imitation.perception import ImageEncoder
+from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim import Body
+from mirror_imitation.sim.motion import steps_at_speed
+
+MIRROR_FRAME = "mirror.frame"
+TWIN_FRAME = "twin.frame"
+IMITATOR_FRAME = "imitator.frame"
+PERCEPT = "percept"
+PAIRS = "pairs"
+PHASE1_EVENT = "phase1.event"
+ANSWER = "imitator.answer"
+PHASE2_RESULT = "phase2.result"
+PHASE2_ERROR = "phase2.error"
+TWIN_DONE = "twin.done"
+
+
+@dataclass(frozen=True)
+class Goal:
+    """Where a body should go: the ``posture``, the ``waypoints`` on the way (the last is the posture),
+    the memory's ``latent`` answer it came from and the ``frame_time`` of the frame it answers."""
+
+    posture: np.ndarray
+    waypoints: np.ndarray
+    latent: np.ndarray | None = None
+    frame_time: float | None = None
+
+    @classmethod
+    def to(cls, posture: np.ndarray, **kwargs: Any) -> Goal:
+        """A goal reached by one straight joint-space movement."""
+        p = as_posture(posture)
+        return cls(p, p[None], **kwargs)
+
+
+@dataclass(frozen=True)
+class BodyState:
+    """A body's posture, the blackboard ``seq`` of the goal it moves to (0: none) and whether it moves."""
+
+    posture: np.ndarray
+    goal_seq: int
+    moving: bool
+
+
+class BodyView:
+    """A body and the lock that keeps one thread at a time posing and rendering it."""
+
+    def __init__(self, body: Body) -> None:
+        self.body = body
+        self._lock = threading.Lock()
+
+    def render(self, posture: np.ndarray) -> np.ndarray:
+        """The camera's image of the body in ``posture``."""
+        with self._lock:
+            self.body.set_posture(posture)
+            return self.body.render()
+
+
+@dataclass
+class CameraFrame:
+    """A picture: its ``index`` (per camera), the ``time`` and ``posture`` at which it was taken.
+
+    The image is rendered on first use (a picture is a pure function of the
+    posture), so with the simulated clock frames that no agent looks at cost nothing.
+    """
+
+    source: str
+    index: int
+    time: float
+    posture: np.ndarray
+    goal_seq: int
+    render: Callable[[np.ndarray], np.ndarray] | None = None
+    _image: np.ndarray | None = field(default=None, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    @property
+    def image(self) -> np.ndarray:
+        """The frame's RGB uint8 image."""
+        with self._lock:
+            if self._image is None:
+                if self.render is None:
+                    raise RuntimeError(f"frame {self.index} of {self.source} has no image")
+                self._image = self.render(self.posture)
+            return self._image
+
+    @classmethod
+    def of_image(cls, source: str, index: int, time: float, image: np.ndarray) -> CameraFrame:
+        """A frame of a given image (a video or a webcam: no posture is known)."""
+        return cls(source, index, time, np.full(10, np.nan), 0, None, image)
+
+
+@dataclass(frozen=True)
+class Percept:
+    """A frame's key F(image), the ``frame`` and how many frames of its source were ``dropped`` before it."""
+
+    key: np.ndarray
+    frame: CameraFrame
+    dropped: int
+
+
+class BodyAgent(Agent):
+    """Moves a body towards ``<body>.goal`` at ``speed`` deg/s (the fastest joint), one control tick a step."""
+
+    def __init__(self, body: str, start: np.ndarray, speed: float, period: float, phases: frozenset[int]) -> None:
+        self.name = f"{body}-body"
+        self.prefix = body
+        self.period = period
+        self.cost = 0.0
+        self.phases = phases
+        self.speed = speed
+        self.posture = as_posture(start)
+        self.goal_seq = 0
+        self.waypoints: list[np.ndarray] = []
+        self.last: float | None = None
+
+    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+        """Move for the time since the last tick; write the posture while moving and once on arrival."""
+        dt = self.period if self.last is None else max(now - self.last, 1e-6)
+        first = self.last is None
+        self.last = now
+        goal = board.read(f"{self.prefix}.goal")
+        if goal is not None and goal.seq != self.goal_seq:
+            self.goal_seq = goal.seq
+            self.waypoints = [np.asarray(w) for w in goal.value.waypoints]
+        if not self.waypoints:
+            if first:
+                return {
+                    f"{self.prefix}.posture": BodyState(self.posture.copy(), 0, False),
+                    f"{self.prefix}.arrived": 0,
+                }
+            return None
+        path = steps_at_speed(self.posture, self.waypoints[0], self.speed, dt)
+        if len(path) <= 1:
+            self.posture = as_posture(self.waypoints.pop(0))
+        else:
+            self.posture = path[0]
+        out: dict[str, Any] = {f"{self.prefix}.posture": BodyState(self.posture.copy(), self.goal_seq, True)}
+        if not self.waypoints:
+            out[f"{self.prefix}.posture"] = BodyState(self.posture.copy(), self.goal_seq, False)
+            out[f"{self.prefix}.arrived"] = self.goal_seq
+        return out
+
+
+class CameraAgent(Agent):
+    """Takes a picture of a body in its latest posture and writes it under ``frame_name``.
+
+    ``eager`` renders at once (the wall clock: the camera's real cost is
+    paid by the camera); otherwise on first use.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        view: BodyView,
+        posture_name: str,
+        frame_name: str,
+        *,
+        period: float,
+        cost: float,
+        phases: frozenset[int],
+        eager: bool,
+    ) -> None:
+        self.name = name
+        self.view = view
+        self.posture_name = posture_name
+        self.frame_name = frame_name
+        self.period, self.cost, self.phases, self.eager = period, cost, phases, eager
+        self.index = 0
+
+    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+        """One picture of the body as it is now."""
+        state: BodyState | None = board.value(self.posture_name)
+        posture = self.view.body.posture if state is None else state.posture
+        frame = CameraFrame(self.frame_name, self.index, now, posture, 0 if state is None else state.goal_seq)
+        frame.render = self.view.render
+        self.index += 1
+        if self.eager:
+            frame.image  # noqa: B018 - render now, in the camera's own time
+        return {self.frame_name: frame}
+
+
+class PerceptionAgent(Agent):
+    """Encodes the newest frame of the phase's camera whenever it is free; the frames it missed are dropped."""
+
+    name = "perception"
+
+    def __init__(
+        self, encoder: ImageEncoder, sources: Mapping[int, str], cost: float, prepare: Callable | None = None
+    ) -> None:
+        self.encoder = encoder
+        self.sources = dict(sources)
+        self.cost = cost
+        self.phases = frozenset(self.sources)
+        self.prepare = prepare
+        self.last_index: dict[str, int] = {}
+        self.dropped = 0
+
+    def trigger_for(self, phase: int) -> str | None:
+        """The frames of the phase's camera."""
+        return self.sources[phase]
+
+    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+        """Encode the newest frame."""
+        assert trigger is not None
+        frame: CameraFrame = trigger.value
+        image = frame.image if self.prepare is None else self.prepare(frame.image)
+        key = self.encoder.encode(image[None])[0]
+        dropped = frame.index - self.last_index.get(frame.source, -1) - 1
+        self.last_index[frame.source] = frame.index
+        self.dropped += dropped
+        return {PERCEPT: Percept(key, frame, dropped)}
+
+
+class AssociationAgent(Agent):
+    """Phase 1: offers each mirror percept's (key, H(posture at the frame's time)); phase 2: the imitator's goal.
+
+    Phase 1 is the shared :class:`~mirror_imitation.experiment.phase1.Phase1Step`;
+    it ends (``phase`` = 2) when the memory holds its pairs or after ``max_frames`` frames.
+    """
+
+    name = "association"
+
+    def __init__(self, step: Phase1Step, codec: PostureCodec, max_frames: int, cost: float) -> None:
+        self.phase1 = step
+        self.codec = codec
+        self.max_frames = max_frames
+        self.cost = cost
+        self.frames = 0
+        self.frames_per_goal: dict[int, int] = {}
+
+    def trigger_for(self, phase: int) -> str | None:
+        """Every percept."""
+        return PERCEPT
+
+    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+        """Decide one percept."""
+        assert trigger is not None
+        percept: Percept = trigger.value
+        if board.value(PHASE, 1) == 1:
+            if percept.frame.source != MIRROR_FRAME or self.phase1.done:
+                return None
+            return self._learn(percept)
+        if percept.frame.source == MIRROR_FRAME:
+            return None
+        answer, _ = self.phase1.memory.query(percept.key)
+        goal = Goal.to(self.codec.decode(answer), latent=answer, frame_time=percept.frame.time)
+        return {"learner.goal": goal, ANSWER: answer}
+
+    def _learn(self, percept: Percept) -> Mapping[str, Any]:
+        frame = percept.frame
+        value = self.codec.encode(frame.posture)
+        event = self.phase1(Frame(self.frames, frame.posture, value, percept.key))
+        self.frames += 1
+        self.frames_per_goal[frame.goal_seq] = self.frames_per_goal.get(frame.goal_seq, 0) + 1
+        out: dict[str, Any] = {
+            PAIRS: event.pairs,
+            PHASE1_EVENT: {"value": value.tolist(), "kept": event.kept, "pairs": event.pairs},
+        }
+        if event.full or self.frames >= self.max_frames:
+            out[PHASE] = 2
+        return out
+
+
+class BabblingAgent(Agent):
+    """Gives the learner a new goal G(z), z uniform in [-r, r]^2, when its movement is done (phase 1).
+
+    ``first`` latent points are visited before the random ones; ``path="latent"``
+    moves through G of the straight latent segment (waypoints ``step_deg`` apart).
+    """
+
+    name = "babbling"
+    phases = frozenset({1})
+
+    def __init__(
+        self,
+        codec: PostureCodec,
+        rng: np.random.Generator,
+        *,
+        latent_range: float,
+        path: str,
+        step_deg: float,
+        first: np.ndarray | None,
+        cost: float,
+    ) -> None:
+        self.codec, self.rng = codec, rng
+        self.latent_range, self.path, self.step_deg = latent_range, path, step_deg
+        self.queue = [] if first is None else list(np.atleast_2d(first))
+        self.cost = cost
+        self.here: np.ndarray | None = None
+        self.movements = 0
+
+    def trigger_for(self, phase: int) -> str | None:
+        """The learner's arrivals."""
+        return "learner.arrived"
+
+    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+        """A new goal if the learner arrived at the latest one."""
+        assert trigger is not None
+        goal = board.read("learner.goal")
+        if goal is not None and trigger.value != goal.seq:
+            return None
+        z = self.queue.pop(0) if self.queue else self.rng.uniform(-self.latent_range, self.latent_range, 2)
+        posture = as_posture(self.codec.decode(z))
+        if self.path == "latent" and self.here is not None:
+            waypoints = latent_path(self.codec, self.here, z, self.step_deg)
+        else:
+            waypoints = posture[None]
+        self.here = np.asarray(z, dtype=np.float64)
+        self.movements += 1
+        return {"learner.goal": Goal(posture, waypoints, latent=self.here), "babbling.movements": self.movements}
+
+
+@dataclass(frozen=True)
+class Shown:
+    """One posture the twin shows: its test set and index, the posture ``shown`` and the imitator's ``target``."""
+
+    set_key: str
+    index: int
+    shown: np.ndarray
+    target: np.ndarray
+
+
+class TwinDriver(Agent):
+    """Moves the twin through the test postures, holds each ``hold_s`` seconds, and records the imitation.
+
+    At the end of each hold it keeps the imitator's posture and the memory's
+    latest answer; every step it samples the twin's target and the
+    imitator's posture (the imitation error over time and the lag).
+    """
+
+    name = "twin-driver"
+    phases = frozenset({2})
+
+    def __init__(self, shows: list[Shown], hold_s: float, period: float, mirror: bool) -> None:
+        self.shows = shows
+        self.hold_s, self.period, self.mirror = hold_s, period, mirror
+        self.cost = 0.0
+        self.i = 0
+        self.hold_until: float | None = None
+        self.sent = False
+        self.taken: list[np.ndarray] = []
+        self.answers: list[np.ndarray] = []
+        self.trace: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self.started: float | None = None
+
+    @property
+    def done(self) -> bool:
+        """Whether every posture was shown and recorded."""
+        return self.i >= len(self.shows)
+
+    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+        """Sample the imitation, and move on to the next posture when the hold is over."""
+        if self.done:
+            return None
+        self.started = now if self.started is None else self.started
+        out: dict[str, Any] = {}
+        twin: BodyState | None = board.value("twin.posture")
+        learner: BodyState | None = board.value("learner.posture")
+        if twin is not None and learner is not None:
+            target = mirror_posture(twin.posture) if self.mirror else twin.posture
+            self.trace.append((now, target, learner.posture))
+            out[PHASE2_ERROR] = float(nmae_per_posture(learner.posture, target)[0])
+        show = self.shows[self.i]
+        if not self.sent:
+            self.sent = True
+            out["twin.goal"] = Goal.to(show.shown)
+            return out
+        goal = board.read("twin.goal")
+        if self.hold_until is None:
+            if goal is not None and board.value("twin.arrived") == goal.seq:
+                self.hold_until = now + self.hold_s
+            return out
+        if now < self.hold_until or learner is None:
+            return out
+        answer = board.value(ANSWER)
+        self.taken.append(learner.posture.copy())
+        self.answers.append(np.full(2, np.nan) if answer is None else np.asarray(answer))
+        error = float(nmae_per_posture(learner.posture, show.target)[0])
+        out[PHASE2_RESULT] = {"set": show.set_key, "index": show.index, "nmae": error, "done": self.i + 1}
+        self.i += 1
+        self.hold_until = None
+        self.sent = False
+        if self.done:
+            out[TWIN_DONE] = True
+        return out

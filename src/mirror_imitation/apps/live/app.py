@@ -1,0 +1,201 @@
+"""``mirror-imitation live``: a live run into a results folder, optionally shown on a dashboard.
+
+Everything that can fail is checked before the folder is made: the options,
+the files the run reads (and a saved ``--memory``'s key dimension), the port
+of the dashboard (bound at once). The folder then holds, as the batch run's
+does, ``config.json`` (the experiment's knobs: ``run --config`` repeats the
+batch run with them), ``live.json`` (the live knobs), ``memory.npz``,
+``phase1.npz``, ``metrics.json`` (the batch metrics over the postures shown,
+plus ``live``: the status, the lag, the frames per movement, each agent's
+rate and latency), ``timeline.npz`` (the imitation error over time) and the
+figures. The folder is locked while the run writes into it; Ctrl-C stops the
+run and writes what it had.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+import threading
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation import fileio
+from mirror_imitation.apps.live.session import LiveConfig, LiveOutcome, LiveSession, load_memory, score
+from mirror_imitation.apps.run import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
+from mirror_imitation.core.joints import nmae_per_posture
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.pipeline import Pipeline, build
+
+log = logging.getLogger(__name__)
+
+LIVE_FILE = "live.json"
+TIMELINE_FILE = "timeline.npz"
+
+
+@dataclass(frozen=True)
+class ServeOptions:
+    """Where the dashboard listens (127.0.0.1 by default) and whether it stays up after the run."""
+
+    host: str = "127.0.0.1"
+    port: int = 8765
+    stay: bool = True
+
+
+@dataclass
+class LiveReport:
+    """What :func:`run_live` did: the folder, the metrics written and the outcome."""
+
+    out: Path
+    metrics: dict[str, Any]
+    outcome: LiveOutcome
+
+
+def _with_memory_settings(config: ExperimentConfig, pipe: Pipeline, live: LiveConfig) -> tuple[Pipeline, Any]:
+    if live.memory is None:
+        return pipe, None
+    memory = load_memory(live.memory, pipe)
+    m = memory.metadata()
+    changed = config.override({"t": m["capacity"], "d": m["d"], "eps": m["eps"], "rule": m["rule"]})
+    if changed != config:
+        log.info("the memory section of config.json follows the saved memory %s", live.memory)
+    return replace(pipe, config=changed), memory
+
+
+def run_live(
+    config: ExperimentConfig,
+    live: LiveConfig,
+    out: str | Path,
+    *,
+    serve: ServeOptions | None = None,
+    announce: Any = None,
+) -> LiveReport:
+    """Run the live mode into folder ``out`` (new or empty); serve the dashboard if ``serve`` is given.
+
+    ``announce(text)`` is told the dashboard's address and when the run is over.
+    """
+    tell = announce or (lambda text: print(text, file=sys.stderr))
+    out = check_new_out(out)
+    if serve is not None:
+        from mirror_imitation.apps.live.server import require_server
+
+        require_server()
+    pipe, memory = _with_memory_settings(config, build(config), live)
+    sock = None
+    if serve is not None:
+        from mirror_imitation.apps.live.server import bind
+
+        sock = bind(serve.host, serve.port)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with locked(out):
+            fileio.write_json(out / CONFIG_FILE, pipe.config.to_dict())
+            fileio.write_json(out / LIVE_FILE, live.to_dict())
+            session = LiveSession(pipe, live, memory, display=serve is not None)
+            return _run(session, out, sock, serve, tell)
+    finally:
+        if sock is not None:
+            sock.close()
+
+
+def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None, tell: Any) -> LiveReport:
+    server = None
+    try:
+        if sock is not None and serve is not None:
+            from mirror_imitation.apps.live.server import Dashboard, DashboardServer
+
+            server = DashboardServer(sock)
+            dashboard = Dashboard(session)
+            server.start(dashboard)
+            tell(f"dashboard: {server.url}")
+        outcome = session.run()
+        metrics = write_results(out, session.pipe, outcome)
+        if server is not None:
+            server.dashboard.status = f"{outcome.status}: results in {out}"  # type: ignore[union-attr]
+            if serve is not None and serve.stay and outcome.status != "interrupted":
+                tell(f"the run is over ({outcome.status}); the dashboard stays at {server.url} until Ctrl-C")
+                _wait_for_interrupt()
+        return LiveReport(out, metrics, outcome)
+    finally:
+        if server is not None:
+            server.stop()
+        session.close()
+
+
+def _wait_for_interrupt() -> None:
+    stop = threading.Event()
+    previous = signal.getsignal(signal.SIGTERM)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    try:
+        while not stop.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, previous)
+
+
+def write_results(out: Path, pipe: Pipeline, outcome: LiveOutcome) -> dict[str, Any]:
+    """Write the memory, phase-1 record, timeline, metrics and figures of a live run into ``out``."""
+    record = outcome.record
+    if len(outcome.memory):
+        outcome.memory.save(out / MEMORY_FILE)
+    fileio.write_npz(
+        out / PHASE1_FILE,
+        postures=record.postures,
+        values=record.values,
+        kept=record.kept,
+        info=np.array([record.cap_hit, record.seconds]),
+    )
+    error = nmae_per_posture(outcome.trace_imitator, outcome.trace_target) if len(outcome.trace_t) else np.zeros(0)
+    fileio.write_npz(
+        out / TIMELINE_FILE,
+        t=outcome.trace_t,
+        target=outcome.trace_target,
+        imitator=outcome.trace_imitator,
+        nmae_percent=error,
+    )
+    result = score(pipe, outcome)
+    metrics: dict[str, Any] = result.metrics() if result is not None else {"pairs": len(outcome.memory)}
+    metrics["live"] = outcome.live_metrics()
+    fileio.write_json(out / METRICS_FILE, metrics)
+    _figures(out, outcome)
+    return metrics
+
+
+def _figures(out: Path, outcome: LiveOutcome) -> None:
+    from mirror_imitation.figures import plot_pairs
+
+    if len(outcome.record.kept):
+        plot_pairs(outcome.record.values, outcome.record.kept, out / "fig1_pairs.png")
+    if len(outcome.trace_t):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(7, 3))
+        ax.plot(outcome.trace_t, nmae_per_posture(outcome.trace_imitator, outcome.trace_target), lw=1)
+        ax.set_xlabel("clock time (s)")
+        ax.set_ylabel("NMAE to the twin's target (%)")
+        ax.set_title("imitation error over time (phase 2)")
+        fig.tight_layout()
+        fileio.save_figure(out / "phase2_error.png", lambda p: fig.savefig(p, dpi=100))
+        plt.close(fig)
+
+
+def summary_line(report: LiveReport) -> str:
+    """The last line ``live`` prints."""
+    m, live = report.metrics, report.metrics["live"]
+    nmae = f"NMAE {m['nmae_percent']:.2f}% over {m['n_postures']} postures" if "nmae_percent" in m else "no NMAE"
+    lag = "-" if live["lag_s"] is None else f"{live['lag_s']:.2f} s"
+    return (
+        f"{nmae}; {m['pairs']} pairs, {live['frames_per_movement_mean']} frames per movement, lag {lag}, "
+        f"status {live['status']}; results in {report.out}"
+    )

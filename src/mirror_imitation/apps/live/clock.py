@@ -1,0 +1,306 @@
+"""Agents and the two clocks that run them: the wall clock (threads) and the simulated clock (events).
+
+An :class:`Agent` does one ``step`` at a time: it reads the blackboard at
+the step's start and returns what it produced; the runner publishes that at
+the step's end. An agent runs every ``period`` seconds, or (with a
+``trigger``) whenever a newer entry of the trigger name exists, and only in
+its ``phases``.
+
+- :class:`WallClockRunner` runs every agent in its own thread in real time
+  (numpy, onnxruntime and PyBullet release the GIL), so slow and fast agents
+  overlap as on the robot; a step lasts what it lasts.
+- :class:`SimClockRunner` runs the same agents one step at a time in one
+  thread, on a simulated clock in which each step lasts the agent's
+  configured ``cost``. Events are ordered by (time, order of scheduling), so
+  a run is repeatable bit for bit and runs as fast as the machine allows.
+
+An agent that raises stops the run; the failure is kept by name in
+:attr:`Runner.failures` and written to the blackboard under ``errors``.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from mirror_imitation.apps.live.blackboard import Blackboard, BlackboardClosed, Entry
+
+log = logging.getLogger(__name__)
+
+PHASE = "phase"
+"""The blackboard name of the current phase (1: mirror, 2: imitation)."""
+ERRORS = "errors"
+"""The blackboard name of the agents' failures: a list of ``{"agent", "error"}``."""
+CLOCKS = ("wall", "sim")
+
+
+class Agent:
+    """One process of the live run: a ``step`` at a time, talking only through the blackboard.
+
+    Subclasses set ``name``, ``period`` (seconds between two step starts),
+    ``cost`` (the simulated seconds of a step), ``phases`` and, for
+    event-driven agents, override :meth:`trigger_for`.
+    """
+
+    name: str = "agent"
+    period: float = 0.0
+    cost: float = 0.0
+    phases: frozenset[int] = frozenset({1, 2})
+
+    def trigger_for(self, phase: int) -> str | None:
+        """The name whose newer entries start a step in ``phase`` (None: a periodic agent)."""
+        return None
+
+    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+        """Do one step at clock time ``now``; the values to publish (name -> value) or None."""
+        raise NotImplementedError
+
+
+@dataclass
+class AgentStats:
+    """What one agent did: steps that produced output, their clock seconds, real seconds and the last one."""
+
+    name: str
+    steps: int = 0
+    busy_s: float = 0.0
+    real_s: float = 0.0
+    first: float | None = None
+    last: float | None = None
+
+    def record(self, start: float, seconds: float, real: float) -> None:
+        """Count one productive step that began at ``start`` and lasted ``seconds`` (``real`` wall seconds)."""
+        self.steps += 1
+        self.busy_s += seconds
+        self.real_s += real
+        self.first = start if self.first is None else self.first
+        self.last = start
+
+    def summary(self, elapsed: float) -> dict[str, float | int | str]:
+        """Rate (productive steps per clock second while the agent worked), mean clock ms of a step
+        (its latency), mean real ms of a step, and the percent of the run's ``elapsed`` clock time it was busy."""
+        n = max(self.steps, 1)
+        span = 0.0 if self.first is None or self.last is None else self.last - self.first
+        rate = (self.steps - 1) / span if self.steps > 1 and span > 0 else 0.0
+        return {
+            "agent": self.name,
+            "steps": self.steps,
+            "rate_hz": round(rate, 3),
+            "latency_ms": round(1000 * self.busy_s / n, 2),
+            "real_ms": round(1000 * self.real_s / n, 2),
+            "busy_percent": round(100 * self.busy_s / elapsed, 1) if elapsed > 0 else 0.0,
+        }
+
+
+@dataclass(frozen=True)
+class AgentFailure:
+    """An agent that raised: its name and the error."""
+
+    agent: str
+    error: str
+
+
+class Runner:
+    """What both runners share: the agents, their stats, the stop condition and the failures."""
+
+    def __init__(self, board: Blackboard, agents: list[Agent], stop: Callable[[], bool]) -> None:
+        names = [a.name for a in agents]
+        if len(set(names)) != len(names):
+            raise ValueError(f"agent names must be unique, got {names}")
+        self.board = board
+        self.agents = agents
+        self.should_stop = stop
+        self.stats = {a.name: AgentStats(a.name) for a in agents}
+        self.failures: list[AgentFailure] = []
+        self._lock = threading.Lock()
+
+    def now(self) -> float:
+        """The clock's time in seconds since the run began."""
+        raise NotImplementedError
+
+    def _fail(self, agent: Agent, err: BaseException) -> None:
+        log.error("agent %s failed: %s: %s", agent.name, type(err).__name__, err, exc_info=err)
+        with self._lock:
+            self.failures.append(AgentFailure(agent.name, f"{type(err).__name__}: {err}"))
+            failures = [{"agent": f.agent, "error": f.error} for f in self.failures]
+        self.board.write(ERRORS, failures)
+
+    def _publish(self, outputs: Mapping[str, Any] | None, at: float) -> None:
+        for name, value in (outputs or {}).items():
+            self.board.write(name, value, time=at)
+
+    def agent_summary(self) -> list[dict[str, float | int | str]]:
+        """Each agent's rate and latency over the run so far."""
+        elapsed = self.now()
+        return [self.stats[a.name].summary(elapsed) for a in self.agents]
+
+
+class SimClock:
+    """A simulated clock: its time moves only when the runner moves it."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class SimClockRunner(Runner):
+    """All agents in one thread on a simulated clock: each step lasts the agent's ``cost``; repeatable."""
+
+    def __init__(
+        self, board: Blackboard, agents: list[Agent], stop: Callable[[], bool], clock: SimClock, until: float
+    ) -> None:
+        super().__init__(board, agents, stop)
+        self.clock = clock
+        self.until = until
+        self._events: list[tuple[float, int, int, Mapping[str, Any] | None]] = []
+        self._order = 0
+        self._parked: dict[int, str] = {}
+        self._seen: dict[int, int] = {}
+        self._next_start: dict[int, float] = {}
+
+    def now(self) -> float:
+        """The simulated time."""
+        return self.clock.t
+
+    def _schedule(self, at: float, index: int, outputs: Mapping[str, Any] | None = None) -> None:
+        self._order += 1
+        heapq.heappush(self._events, (at, self._order, index, outputs))
+
+    def run(self) -> None:
+        """Run events until the stop condition holds, an agent fails, or the clock passes ``until``."""
+        for index in range(len(self.agents)):
+            self._schedule(0.0, index)
+        while self._events and not self.failures and not self.board.closed:
+            at, _, index, outputs = heapq.heappop(self._events)
+            if at > self.until:
+                break
+            self.clock.t = at
+            if outputs is not None:
+                self._finish(index, at, outputs)
+            else:
+                self._start(index, at)
+            if self.should_stop():
+                break
+
+    def _start(self, index: int, at: float) -> None:
+        agent = self.agents[index]
+        phase = self.board.value(PHASE, 1)
+        if phase not in agent.phases:
+            self._parked[index] = PHASE
+            return
+        trigger_name = agent.trigger_for(phase)
+        entry = None
+        if trigger_name is not None:
+            entry = self.board.read(trigger_name)
+            if entry is None or entry.seq <= self._seen.get(index, 0):
+                self._parked[index] = trigger_name
+                return
+            self._seen[index] = entry.seq
+        t0 = time.perf_counter()
+        try:
+            outputs = agent.step(self.board, at, entry)
+        except Exception as err:  # noqa: BLE001 - any agent error stops the run and is reported by name
+            self._fail(agent, err)
+            return
+        if outputs is not None:
+            self.stats[agent.name].record(at, agent.cost, time.perf_counter() - t0)
+        self._schedule(at + agent.cost, index, dict(outputs or {}))
+        self._next_start[index] = at + max(agent.period, agent.cost)
+
+    def _finish(self, index: int, at: float, outputs: Mapping[str, Any]) -> None:
+        self._publish(outputs, at)
+        written = set(outputs)
+        for parked, name in sorted(self._parked.items()):
+            if name in written:
+                del self._parked[parked]
+                self._schedule(at, parked)
+        self._schedule(max(at, self._next_start.pop(index, at)), index)
+
+
+class WallClock:
+    """Seconds of real time since the clock was made."""
+
+    def __init__(self) -> None:
+        self._t0 = time.perf_counter()
+
+    def __call__(self) -> float:
+        return time.perf_counter() - self._t0
+
+
+class WallClockRunner(Runner):
+    """Every agent in its own thread, in real time."""
+
+    POLL_S = 0.2
+    """How long a waiting agent sleeps before it looks at the stop condition again."""
+
+    def __init__(
+        self, board: Blackboard, agents: list[Agent], stop: Callable[[], bool], clock: WallClock, until: float
+    ) -> None:
+        super().__init__(board, agents, stop)
+        self.clock = clock
+        self.until = until
+        self._threads: list[threading.Thread] = []
+
+    def now(self) -> float:
+        """Real seconds since the run began."""
+        return self.clock()
+
+    def _loop(self, agent: Agent) -> None:
+        seen = 0
+        board = self.board
+        try:
+            while not board.closed:
+                phase = board.value(PHASE, 1)
+                if phase not in agent.phases:
+                    entry = board.read(PHASE)
+                    board.wait(PHASE, after=0 if entry is None else entry.seq, timeout=self.POLL_S)
+                    continue
+                trigger_name = agent.trigger_for(phase)
+                entry = None
+                if trigger_name is not None:
+                    entry = board.wait(trigger_name, after=seen, timeout=self.POLL_S)
+                    if entry is None:
+                        continue
+                    seen = entry.seq
+                start = self.clock()
+                t0 = time.perf_counter()
+                outputs = agent.step(board, start, entry)
+                end = self.clock()
+                self._publish(outputs, end)
+                if outputs is not None:
+                    self.stats[agent.name].record(start, end - start, time.perf_counter() - t0)
+                rest = agent.period - (end - start)
+                if rest > 0:
+                    board.sleep(rest)
+        except BlackboardClosed:
+            return
+        except Exception as err:  # noqa: BLE001 - any agent error stops the run and is reported by name
+            self._fail(agent, err)
+            board.close()
+
+    def run(self) -> None:
+        """Start every agent's thread, wait for the stop condition (or ``until``), then stop them all."""
+        self._threads = [
+            threading.Thread(target=self._loop, args=(a,), name=f"live-{a.name}", daemon=True) for a in self.agents
+        ]
+        for thread in self._threads:
+            thread.start()
+        try:
+            while not self.board.closed and not self.should_stop() and self.clock() < self.until:
+                self.board.sleep(0.02)
+        finally:
+            self.shutdown()
+
+    def shutdown(self, timeout: float = 10.0) -> None:
+        """Close the board and join every agent thread (each finishes its current step)."""
+        self.board.close()
+        for thread in self._threads:
+            thread.join(timeout)
+            if thread.is_alive():
+                log.warning("agent thread %s did not stop within %.0f s", thread.name, timeout)

@@ -1,0 +1,235 @@
+"""The dashboard: a small ASGI app (Starlette, served by uvicorn) that streams a live run to browsers.
+
+``GET /`` is a static page (no build step); ``GET /events`` is a stream of
+server-sent events, one JSON message every :data:`TICK_S` seconds: the
+phase, the memory's fill, the latent values of phase 1 (kept red, redundant
+green, the paper's Fig. 1 right), the imitation results and running NMAE of
+phase 2, each agent's rate and latency, the agents' failures, and the
+newest mirror, twin and imitator images (JPEG, only when they changed).
+Every connection keeps its own cursor, so a reload or a second tab gets the
+whole story from the start. ``GET /state`` is the same message as JSON.
+
+:class:`DashboardServer` runs uvicorn in a thread on a socket bound before
+the run starts (so a busy port is an error before anything is written), and
+stops it cleanly.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import io
+import json
+import logging
+import socket
+import threading
+from collections.abc import AsyncIterator
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation.apps.live.agents import (
+    IMITATOR_FRAME,
+    MIRROR_FRAME,
+    PAIRS,
+    PHASE1_EVENT,
+    PHASE2_ERROR,
+    PHASE2_RESULT,
+    TWIN_FRAME,
+)
+from mirror_imitation.apps.live.clock import ERRORS, PHASE
+from mirror_imitation.apps.live.session import LiveSession
+
+log = logging.getLogger(__name__)
+
+TICK_S = 0.25
+"""Seconds between two messages to a browser."""
+IMAGES = {"mirror": MIRROR_FRAME, "twin": TWIN_FRAME, "imitator": IMITATOR_FRAME}
+
+
+def require_server() -> None:
+    """An error naming the extra to install if the dashboard's server packages are missing."""
+    import importlib.util
+
+    missing = [name for name in ("starlette", "uvicorn") if importlib.util.find_spec(name) is None]
+    if missing:
+        raise ModuleNotFoundError(
+            f"the dashboard needs {' and '.join(missing)}: install the live extra, pip install -e '.[live]'"
+        )
+
+
+def bind(host: str, port: int) -> socket.socket:
+    """A listening TCP socket on ``host:port``; a one-line error if the port is busy or the host unknown."""
+    if not 0 <= port <= 65535:
+        raise ValueError(f"--port must be in 0..65535, got {port}")
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        sock.bind((host, port))
+        sock.listen(64)
+    except OSError as err:
+        sock.close()
+        raise ValueError(
+            f"cannot serve the dashboard on {host}:{port} ({err.strerror or err}); the port is busy or the "
+            "address is not this machine's: choose another --port"
+        ) from None
+    return sock
+
+
+@dataclass
+class _Story:
+    """What happened so far, in order (shared by every browser)."""
+
+    points: list[list[float]] = field(default_factory=list)
+    results: list[dict[str, Any]] = field(default_factory=list)
+    errors: list[dict[str, str]] = field(default_factory=list)
+    error_now: float | None = None
+
+
+class Dashboard:
+    """The state a browser is shown, read from a live session's blackboard."""
+
+    def __init__(self, session: LiveSession) -> None:
+        self.session = session
+        self._sub = session.board.subscribe([PHASE1_EVENT, PHASE2_RESULT, PHASE2_ERROR, ERRORS])
+        self._story = _Story()
+        self._lock = threading.Lock()
+        self._jpeg: dict[str, tuple[int, str]] = {}
+        self.status = "running"
+        self.closing = False
+
+    def _update(self) -> None:
+        with self._lock:
+            for entry in self._sub.drain():
+                if entry.name == PHASE1_EVENT:
+                    v = entry.value
+                    self._story.points.append([round(v["value"][0], 4), round(v["value"][1], 4), int(v["kept"])])
+                elif entry.name == PHASE2_RESULT:
+                    self._story.results.append(entry.value)
+                elif entry.name == PHASE2_ERROR:
+                    self._story.error_now = entry.value
+                elif entry.name == ERRORS:
+                    self._story.errors = list(entry.value)
+
+    def _image(self, name: str) -> tuple[int, str] | None:
+        entry = self.session.board.read(IMAGES[name])
+        if entry is None:
+            return None
+        with self._lock:
+            cached = self._jpeg.get(name)
+            if cached is not None and cached[0] == entry.seq:
+                return cached
+        from PIL import Image
+
+        try:
+            pixels = entry.value.image
+        except Exception as err:  # noqa: BLE001 - a frame that cannot be rendered any more keeps the last image
+            log.debug("no image for %s: %s", name, err)
+            return cached
+        buffer = io.BytesIO()
+        Image.fromarray(np.ascontiguousarray(pixels)).save(buffer, format="JPEG", quality=80)
+        encoded = (entry.seq, "data:image/jpeg;base64," + base64.b64encode(buffer.getvalue()).decode())
+        with self._lock:
+            self._jpeg[name] = encoded
+        return encoded
+
+    def message(self, cursor: dict[str, Any]) -> dict[str, Any]:
+        """The next message for a browser whose ``cursor`` tells what it already has (updated in place)."""
+        self._update()
+        session = self.session
+        with self._lock:
+            points = self._story.points[cursor.get("points", 0) :]
+            results = self._story.results[cursor.get("results", 0) :]
+            cursor["points"] = len(self._story.points)
+            cursor["results"] = len(self._story.results)
+            errors = list(self._story.errors)
+            nmae = [r["nmae"] for r in self._story.results]
+            error_now = self._story.error_now
+        images = {}
+        for name in IMAGES:
+            got = self._image(name)
+            if got is not None and cursor.get(name) != got[0]:
+                images[name] = got[1]
+                cursor[name] = got[0]
+        return {
+            "status": self.status if not errors else "failed",
+            "clock": session.live.clock,
+            "phase": session.board.value(PHASE, 1),
+            "time_s": round(session.runner.now(), 2),
+            "pairs": session.board.value(PAIRS, len(session.memory)),
+            "capacity": session.memory.capacity,
+            "points": points,
+            "results": results,
+            "shown": len(nmae),
+            "to_show": session.sets.n_shown,
+            "nmae_running": round(float(np.mean(nmae)), 3) if nmae else None,
+            "error_now": None if error_now is None else round(error_now, 3),
+            "agents": session.runner.agent_summary(),
+            "errors": errors,
+            "images": images,
+        }
+
+
+def make_app(dashboard: Dashboard) -> Any:
+    """The Starlette app of the dashboard."""
+    from starlette.applications import Starlette
+    from starlette.requests import Request
+    from starlette.responses import HTMLResponse, JSONResponse, StreamingResponse
+    from starlette.routing import Route
+
+    page = resources.files("mirror_imitation.apps.live").joinpath("static/index.html").read_text(encoding="utf-8")
+
+    async def index(request: Request) -> HTMLResponse:
+        return HTMLResponse(page)
+
+    async def state(request: Request) -> JSONResponse:
+        return JSONResponse(dashboard.message({}))
+
+    async def events(request: Request) -> StreamingResponse:
+        async def stream() -> AsyncIterator[str]:
+            cursor: dict[str, Any] = {}
+            while not dashboard.closing:
+                if await request.is_disconnected():
+                    return
+                yield f"data: {json.dumps(dashboard.message(cursor))}\n\n"
+                await asyncio.sleep(TICK_S)
+
+        return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
+
+    return Starlette(routes=[Route("/", index), Route("/state", state), Route("/events", events)])
+
+
+class DashboardServer:
+    """uvicorn serving a :class:`Dashboard` in a background thread, on an already bound socket."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self.sock = sock
+        host, port = sock.getsockname()[:2]
+        self.url = f"http://{host if ':' not in host else f'[{host}]'}:{port}/"
+        self._server: Any = None
+        self._thread: threading.Thread | None = None
+        self.dashboard: Dashboard | None = None
+
+    def start(self, dashboard: Dashboard) -> None:
+        """Serve ``dashboard`` until :meth:`stop`."""
+        import uvicorn
+
+        self.dashboard = dashboard
+        config = uvicorn.Config(
+            make_app(dashboard), log_level="warning", timeout_graceful_shutdown=2, lifespan="off", access_log=False
+        )
+        self._server = uvicorn.Server(config)
+        self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [self.sock]}, name="dashboard")
+        self._thread.daemon = True
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Close every stream and stop the server."""
+        if self.dashboard is not None:
+            self.dashboard.closing = True
+        if self._server is not None:
+            self._server.should_exit = True
+        if self._thread is not None:
+            self._thread.join(10)
+        self.sock.close()

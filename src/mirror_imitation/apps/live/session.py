@@ -1,0 +1,385 @@
+"""One live run: the agents of both phases on one blackboard, run by a clock, and what they measured.
+
+:class:`LiveConfig` holds the knobs that the batch run does not have (the
+joint speed, the clock, the duration, the hold of each twin posture, the
+simulated cost of each agent, a saved memory to start phase 2 from).
+:class:`LiveSession` builds the agents from a
+:class:`~mirror_imitation.experiment.pipeline.Pipeline` and runs them:
+phase 1 at the mirror until the memory holds t pairs, then phase 2 with the
+twin moving through the test postures. :class:`LiveOutcome` is what came
+out: the memory, the phase-1 record, the imitation of every posture shown,
+the imitation error over time, the lag and each agent's rate.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation.apps.live.agents import (
+    IMITATOR_FRAME,
+    MIRROR_FRAME,
+    TWIN_DONE,
+    TWIN_FRAME,
+    AssociationAgent,
+    BabblingAgent,
+    BodyAgent,
+    BodyView,
+    CameraAgent,
+    PerceptionAgent,
+    Shown,
+    TwinDriver,
+)
+from mirror_imitation.apps.live.blackboard import Blackboard
+from mirror_imitation.apps.live.clock import (
+    CLOCKS,
+    PHASE,
+    Agent,
+    Runner,
+    SimClock,
+    SimClockRunner,
+    WallClock,
+    WallClockRunner,
+)
+from mirror_imitation.core.joints import REST_POSTURE, nmae_per_posture
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Phase1Step
+from mirror_imitation.experiment.phase2 import Imitation
+from mirror_imitation.experiment.pipeline import Pipeline
+from mirror_imitation.experiment.results import RunResult
+from mirror_imitation.experiment.testsets import TestSet, TestSets
+
+log = logging.getLogger(__name__)
+
+DEFAULT_JOINT_SPEED = 45.0
+"""Degrees per second of the fastest joint of a movement (the default)."""
+
+
+def _positive(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """The live run's own knobs.
+
+    ``joint_speed`` (deg/s of the fastest joint), ``clock`` (``wall`` or
+    ``sim``), ``duration`` (clock seconds; the run stops then at the latest),
+    ``hold_s`` (how long the twin holds each test posture after reaching it),
+    ``showcase`` (the twin also shows the 8 showcase postures first),
+    ``memory`` (start phase 2 from this saved memory), and the simulated
+    seconds of each agent's step (measured on this machine, 2 shared cores):
+    ``camera_s`` (a render), ``perception_s`` (an encoding; None: 0.1 s for a
+    ViT, 0.005 s for pixels), ``association_s``, ``babbling_s``,
+    ``body_period_s`` (the control tick) and ``driver_period_s`` (how often the
+    imitation is sampled).
+    """
+
+    joint_speed: float = DEFAULT_JOINT_SPEED
+    clock: str = "wall"
+    duration: float = 3600.0
+    hold_s: float = 2.0
+    showcase: bool = True
+    memory: str | None = None
+    camera_s: float = 0.055
+    perception_s: float | None = None
+    association_s: float = 0.002
+    babbling_s: float = 0.001
+    body_period_s: float = 0.02
+    driver_period_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "joint_speed", _positive("--joint-speed (deg/s of the fastest joint)", self.joint_speed)
+        )
+        if self.clock not in CLOCKS:
+            raise ValueError(f"--clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
+        _positive("--duration (seconds)", self.duration)
+        _positive("--hold (seconds)", self.hold_s)
+        for name in ("camera_s", "association_s", "babbling_s", "body_period_s", "driver_period_s"):
+            _positive(name, getattr(self, name))
+        if self.perception_s is not None:
+            _positive("perception_s", self.perception_s)
+
+    def perception_cost(self, encoder_name: str) -> float:
+        """The simulated seconds of one encoding by ``encoder_name``."""
+        if self.perception_s is not None:
+            return self.perception_s
+        return 0.005 if encoder_name.startswith("pixels") else 0.1
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready data."""
+        return asdict(self)
+
+
+@dataclass
+class LiveOutcome:
+    """What a live run produced."""
+
+    memory: AssociativeMemory
+    record: Phase1Record
+    sets: TestSets
+    imitations: dict[str, Imitation]
+    status: str
+    clock_s: float
+    real_s: float
+    phase1_s: float
+    agents: list[dict[str, Any]]
+    frames_per_movement: list[int]
+    dropped_frames: int
+    goal_latencies_s: list[float]
+    trace_t: np.ndarray
+    trace_target: np.ndarray
+    trace_imitator: np.ndarray
+    failures: list[dict[str, str]] = field(default_factory=list)
+
+    @property
+    def complete(self) -> bool:
+        """Whether the twin showed every posture."""
+        return sum(len(i.taken) for i in self.imitations.values()) == self.sets.n_shown
+
+    def lag_s(self, max_lag_s: float = 5.0) -> float | None:
+        """The delay that best aligns the imitator's posture with the twin's target (seconds)."""
+        n = len(self.trace_t)
+        if n < 4:
+            return None
+        dt = float(np.median(np.diff(self.trace_t)))
+        errors = []
+        for k in range(min(int(max_lag_s / dt) + 1, n - 2)):
+            errors.append(float(nmae_per_posture(self.trace_imitator[k:], self.trace_target[: n - k]).mean()))
+        return round(int(np.argmin(errors)) * dt, 3)
+
+    def live_metrics(self) -> dict[str, Any]:
+        """The live-mode keys of ``metrics.json``."""
+        fpm = self.frames_per_movement
+        error = nmae_per_posture(self.trace_imitator, self.trace_target) if len(self.trace_t) else np.zeros(0)
+        return {
+            "status": self.status,
+            "complete": self.complete,
+            "clock_seconds": round(self.clock_s, 3),
+            "real_seconds": round(self.real_s, 2),
+            "phase1_clock_seconds": round(self.phase1_s, 3),
+            "frames_per_movement_mean": round(float(np.mean(fpm)), 2) if fpm else None,
+            "frames_per_movement_median": float(np.median(fpm)) if fpm else None,
+            "movements": len(fpm),
+            "dropped_frames": self.dropped_frames,
+            "lag_s": self.lag_s(),
+            "frame_to_goal_latency_ms": round(1000 * float(np.mean(self.goal_latencies_s)), 2)
+            if self.goal_latencies_s
+            else None,
+            "error_over_time_mean_percent": round(float(error.mean()), 4) if len(error) else None,
+            "agents": self.agents,
+            "failures": self.failures,
+        }
+
+
+class LiveSession:
+    """The agents of one live run on a blackboard, ready to :meth:`run`.
+
+    Args:
+        pipe: the experiment's parts (encoder, codec, test sets).
+        live: the live knobs.
+        memory: a saved memory: phase 1 is skipped.
+        display: also render the imitator for a dashboard (phase 2).
+    """
+
+    def __init__(
+        self, pipe: Pipeline, live: LiveConfig, memory: AssociativeMemory | None = None, display: bool = False
+    ) -> None:
+        self.pipe, self.live = pipe, live
+        config = pipe.config
+        self.clock: Callable[[], float] = WallClock() if live.clock == "wall" else SimClock()
+        self.board = Blackboard(self.clock)
+        self.sets = self._shown_sets()
+        self.learned = memory is not None
+        self.memory = memory if memory is not None else pipe.new_memory()
+        self.recorder = Phase1Recorder()
+        self.learner, self.twin = pipe.learner(), pipe.twin()
+        eager = live.clock == "wall"
+        p1 = config.phase1
+        learner_view, twin_view = BodyView(self.learner), BodyView(self.twin)
+        self.association = AssociationAgent(
+            Phase1Step(self.memory, [self.recorder]), pipe.codec, p1.max_frames, live.association_s
+        )
+        self.driver = TwinDriver(self._shows(), live.hold_s, live.driver_period_s, p1.mirror)
+        self.perception = PerceptionAgent(
+            pipe.encoder, {1: MIRROR_FRAME, 2: TWIN_FRAME}, live.perception_cost(pipe.encoder.name)
+        )
+        both = frozenset({1, 2})
+        first = self.sets["showcase"].latents if p1.present_test and "showcase" in self.sets.sets else None
+        self.agents: list[Agent] = [
+            BodyAgent("learner", REST_POSTURE, live.joint_speed, live.body_period_s, both),
+            BodyAgent("twin", REST_POSTURE, live.joint_speed, live.body_period_s, frozenset({2})),
+            BabblingAgent(
+                pipe.codec,
+                np.random.default_rng(p1.seed),
+                latent_range=p1.latent_range,
+                path=p1.path,
+                step_deg=p1.step_deg,
+                first=first,
+                cost=live.babbling_s,
+            ),
+            CameraAgent(
+                "mirror-camera",
+                learner_view,
+                "learner.posture",
+                MIRROR_FRAME,
+                period=live.camera_s,
+                cost=live.camera_s,
+                phases=frozenset({1}),
+                eager=eager,
+            ),
+            CameraAgent(
+                "twin-camera",
+                twin_view,
+                "twin.posture",
+                TWIN_FRAME,
+                period=live.camera_s,
+                cost=live.camera_s,
+                phases=frozenset({2}),
+                eager=eager,
+            ),
+            self.perception,
+            self.association,
+            self.driver,
+        ]
+        if display:
+            self.agents.append(
+                CameraAgent(
+                    "imitator-view",
+                    learner_view,
+                    "learner.posture",
+                    IMITATOR_FRAME,
+                    period=0.2,
+                    cost=0.0,
+                    phases=frozenset({2}),
+                    eager=False,
+                )
+            )
+        self.goals = self.board.subscribe(["learner.goal", PHASE])
+        if self.learned:
+            self.board.write(PHASE, 2, time=0.0)
+        self.runner: Runner = self._runner()
+        self.status = "running"
+
+    def _shown_sets(self) -> TestSets:
+        sets = self.pipe.test_sets
+        keys = [k for k in sets if k != "showcase" or self.live.showcase]
+        return TestSets({k: sets[k] for k in keys}, sets.main)
+
+    def _shows(self) -> list[Shown]:
+        return [Shown(key, i, ts.shown[i], ts.target[i]) for key, ts in self.sets.items() for i in range(len(ts.shown))]
+
+    def _stop(self) -> bool:
+        return self.board.value(TWIN_DONE, False)
+
+    def _runner(self) -> Runner:
+        if isinstance(self.clock, SimClock):
+            return SimClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration)
+        assert isinstance(self.clock, WallClock)
+        return WallClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration)
+
+    def run(self) -> LiveOutcome:
+        """Run both phases (or phase 2 from the saved memory) until the twin is done, the duration is up,
+        an agent fails or Ctrl-C; the outcome of what was done. Call :meth:`close` after."""
+        t0 = time.perf_counter()
+        status = "done"
+        try:
+            self.runner.run()
+        except KeyboardInterrupt:
+            status = "interrupted"
+        finally:
+            if isinstance(self.runner, WallClockRunner):
+                self.runner.shutdown()
+            self.board.close()
+        if self.runner.failures:
+            status = "failed"
+        elif status == "done" and not self.driver.done:
+            status = "duration"
+        self.status = status
+        return self._outcome(status, time.perf_counter() - t0)
+
+    def close(self) -> None:
+        """Close both bodies (after the run and after the dashboard stopped showing their images)."""
+        self.learner.close()
+        self.twin.close()
+
+    def _outcome(self, status: str, real_s: float) -> LiveOutcome:
+        goals = self.goals.drain()
+        phase_entries = [e for e in goals if e.name == PHASE]
+        phase1_s = 0.0 if self.learned or not phase_entries else phase_entries[0].time
+        latencies = [
+            e.time - e.value.frame_time for e in goals if e.name == "learner.goal" and e.value.frame_time is not None
+        ]
+        if self.recorder.postures:
+            record = self.recorder.record(not self.memory.full, phase1_s)
+        else:
+            record = Phase1Record(np.zeros((0, 10)), np.zeros((0, 2)), np.zeros(0, bool), False, 0.0)
+        imitations: dict[str, Imitation] = {}
+        done = len(self.driver.taken)
+        start = 0
+        for key, ts in self.sets.items():
+            n = max(0, min(len(ts.shown), done - start))
+            if n:
+                imitations[key] = Imitation(
+                    np.stack(self.driver.answers[start : start + n]), np.stack(self.driver.taken[start : start + n])
+                )
+            start += len(ts.shown)
+        trace = self.driver.trace
+        fpm = [n for seq, n in sorted(self.association.frames_per_goal.items()) if seq > 0]
+        return LiveOutcome(
+            memory=self.memory,
+            record=record,
+            sets=self.sets,
+            imitations=imitations,
+            status=status,
+            clock_s=self.runner.now(),
+            real_s=real_s,
+            phase1_s=phase1_s,
+            agents=self.runner.agent_summary(),
+            frames_per_movement=fpm,
+            dropped_frames=self.perception.dropped,
+            goal_latencies_s=latencies,
+            trace_t=np.array([t for t, _, _ in trace]),
+            trace_target=np.array([p for _, p, _ in trace]).reshape(-1, 10),
+            trace_imitator=np.array([p for _, _, p in trace]).reshape(-1, 10),
+            failures=[{"agent": f.agent, "error": f.error} for f in self.runner.failures],
+        )
+
+
+def score(pipe: Pipeline, outcome: LiveOutcome) -> RunResult | None:
+    """The batch run's metrics over the postures the twin showed (None if none of the main set was shown)."""
+    if outcome.sets.main not in outcome.imitations:
+        return None
+    sets = {}
+    for key, imitation in outcome.imitations.items():
+        ts = outcome.sets[key]
+        n = len(imitation.taken)
+        sets[key] = TestSet(
+            ts.name,
+            ts.shown[:n],
+            ts.target[:n],
+            None if ts.raw is None else ts.raw[:n],
+            None if ts.latents is None else ts.latents[:n],
+        )
+    record = outcome.record
+    imitations = {k: Imitation(np.nan_to_num(v.answers), v.taken) for k, v in outcome.imitations.items()}
+    scored = Pipeline(pipe.config, pipe.encoder, pipe.codec, TestSets(sets, outcome.sets.main))
+    return scored.score(outcome.memory, record, imitations, outcome.clock_s - outcome.phase1_s)
+
+
+def load_memory(path: str | Path, pipe: Pipeline) -> AssociativeMemory:
+    """A saved memory for phase 2, checked against the encoder (key dimension and name)."""
+    memory = AssociativeMemory.load(path, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.encoder.name)
+    if len(memory) == 0:
+        raise ValueError(f"{path} holds no pairs; phase 2 needs a memory that phase 1 filled")
+    return memory
