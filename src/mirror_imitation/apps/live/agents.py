@@ -28,7 +28,7 @@ import numpy as np
 
 from mirror_imitation.apps.live.blackboard import Blackboard, Entry
 from mirror_imitation.apps.live.clock import PHASE, Agent
-from mirror_imitation.core.joints import as_posture, mirror_posture, nmae_per_posture
+from mirror_imitation.core.joints import REST_POSTURE, as_posture, mirror_posture, nmae_per_posture
 from mirror_imitation.experiment.phase1 import Frame, Phase1Step, latent_path
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
@@ -173,7 +173,7 @@ class BodyAgent(Agent):
 
 
 class CameraAgent(Agent):
-    """Takes a picture of a body in its latest posture and writes it under ``frame_name``.
+    """Takes a picture of a body in its latest posture (``render(posture)``) and writes it under ``frame_name``.
 
     ``eager`` renders at once (the wall clock: the camera's real cost is
     paid by the camera); otherwise on first use.
@@ -182,7 +182,7 @@ class CameraAgent(Agent):
     def __init__(
         self,
         name: str,
-        view: BodyView,
+        render: Callable[[np.ndarray], np.ndarray],
         posture_name: str,
         frame_name: str,
         *,
@@ -192,7 +192,7 @@ class CameraAgent(Agent):
         eager: bool,
     ) -> None:
         self.name = name
-        self.view = view
+        self.render = render
         self.posture_name = posture_name
         self.frame_name = frame_name
         self.period, self.cost, self.phases, self.eager = period, cost, phases, eager
@@ -201,9 +201,9 @@ class CameraAgent(Agent):
     def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """One picture of the body as it is now."""
         state: BodyState | None = board.value(self.posture_name)
-        posture = self.view.body.posture if state is None else state.posture
+        posture = REST_POSTURE if state is None else state.posture
         frame = CameraFrame(self.frame_name, self.index, now, posture, 0 if state is None else state.goal_seq)
-        frame.render = self.view.render
+        frame.render = self.render
         self.index += 1
         if self.eager:
             frame.image  # noqa: B018 - render now, in the camera's own time

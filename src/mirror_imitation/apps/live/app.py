@@ -18,6 +18,8 @@ import logging
 import signal
 import sys
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -96,7 +98,8 @@ def run_live(
             fileio.write_json(out / CONFIG_FILE, pipe.config.to_dict())
             fileio.write_json(out / LIVE_FILE, live.to_dict())
             session = LiveSession(pipe, live, memory, display=serve is not None)
-            return _run(session, out, sock, serve, tell)
+            with interrupts():
+                return _run(session, out, sock, serve, tell)
     finally:
         if sock is not None:
             sock.close()
@@ -127,18 +130,31 @@ def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None,
 
 
 def _wait_for_interrupt() -> None:
-    stop = threading.Event()
-    previous = signal.getsignal(signal.SIGTERM)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
-        while not stop.wait(0.5):
-            pass
+        while True:
+            threading.Event().wait(0.5)
     except KeyboardInterrupt:
-        pass
+        return
+
+
+@contextmanager
+def interrupts() -> Iterator[None]:
+    """Ctrl-C and SIGTERM raise KeyboardInterrupt in the main thread, even where the shell ignored SIGINT."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
     finally:
-        if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous[0])
+        signal.signal(signal.SIGTERM, previous[1])
 
 
 def write_results(out: Path, pipe: Pipeline, outcome: LiveOutcome) -> dict[str, Any]:

@@ -63,7 +63,7 @@ class Agent:
 
 @dataclass
 class AgentStats:
-    """What one agent did: steps that produced output, their clock seconds, real seconds and the last one."""
+    """What one agent did: its steps, their clock seconds and real seconds, the first and last start."""
 
     name: str
     steps: int = 0
@@ -73,7 +73,7 @@ class AgentStats:
     last: float | None = None
 
     def record(self, start: float, seconds: float, real: float) -> None:
-        """Count one productive step that began at ``start`` and lasted ``seconds`` (``real`` wall seconds)."""
+        """Count one step that began at ``start`` and lasted ``seconds`` (``real`` wall seconds)."""
         self.steps += 1
         self.busy_s += seconds
         self.real_s += real
@@ -81,7 +81,7 @@ class AgentStats:
         self.last = start
 
     def summary(self, elapsed: float) -> dict[str, float | int | str]:
-        """Rate (productive steps per clock second while the agent worked), mean clock ms of a step
+        """Rate (steps per clock second while the agent ran), mean clock ms of a step
         (its latency), mean real ms of a step, and the percent of the run's ``elapsed`` clock time it was busy."""
         n = max(self.steps, 1)
         span = 0.0 if self.first is None or self.last is None else self.last - self.first
@@ -208,8 +208,7 @@ class SimClockRunner(Runner):
         except Exception as err:  # noqa: BLE001 - any agent error stops the run and is reported by name
             self._fail(agent, err)
             return
-        if outputs is not None:
-            self.stats[agent.name].record(at, agent.cost, time.perf_counter() - t0)
+        self.stats[agent.name].record(at, agent.cost, time.perf_counter() - t0)
         self._schedule(at + agent.cost, index, dict(outputs or {}))
         self._next_start[index] = at + max(agent.period, agent.cost)
 
@@ -273,8 +272,7 @@ class WallClockRunner(Runner):
                 outputs = agent.step(board, start, entry)
                 end = self.clock()
                 self._publish(outputs, end)
-                if outputs is not None:
-                    self.stats[agent.name].record(start, end - start, time.perf_counter() - t0)
+                self.stats[agent.name].record(start, end - start, time.perf_counter() - t0)
                 rest = agent.period - (end - start)
                 if rest > 0:
                     board.sleep(rest)

@@ -48,7 +48,7 @@ from mirror_imitation.apps.live.clock import (
     WallClock,
     WallClockRunner,
 )
-from mirror_imitation.core.joints import REST_POSTURE, nmae_per_posture
+from mirror_imitation.core.joints import RANGE_SPAN_DEG, REST_POSTURE, nmae_per_posture
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Phase1Step
 from mirror_imitation.experiment.phase2 import Imitation
@@ -76,7 +76,9 @@ class LiveConfig:
     ``sim``), ``duration`` (clock seconds; the run stops then at the latest),
     ``hold_s`` (how long the twin holds each test posture after reaching it),
     ``showcase`` (the twin also shows the 8 showcase postures first),
-    ``memory`` (start phase 2 from this saved memory), and the simulated
+    ``memory`` (start phase 2 from this saved memory), ``render_process``
+    (with the wall clock, the cameras render in child processes, because
+    PyBullet holds the GIL while it renders), and the simulated
     seconds of each agent's step (measured on this machine, 2 shared cores):
     ``camera_s`` (a render), ``perception_s`` (an encoding; None: 0.1 s for a
     ViT, 0.005 s for pixels), ``association_s``, ``babbling_s``,
@@ -90,6 +92,7 @@ class LiveConfig:
     hold_s: float = 2.0
     showcase: bool = True
     memory: str | None = None
+    render_process: bool = True
     camera_s: float = 0.055
     perception_s: float | None = None
     association_s: float = 0.002
@@ -148,15 +151,23 @@ class LiveOutcome:
         return sum(len(i.taken) for i in self.imitations.values()) == self.sets.n_shown
 
     def lag_s(self, max_lag_s: float = 5.0) -> float | None:
-        """The delay that best aligns the imitator's posture with the twin's target (seconds)."""
+        """The delay (seconds) by which the imitator's movements best follow the twin's target movements.
+
+        The lag maximises the correlation of the two joint velocities (each
+        joint scaled by its range), so a constant imitation error does not bias it;
+        None when the twin did not move while it was sampled.
+        """
         n = len(self.trace_t)
         if n < 4:
             return None
         dt = float(np.median(np.diff(self.trace_t)))
-        errors = []
-        for k in range(min(int(max_lag_s / dt) + 1, n - 2)):
-            errors.append(float(nmae_per_posture(self.trace_imitator[k:], self.trace_target[: n - k]).mean()))
-        return round(int(np.argmin(errors)) * dt, 3)
+        v_target = np.diff(self.trace_target, axis=0) / RANGE_SPAN_DEG
+        v_imitator = np.diff(self.trace_imitator, axis=0) / RANGE_SPAN_DEG
+        if not np.any(v_target):
+            return None
+        m = len(v_target)
+        scores = [float(np.sum(v_imitator[k:] * v_target[: m - k])) for k in range(min(int(max_lag_s / dt) + 1, m))]
+        return round(int(np.argmax(scores)) * dt, 3)
 
     def live_metrics(self) -> dict[str, Any]:
         """The live-mode keys of ``metrics.json``."""
@@ -207,6 +218,14 @@ class LiveSession:
         eager = live.clock == "wall"
         p1 = config.phase1
         learner_view, twin_view = BodyView(self.learner), BodyView(self.twin)
+        self._processes: list[Any] = []
+        mirror_render, twin_render = learner_view.render, twin_view.render
+        if eager and live.render_process:
+            from mirror_imitation.apps.live.render import RenderProcess
+
+            for body in (self.learner, self.twin):
+                self._processes.append(RenderProcess(config.body.backend, body.appearance, body.camera))
+            mirror_render, twin_render = self._processes[0].render, self._processes[1].render
         self.association = AssociationAgent(
             Phase1Step(self.memory, [self.recorder]), pipe.codec, p1.max_frames, live.association_s
         )
@@ -230,7 +249,7 @@ class LiveSession:
             ),
             CameraAgent(
                 "mirror-camera",
-                learner_view,
+                mirror_render,
                 "learner.posture",
                 MIRROR_FRAME,
                 period=live.camera_s,
@@ -240,7 +259,7 @@ class LiveSession:
             ),
             CameraAgent(
                 "twin-camera",
-                twin_view,
+                twin_render,
                 "twin.posture",
                 TWIN_FRAME,
                 period=live.camera_s,
@@ -256,7 +275,7 @@ class LiveSession:
             self.agents.append(
                 CameraAgent(
                     "imitator-view",
-                    learner_view,
+                    learner_view.render,
                     "learner.posture",
                     IMITATOR_FRAME,
                     period=0.2,
@@ -310,6 +329,8 @@ class LiveSession:
 
     def close(self) -> None:
         """Close both bodies (after the run and after the dashboard stopped showing their images)."""
+        for process in self._processes:
+            process.close()
         self.learner.close()
         self.twin.close()
 

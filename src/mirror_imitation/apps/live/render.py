@@ -1,0 +1,97 @@
+"""Rendering in a separate process, for the wall clock.
+
+PyBullet's software renderer holds the GIL while it draws (measured here: a
+thread that ticks every 20 ms ticks every 68 ms on average while another
+thread renders, but every 22 ms while another thread runs the ViT in
+onnxruntime). A camera agent that renders in a thread therefore stalls the
+body's control loop and every other Python agent. :class:`RenderProcess`
+owns its own body in a child process; the camera's thread only waits on a
+pipe, which releases the GIL. The same posture gives the same pixels in any
+process, so the frames do not change.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import threading
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation.sim import make_body
+from mirror_imitation.sim.scene import Appearance, Camera
+
+log = logging.getLogger(__name__)
+
+START_TIMEOUT_S = 60.0
+
+
+def _serve(conn: Connection, backend: str, appearance: Appearance, camera: Camera) -> None:
+    try:
+        body = make_body(backend, appearance, camera)
+    except Exception as err:  # noqa: BLE001 - the parent reports it
+        conn.send(("error", f"{type(err).__name__}: {err}"))
+        return
+    conn.send(("ready", None))
+    try:
+        while True:
+            posture = conn.recv()
+            if posture is None:
+                break
+            try:
+                body.set_posture(posture)
+                conn.send(("image", body.render()))
+            except Exception as err:  # noqa: BLE001 - the parent raises it in the camera agent
+                conn.send(("error", f"{type(err).__name__}: {err}"))
+    except (EOFError, KeyboardInterrupt):
+        pass
+    finally:
+        body.close()
+
+
+class RenderProcess:
+    """A body of ``backend`` with this appearance and camera, rendered in a child process."""
+
+    def __init__(self, backend: str, appearance: Appearance, camera: Camera) -> None:
+        ctx = multiprocessing.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_serve, args=(child, backend, appearance, camera), daemon=True)
+        self._proc.start()
+        child.close()
+        self._lock = threading.Lock()
+        if not self._conn.poll(START_TIMEOUT_S):
+            self.close()
+            raise RuntimeError(f"the render process did not start within {START_TIMEOUT_S:.0f} s")
+        kind, message = self._conn.recv()
+        if kind != "ready":
+            self.close()
+            raise RuntimeError(f"the render process could not build the body: {message}")
+
+    def render(self, posture: np.ndarray) -> np.ndarray:
+        """The camera's image of the body in ``posture``."""
+        with self._lock:
+            self._conn.send(np.asarray(posture, dtype=np.float64))
+            kind, payload = self._conn.recv()
+        if kind != "image":
+            raise RuntimeError(f"the render process failed: {payload}")
+        return payload
+
+    def close(self) -> None:
+        """Stop the child process (idempotent)."""
+        try:
+            self._conn.send(None)
+        except (OSError, ValueError):
+            pass
+        self._proc.join(5)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(5)
+        self._conn.close()
+
+    def __enter__(self) -> RenderProcess:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()

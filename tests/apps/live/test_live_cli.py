@@ -1,0 +1,76 @@
+"""``mirror-imitation live``: one clear error line before anything is written, and a small sim-clock run."""
+
+import socket
+
+import numpy as np
+import pytest
+
+from mirror_imitation.cli import main
+from mirror_imitation.core.memory import AssociativeMemory
+
+SMALL = ["--clock", "sim", "--encoder", "pixels:16", "--t", "5", "--n-test", "2", "--no-showcase", "-q"]
+
+
+def _error(capsys) -> str:
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
+    assert len(lines) == 1, lines
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--joint-speed", "0"], "--joint-speed (deg/s of the fastest joint) must be a positive number"),
+        (["--joint-speed", "-5"], "must be a positive number"),
+        (["--duration", "0"], "--duration (seconds) must be a positive number"),
+        (["--memory", "nowhere.npz"], "memory file not found"),
+        (["--resume", "x"], "cannot be resumed"),
+        (["--source", "radio"], "--source"),
+        (["--serve", "--port", "70000"], "--port must be in 0..65535"),
+    ],
+)
+def test_bad_input_is_one_error_line_and_no_folder(tmp_path, capsys, extra, message) -> None:
+    out = tmp_path / "out"
+    assert main(["live", *SMALL, "--out", str(out), *extra]) == 2
+    assert message in _error(capsys)
+    assert not out.exists()
+
+
+def test_a_busy_port_is_an_error_before_anything_is_written(tmp_path, capsys) -> None:
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen(1)
+        port = busy.getsockname()[1]
+        out = tmp_path / "out"
+        assert main(["live", *SMALL, "--out", str(out), "--serve", "--port", str(port)]) == 2
+    line = _error(capsys)
+    assert f"127.0.0.1:{port}" in line and "choose another --port" in line
+    assert not out.exists()
+
+
+def test_a_memory_of_another_key_dimension_is_refused(tmp_path, capsys) -> None:
+    memory = AssociativeMemory(384, 2, capacity=5, encoder="dinov2-vits14[cls]")
+    memory.add(np.ones(384, np.float32), np.zeros(2))
+    memory.save(tmp_path / "m.npz")
+    out = tmp_path / "out"
+    assert main(["live", *SMALL, "--out", str(out), "--memory", str(tmp_path / "m.npz")]) == 2
+    line = _error(capsys)
+    assert "dimension 384" in line and "dimension 768" in line
+    assert not out.exists()
+
+
+def test_an_existing_folder_is_never_overwritten(tmp_path, capsys) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    assert main(["live", *SMALL, "--out", str(out)]) == 2
+    assert "never overwritten" in _error(capsys)
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]
+
+
+@pytest.mark.e2e
+def test_live_prints_its_summary(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    assert main(["live", *SMALL, "--joint-speed", "180", "--hold", "0.3", "--out", str(out)]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("NMAE ") and "5 pairs" in last and "status done" in last and str(out) in last

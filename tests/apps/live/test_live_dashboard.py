@@ -1,0 +1,116 @@
+"""The dashboard in a real headless Chromium: ``live --serve`` as a user starts it, watched as a user would.
+
+Needs Debian's ``chromium`` and the ``playwright`` package (``.ci/run``
+installs both); skipped with the reason when either is missing.
+"""
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.e2e
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+SCREENSHOT_COPY = "MIRROR_IMITATION_SCREENSHOT"
+"""If set, the test also copies its screenshot to this path (the README's picture is made so)."""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_for_line(proc: subprocess.Popen, needle: str, timeout: float) -> str:
+    deadline = time.monotonic() + timeout
+    seen = []
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if not line:
+            if proc.poll() is not None:
+                break
+            continue
+        seen.append(line)
+        if needle in line:
+            return line
+    raise AssertionError(f"{needle!r} not printed within {timeout} s; stderr: {''.join(seen)}")
+
+
+@pytest.fixture
+def served(tmp_path):
+    if CHROMIUM is None:
+        pytest.skip("no chromium on this machine: apt-get install -y chromium (see .ci/run)")
+    pytest.importorskip("playwright.sync_api", reason="the playwright package is missing: pip install playwright")
+    pytest.importorskip("starlette", reason="the live extra is missing: pip install -e '.[live]'")
+    port = _free_port()
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "mirror_imitation.cli", "live", "--serve", "--port", str(port), "--out", str(out)]
+    argv += ["--encoder", "pixels:16", "--t", "60", "--n-test", "2", "--no-showcase", "--joint-speed", "60"]
+    argv += ["--hold", "1"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        line = _wait_for_line(proc, "dashboard: http://127.0.0.1:", timeout=60)
+        yield proc, line.split("dashboard: ", 1)[1].strip(), out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+
+
+def test_the_dashboard_shows_the_robot_learning(served, tmp_path) -> None:
+    from playwright.sync_api import sync_playwright
+
+    proc, url, out = served
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1100, "height": 980})
+        page.goto(url)
+        page.wait_for_function("Number(document.getElementById('pairs').textContent) > 0", timeout=30_000)
+        first = int(page.inner_text("#pairs"))
+        page.wait_for_function(f"Number(document.getElementById('pairs').textContent) > {first}", timeout=30_000)
+        page.wait_for_function(
+            "document.getElementById('img-mirror').src.startsWith('data:image/jpeg')", timeout=10_000
+        )
+        assert page.evaluate("document.getElementById('img-mirror').naturalWidth") == 224
+        assert int(page.get_attribute("#latent", "data-points")) > 0
+        red = page.evaluate(
+            """() => { const c = document.getElementById('latent'), d = c.getContext('2d')
+                   .getImageData(0, 0, c.width, c.height).data; let n = 0;
+                   for (let i = 0; i < d.length; i += 4) if (d[i] > 180 && d[i + 1] < 80 && d[i + 2] < 80) n++;
+                   return n; }"""
+        )
+        assert red > 20, "the latent plot shows no kept (red) points"
+        # A second tab and a reload both get the whole story, not just what comes next.
+        other = browser.new_page()
+        other.goto(url)
+        other.wait_for_function("Number(document.getElementById('latent').dataset.points) > 0", timeout=10_000)
+        page.reload()
+        page.wait_for_function(f"Number(document.getElementById('latent').dataset.points) >= {first}", timeout=10_000)
+        # Phase 2: the twin moves, the imitator follows and the running NMAE appears.
+        page.wait_for_function("document.getElementById('nmae').textContent.endsWith('%')", timeout=60_000)
+        page.wait_for_function("document.getElementById('status').textContent.startsWith('done')", timeout=60_000)
+        assert page.evaluate("document.getElementById('img-twin').src.startsWith('data:image/jpeg')")
+        rows = page.eval_on_selector_all("#agents tbody tr", "rows => rows.map(r => r.cells[0].textContent)")
+        assert {"perception", "association", "mirror-camera", "learner-body"} <= set(rows)
+        assert page.inner_text("#errors") == ""
+        shot = tmp_path / "live-dashboard.png"
+        page.screenshot(path=str(shot), full_page=True)
+        browser.close()
+    assert shot.stat().st_size > 10_000
+    if os.environ.get(SCREENSHOT_COPY):
+        shutil.copyfile(shot, Path(os.environ[SCREENSHOT_COPY]))
+    # Ctrl-C stops the server cleanly; the results folder is whole.
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(20) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["pairs"] == 60 and metrics["live"]["status"] == "done" and metrics["live"]["complete"]
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", int(url.rsplit(":", 1)[1].strip("/"))))

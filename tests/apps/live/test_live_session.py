@@ -1,0 +1,106 @@
+"""End to end: live runs on the simulated clock with the real simulator, encoders, VAE and memory."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mirror_imitation.apps.live.app import run_live
+from mirror_imitation.apps.live.session import LiveConfig
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.config import ExperimentConfig
+
+pytestmark = pytest.mark.e2e
+
+SMALL = dict(t=5, n_test=2, dataset_n=240)
+LIVE = LiveConfig(clock="sim", joint_speed=90.0, hold_s=0.5, showcase=False)
+REAL_TIME = ("seconds_phase1", "seconds_phase2")
+REAL_LIVE = ("real_seconds", "agents")
+
+
+def _strip(metrics: dict) -> dict:
+    out = {k: v for k, v in metrics.items() if k not in REAL_TIME}
+    out["live"] = {k: v for k, v in metrics["live"].items() if k not in REAL_LIVE}
+    return out
+
+
+def _memory(out) -> AssociativeMemory:
+    return AssociativeMemory.load(out / "memory.npz")
+
+
+@pytest.fixture(scope="module")
+def pixels_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("live") / "a"
+    config = ExperimentConfig.from_preset("paper", encoder="pixels:16", **SMALL)
+    report = run_live(config, LIVE, out, announce=lambda text: None)
+    return config, out, report
+
+
+def test_a_live_run_writes_its_results_folder(pixels_run) -> None:
+    config, out, report = pixels_run
+    for name in ("config.json", "live.json", "memory.npz", "phase1.npz", "metrics.json", "timeline.npz"):
+        assert (out / name).is_file(), name
+    assert (out / "fig1_pairs.png").is_file() and (out / "phase2_error.png").is_file()
+    assert ExperimentConfig.from_dict(json.loads((out / "config.json").read_text())) == config
+    assert LiveConfig(**json.loads((out / "live.json").read_text())) == LIVE
+    metrics = json.loads((out / "metrics.json").read_text())
+    live = metrics["live"]
+    assert live["status"] == "done" and live["complete"]
+    assert metrics["pairs"] == 5 and metrics["n_postures"] == 2
+    assert 0 <= metrics["nmae_percent"] < 100 and np.isfinite(metrics["nmae_raw_percent"])
+    assert live["frames_per_movement_mean"] >= 1 and live["movements"] >= 1
+    assert live["lag_s"] is not None and 0 <= live["lag_s"] <= 5
+    assert live["frame_to_goal_latency_ms"] > 0
+    agents = {a["agent"]: a for a in live["agents"]}
+    assert {"learner-body", "mirror-camera", "perception", "association", "babbling", "twin-driver"} <= set(agents)
+    assert agents["perception"]["latency_ms"] == pytest.approx(5.0)
+    assert agents["mirror-camera"]["rate_hz"] == pytest.approx(1 / 0.055, rel=0.01)
+    with np.load(out / "timeline.npz") as z:
+        assert len(z["t"]) > 10 and z["target"].shape == z["imitator"].shape == (len(z["t"]), 10)
+        assert np.all(np.diff(z["t"]) > 0) and np.isfinite(z["nmae_percent"]).all()
+    with np.load(out / "phase1.npz") as z:
+        assert int(z["kept"].sum()) == 5 and len(z["kept"]) == metrics["frames"]
+
+
+def test_the_simulated_clock_makes_a_live_run_repeatable(pixels_run, tmp_path) -> None:
+    config, out, report = pixels_run
+    again = run_live(config, LIVE, tmp_path / "b", announce=lambda text: None)
+    first, second = _memory(out), _memory(tmp_path / "b")
+    assert np.array_equal(first.keys, second.keys) and np.array_equal(first.values, second.values)
+    assert _strip(again.metrics) == _strip(report.metrics)
+    with np.load(out / "timeline.npz") as a, np.load(tmp_path / "b" / "timeline.npz") as b:
+        assert np.array_equal(a["imitator"], b["imitator"])
+    short = LiveConfig(clock="sim", joint_speed=90.0, hold_s=0.5, showcase=False, duration=2.0)
+    other = run_live(config.override({"seed": 1}), short, tmp_path / "c", announce=lambda text: None)
+    assert other.metrics["pairs"] == 5
+    assert not np.array_equal(_memory(tmp_path / "c").values, first.values)
+
+
+def test_phase_2_starts_from_a_saved_memory(pixels_run, tmp_path) -> None:
+    config, out, report = pixels_run
+    live = LiveConfig(clock="sim", joint_speed=90.0, hold_s=0.5, showcase=False, memory=str(out / "memory.npz"))
+    again = run_live(config, live, tmp_path / "p2", announce=lambda text: None)
+    assert again.metrics["frames"] == 0 and again.metrics["live"]["phase1_clock_seconds"] == 0
+    assert again.metrics["pairs"] == 5 and again.metrics["live"]["complete"]
+    assert np.array_equal(_memory(tmp_path / "p2").keys, _memory(out).keys)
+
+
+def test_the_duration_stops_a_run_with_what_it_had(tmp_path) -> None:
+    config = ExperimentConfig.from_preset("paper", encoder="pixels:16", **SMALL)
+    live = LiveConfig(clock="sim", joint_speed=90.0, hold_s=0.5, showcase=False, duration=0.3)
+    report = run_live(config, live, tmp_path / "d", announce=lambda text: None)
+    assert report.metrics["live"]["status"] == "duration" and not report.metrics["live"]["complete"]
+    assert "nmae_percent" not in report.metrics
+    assert json.loads((tmp_path / "d" / "metrics.json").read_text())["live"]["status"] == "duration"
+
+
+def test_a_live_run_with_the_default_vit(tmp_path) -> None:
+    config = ExperimentConfig.from_preset("paper", t=5, n_test=1, dataset_n=240)
+    fast = LiveConfig(clock="sim", joint_speed=180.0, hold_s=0.2, showcase=False)
+    report = run_live(config, fast, tmp_path / "vit", announce=lambda text: None)
+    assert report.metrics["encoder"].startswith("dinov2-vits14") and report.metrics["key_dim"] == 384
+    assert report.metrics["pairs"] == 5 and report.metrics["live"]["complete"]
+    assert 0 <= report.metrics["nmae_percent"] < 100
+    agents = {a["agent"]: a for a in report.metrics["live"]["agents"]}
+    assert agents["perception"]["latency_ms"] == pytest.approx(100.0)
+    assert report.metrics["live"]["dropped_frames"] > 0
