@@ -255,6 +255,7 @@ def _cmd_live(args: argparse.Namespace) -> None:
         "hold_s": args.hold,
         "memory": args.memory,
         "showcase": args.showcase,
+        "render_process": False if args.render_in_thread else None,
     }
     live = LiveConfig(**{k: v for k, v in knobs.items() if v is not None})
     out = Path(args.out) if args.out is not None else new_run_dir("runs", f"live-{config.preset}")
@@ -286,6 +287,11 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         dest="showcase",
         help="the twin shows only the held-out postures, not the 8 showcase ones first",
+    )
+    p.add_argument(
+        "--render-in-thread",
+        action="store_true",
+        help="with the wall clock, render in the camera threads instead of child processes (slower: PyBullet holds the GIL)",
     )
     p.add_argument("--source", default="twin", help="what the imitator watches in phase 2 (default: the twin)")
     p.add_argument("--serve", action="store_true", help="show the run on a dashboard in the browser")
