@@ -241,12 +241,12 @@ def _cmd_run(args: argparse.Namespace) -> None:
 def _cmd_live(args: argparse.Namespace) -> None:
     from mirror_imitation.apps.live.app import ServeOptions, run_live, summary_line
     from mirror_imitation.apps.live.session import LiveConfig
+    from mirror_imitation.apps.live.sources import parse_source
     from mirror_imitation.apps.run import new_run_dir
 
     if args.resume is not None:
         raise ValueError("live runs cannot be resumed; start phase 2 from a saved memory with --memory DIR/memory.npz")
-    if args.source != "twin":
-        raise ValueError(f"--source {args.source!r} is not available yet; the only source is the twin")
+    source = parse_source(args.source)
     config = config_from_args(args)
     knobs = {
         "joint_speed": args.joint_speed,
@@ -261,7 +261,7 @@ def _cmd_live(args: argparse.Namespace) -> None:
     out = Path(args.out) if args.out is not None else new_run_dir("runs", f"live-{config.preset}")
     serve = ServeOptions(host=args.host, port=args.port, stay=not args.exit_when_done) if args.serve else None
     print(f"results: {out}", file=sys.stderr)
-    report = run_live(config, live, out, serve=serve)
+    report = run_live(config, live, out, serve=serve, source=source)
     print(summary_line(report))
     if report.outcome.status == "failed":
         failures = "; ".join(f"{f['agent']}: {f['error']}" for f in report.outcome.failures)
@@ -293,7 +293,13 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="with the wall clock, render in the camera threads instead of child processes (slower: PyBullet holds the GIL)",
     )
-    p.add_argument("--source", default="twin", help="what the imitator watches in phase 2 (default: the twin)")
+    p.add_argument(
+        "--source",
+        nargs="+",
+        default=["twin"],
+        metavar="SOURCE",
+        help="what the imitator watches in phase 2: twin (default), webcam[:N] or video FILE (needs the live extra)",
+    )
     p.add_argument("--serve", action="store_true", help="show the run on a dashboard in the browser")
     p.add_argument("--host", default="127.0.0.1", help="address of the dashboard (default 127.0.0.1: this machine)")
     p.add_argument("--port", type=int, default=8765, help="port of the dashboard (default 8765)")

@@ -42,7 +42,8 @@ def test_a_live_run_writes_its_results_folder(pixels_run) -> None:
         assert (out / name).is_file(), name
     assert (out / "fig1_pairs.png").is_file() and (out / "phase2_error.png").is_file()
     assert ExperimentConfig.from_dict(json.loads((out / "config.json").read_text())) == config
-    assert LiveConfig(**json.loads((out / "live.json").read_text())) == LIVE
+    saved = json.loads((out / "live.json").read_text())
+    assert saved.pop("source") == "twin" and LiveConfig(**saved) == LIVE
     metrics = json.loads((out / "metrics.json").read_text())
     live = metrics["live"]
     assert live["status"] == "done" and live["complete"]

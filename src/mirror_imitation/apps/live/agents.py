@@ -50,12 +50,13 @@ TWIN_DONE = "twin.done"
 @dataclass(frozen=True)
 class Goal:
     """Where a body should go: the ``posture``, the ``waypoints`` on the way (the last is the posture),
-    the memory's ``latent`` answer it came from and the ``frame_time`` of the frame it answers."""
+    the memory's ``latent`` answer it came from and the ``frame_time`` and ``frame_index`` of the frame it answers."""
 
     posture: np.ndarray
     waypoints: np.ndarray
     latent: np.ndarray | None = None
     frame_time: float | None = None
+    frame_index: int | None = None
 
     @classmethod
     def to(cls, posture: np.ndarray, **kwargs: Any) -> Goal:
@@ -274,7 +275,9 @@ class AssociationAgent(Agent):
         if percept.frame.source == MIRROR_FRAME:
             return None
         answer, _ = self.phase1.memory.query(percept.key)
-        goal = Goal.to(self.codec.decode(answer), latent=answer, frame_time=percept.frame.time)
+        goal = Goal.to(
+            self.codec.decode(answer), latent=answer, frame_time=percept.frame.time, frame_index=percept.frame.index
+        )
         return {"learner.goal": goal, ANSWER: answer}
 
     def _learn(self, percept: Percept) -> Mapping[str, Any]:

@@ -28,15 +28,18 @@ import numpy as np
 
 from mirror_imitation import fileio
 from mirror_imitation.apps.live.session import LiveConfig, LiveOutcome, LiveSession, load_memory, score
+from mirror_imitation.apps.live.sources import SourceSpec
 from mirror_imitation.apps.run import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline, build
+from mirror_imitation.sim.scene import Camera
 
 log = logging.getLogger(__name__)
 
 LIVE_FILE = "live.json"
 TIMELINE_FILE = "timeline.npz"
+SOURCE_FILE = "source.npz"
 
 
 @dataclass(frozen=True)
@@ -74,11 +77,13 @@ def run_live(
     out: str | Path,
     *,
     serve: ServeOptions | None = None,
+    source: SourceSpec | None = None,
     announce: Any = None,
 ) -> LiveReport:
     """Run the live mode into folder ``out`` (new or empty); serve the dashboard if ``serve`` is given.
 
-    ``announce(text)`` is told the dashboard's address and when the run is over.
+    ``source`` (a webcam or a video) replaces the twin in phase 2. ``announce(text)``
+    is told the dashboard's address and when the run is over.
     """
     tell = announce or (lambda text: print(text, file=sys.stderr))
     out = check_new_out(out)
@@ -87,22 +92,30 @@ def run_live(
 
         require_server()
     pipe, memory = _with_memory_settings(config, build(config), live)
-    sock = None
-    if serve is not None:
-        from mirror_imitation.apps.live.server import bind
+    frames = None
+    if source is not None and source.kind != "twin":
+        from mirror_imitation.apps.live.sources import FrameSource
 
-        sock = bind(serve.host, serve.port)
+        frames = FrameSource(source, size=Camera().size)
+    sock = None
     try:
+        if serve is not None:
+            from mirror_imitation.apps.live.server import bind
+
+            sock = bind(serve.host, serve.port)
         out.mkdir(parents=True, exist_ok=True)
         with locked(out):
             fileio.write_json(out / CONFIG_FILE, pipe.config.to_dict())
-            fileio.write_json(out / LIVE_FILE, live.to_dict())
-            session = LiveSession(pipe, live, memory, display=serve is not None)
+            fileio.write_json(out / LIVE_FILE, {**live.to_dict(), "source": (source or SourceSpec()).describe()})
+            session = LiveSession(pipe, live, memory, display=serve is not None, source=frames)
+            frames = None
             with interrupts():
                 return _run(session, out, sock, serve, tell)
     finally:
         if sock is not None:
             sock.close()
+        if frames is not None:
+            frames.close()
 
 
 def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None, tell: Any) -> LiveReport:
@@ -177,6 +190,13 @@ def write_results(out: Path, pipe: Pipeline, outcome: LiveOutcome) -> dict[str, 
         imitator=outcome.trace_imitator,
         nmae_percent=error,
     )
+    if outcome.source != "twin":
+        fileio.write_npz(
+            out / SOURCE_FILE,
+            frame_index=outcome.source_index,
+            postures=outcome.source_postures,
+            latents=outcome.source_latents,
+        )
     result = score(pipe, outcome)
     metrics: dict[str, Any] = result.metrics() if result is not None else {"pairs": len(outcome.memory)}
     metrics["live"] = outcome.live_metrics()

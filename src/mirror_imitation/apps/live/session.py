@@ -48,6 +48,7 @@ from mirror_imitation.apps.live.clock import (
     WallClock,
     WallClockRunner,
 )
+from mirror_imitation.apps.live.sources import FrameSource
 from mirror_imitation.core.joints import RANGE_SPAN_DEG, REST_POSTURE, nmae_per_posture
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Phase1Step
@@ -144,10 +145,17 @@ class LiveOutcome:
     trace_target: np.ndarray
     trace_imitator: np.ndarray
     failures: list[dict[str, str]] = field(default_factory=list)
+    source: str = "twin"
+    source_frames: int = 0
+    source_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    source_postures: np.ndarray = field(default_factory=lambda: np.zeros((0, 10)))
+    source_latents: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @property
     def complete(self) -> bool:
-        """Whether the twin showed every posture."""
+        """Whether the twin showed every posture (or the video played to its end)."""
+        if self.source != "twin":
+            return self.status == "done"
         return sum(len(i.taken) for i in self.imitations.values()) == self.sets.n_shown
 
     def lag_s(self, max_lag_s: float = 5.0) -> float | None:
@@ -190,6 +198,9 @@ class LiveOutcome:
             "error_over_time_mean_percent": round(float(error.mean()), 4) if len(error) else None,
             "agents": self.agents,
             "failures": self.failures,
+            "source": self.source,
+            "source_frames": self.source_frames,
+            "source_frames_imitated": int(len(np.unique(self.source_index))),
         }
 
 
@@ -204,28 +215,25 @@ class LiveSession:
     """
 
     def __init__(
-        self, pipe: Pipeline, live: LiveConfig, memory: AssociativeMemory | None = None, display: bool = False
+        self,
+        pipe: Pipeline,
+        live: LiveConfig,
+        memory: AssociativeMemory | None = None,
+        display: bool = False,
+        source: FrameSource | None = None,
     ) -> None:
-        self.pipe, self.live = pipe, live
-        config = pipe.config
+        self.pipe, self.live, self.source = pipe, live, source
         self.clock: Callable[[], float] = WallClock() if live.clock == "wall" else SimClock()
         self.board = Blackboard(self.clock)
         self.sets = self._shown_sets()
         self.learned = memory is not None
         self.memory = memory if memory is not None else pipe.new_memory()
         self.recorder = Phase1Recorder()
-        self.learner, self.twin = pipe.learner(), pipe.twin()
-        eager = live.clock == "wall"
-        p1 = config.phase1
-        learner_view, twin_view = BodyView(self.learner), BodyView(self.twin)
+        self.eager = live.clock == "wall"
+        self.learner = pipe.learner()
+        self.twin = pipe.twin() if source is None else None
         self._processes: list[Any] = []
-        mirror_render, twin_render = learner_view.render, twin_view.render
-        if eager and live.render_process:
-            from mirror_imitation.apps.live.render import RenderProcess
-
-            for body in (self.learner, self.twin):
-                self._processes.append(RenderProcess(config.body.backend, body.appearance, body.camera))
-            mirror_render, twin_render = self._processes[0].render, self._processes[1].render
+        p1 = pipe.config.phase1
         self.association = AssociationAgent(
             Phase1Step(self.memory, [self.recorder]), pipe.codec, p1.max_frames, live.association_s
         )
@@ -233,43 +241,13 @@ class LiveSession:
         self.perception = PerceptionAgent(
             pipe.encoder, {1: MIRROR_FRAME, 2: TWIN_FRAME}, live.perception_cost(pipe.encoder.name)
         )
-        both = frozenset({1, 2})
-        first = self.sets["showcase"].latents if p1.present_test and "showcase" in self.sets.sets else None
+        learner_view = BodyView(self.learner)
         self.agents: list[Agent] = [
-            BodyAgent("learner", REST_POSTURE, live.joint_speed, live.body_period_s, both),
-            BodyAgent("twin", REST_POSTURE, live.joint_speed, live.body_period_s, frozenset({2})),
-            BabblingAgent(
-                pipe.codec,
-                np.random.default_rng(p1.seed),
-                latent_range=p1.latent_range,
-                path=p1.path,
-                step_deg=p1.step_deg,
-                first=first,
-                cost=live.babbling_s,
-            ),
-            CameraAgent(
-                "mirror-camera",
-                mirror_render,
-                "learner.posture",
-                MIRROR_FRAME,
-                period=live.camera_s,
-                cost=live.camera_s,
-                phases=frozenset({1}),
-                eager=eager,
-            ),
-            CameraAgent(
-                "twin-camera",
-                twin_render,
-                "twin.posture",
-                TWIN_FRAME,
-                period=live.camera_s,
-                cost=live.camera_s,
-                phases=frozenset({2}),
-                eager=eager,
-            ),
+            BodyAgent("learner", REST_POSTURE, live.joint_speed, live.body_period_s, frozenset({1, 2})),
+            *self._phase1_agents(learner_view),
             self.perception,
             self.association,
-            self.driver,
+            *self._phase2_agents(),
         ]
         if display:
             self.agents.append(
@@ -289,6 +267,60 @@ class LiveSession:
             self.board.write(PHASE, 2, time=0.0)
         self.runner: Runner = self._runner()
         self.status = "running"
+
+    def _render(self, view: BodyView) -> Callable[[np.ndarray], np.ndarray]:
+        """Renders a body's posture: in a child process with the wall clock (PyBullet holds the GIL)."""
+        if not (self.eager and self.live.render_process):
+            return view.render
+        from mirror_imitation.apps.live.render import RenderProcess
+
+        process = RenderProcess(self.pipe.config.body.backend, view.body.appearance, view.body.camera)
+        self._processes.append(process)
+        return process.render
+
+    def _phase1_agents(self, learner_view: BodyView) -> list[Agent]:
+        p1, live = self.pipe.config.phase1, self.live
+        first = self.sets["showcase"].latents if p1.present_test and "showcase" in self.sets.sets else None
+        babbling = BabblingAgent(
+            self.pipe.codec,
+            np.random.default_rng(p1.seed),
+            latent_range=p1.latent_range,
+            path=p1.path,
+            step_deg=p1.step_deg,
+            first=first,
+            cost=live.babbling_s,
+        )
+        camera = CameraAgent(
+            "mirror-camera",
+            self._render(learner_view),
+            "learner.posture",
+            MIRROR_FRAME,
+            period=live.camera_s,
+            cost=live.camera_s,
+            phases=frozenset({1}),
+            eager=self.eager,
+        )
+        return [babbling, camera]
+
+    def _phase2_agents(self) -> list[Agent]:
+        live = self.live
+        if self.source is not None:
+            from mirror_imitation.apps.live.sources import SourceAgent
+
+            return [SourceAgent(self.source, paced=not self.eager)]
+        assert self.twin is not None
+        camera = CameraAgent(
+            "twin-camera",
+            self._render(BodyView(self.twin)),
+            "twin.posture",
+            TWIN_FRAME,
+            period=live.camera_s,
+            cost=live.camera_s,
+            phases=frozenset({2}),
+            eager=self.eager,
+        )
+        twin_body = BodyAgent("twin", REST_POSTURE, live.joint_speed, live.body_period_s, frozenset({2}))
+        return [twin_body, camera, self.driver]
 
     def _shown_sets(self) -> TestSets:
         sets = self.pipe.test_sets
@@ -322,7 +354,7 @@ class LiveSession:
             self.board.close()
         if self.runner.failures:
             status = "failed"
-        elif status == "done" and not self.driver.done:
+        elif status == "done" and not self.board.value(TWIN_DONE, False):
             status = "duration"
         self.status = status
         return self._outcome(status, time.perf_counter() - t0)
@@ -332,7 +364,10 @@ class LiveSession:
         for process in self._processes:
             process.close()
         self.learner.close()
-        self.twin.close()
+        if self.twin is not None:
+            self.twin.close()
+        if self.source is not None:
+            self.source.close()
 
     def _outcome(self, status: str, real_s: float) -> LiveOutcome:
         goals = self.goals.drain()
@@ -355,6 +390,8 @@ class LiveSession:
                     np.stack(self.driver.answers[start : start + n]), np.stack(self.driver.taken[start : start + n])
                 )
             start += len(ts.shown)
+        phase2_goals = [e.value for e in goals if e.name == "learner.goal" and e.value.frame_index is not None]
+        source_goals = phase2_goals if self.source is not None else []
         trace = self.driver.trace
         fpm = [n for seq, n in sorted(self.association.frames_per_goal.items()) if seq > 0]
         return LiveOutcome(
@@ -374,7 +411,15 @@ class LiveSession:
             trace_target=np.array([p for _, p, _ in trace]).reshape(-1, 10),
             trace_imitator=np.array([p for _, _, p in trace]).reshape(-1, 10),
             failures=[{"agent": f.agent, "error": f.error} for f in self.runner.failures],
+            source="twin" if self.source is None else self.source.spec.describe(),
+            source_frames=0 if self.source is None else self._source_agent_frames(),
+            source_index=np.array([g.frame_index for g in source_goals], dtype=int),
+            source_postures=np.array([g.posture for g in source_goals]).reshape(-1, 10),
+            source_latents=np.array([g.latent for g in source_goals]).reshape(-1, 2),
         )
+
+    def _source_agent_frames(self) -> int:
+        return sum(getattr(a, "index", 0) for a in self.agents if a.name == "source-camera")
 
 
 def score(pipe: Pipeline, outcome: LiveOutcome) -> RunResult | None:
