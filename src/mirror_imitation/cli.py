@@ -263,6 +263,9 @@ def _cmd_live(args: argparse.Namespace) -> None:
     print(f"results: {out}", file=sys.stderr)
     report = run_live(config, live, out, serve=serve, source=source)
     print(summary_line(report))
+    if report.outcome.status == "interrupted":
+        print(f"interrupted: what the run had is in {out}", file=sys.stderr)
+        raise SystemExit(130)
     if report.outcome.status == "failed":
         failures = "; ".join(f"{f['agent']}: {f['error']}" for f in report.outcome.failures)
         print(
