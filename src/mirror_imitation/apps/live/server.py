@@ -30,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.apps.live.agents import (
+from mirror_imitation.apps.live.clock import ERRORS, PHASE
+from mirror_imitation.apps.live.messages import (
     IMITATOR_FRAME,
     MIRROR_FRAME,
     PAIRS,
@@ -39,7 +40,6 @@ from mirror_imitation.apps.live.agents import (
     PHASE2_RESULT,
     TWIN_FRAME,
 )
-from mirror_imitation.apps.live.clock import ERRORS, PHASE
 from mirror_imitation.apps.live.session import LiveSession
 
 log = logging.getLogger(__name__)

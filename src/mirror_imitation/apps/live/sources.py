@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.apps.live.agents import PERCEPT, TWIN_DONE, TWIN_FRAME, CameraFrame
 from mirror_imitation.apps.live.blackboard import Blackboard, Entry
 from mirror_imitation.apps.live.clock import Agent
+from mirror_imitation.apps.live.messages import PERCEPT, TWIN_DONE, TWIN_FRAME, CameraFrame
 from mirror_imitation.sim import Body
 
 log = logging.getLogger(__name__)
