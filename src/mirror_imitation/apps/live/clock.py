@@ -92,7 +92,7 @@ class AgentStats:
             "rate_hz": round(rate, 3),
             "latency_ms": round(1000 * self.busy_s / n, 2),
             "real_ms": round(1000 * self.real_s / n, 2),
-            "busy_percent": round(100 * self.busy_s / elapsed, 1) if elapsed > 0 else 0.0,
+            "busy_percent": round(min(100.0, 100 * self.busy_s / elapsed), 1) if elapsed > 0 else 0.0,
         }
 
 

@@ -94,6 +94,8 @@ class Dashboard:
         self.session = session
         self._sub = session.board.subscribe([PHASE1_EVENT, PHASE2_RESULT, PHASE2_ERROR, ERRORS])
         self._story = _Story()
+        if session.learned:
+            self._story.points = [[round(float(v[0]), 4), round(float(v[1]), 4), 1] for v in session.memory.values]
         self._lock = threading.Lock()
         self._jpeg: dict[str, tuple[int, str]] = {}
         self.status = "running"
