@@ -62,12 +62,17 @@ def wall(root: Path, knobs: list[str], extra: list[str], label: str) -> dict[str
 
 
 def compare(root: Path, preset: str, knobs: list[str]) -> dict[str, Any]:
-    """Sim-clock live runs and batch runs for every seed, with the same knobs."""
+    """Sim-clock live runs and batch runs for every seed, with the same knobs.
+
+    The live twin shows only the held-out postures (``--no-showcase``); the
+    headline NMAE of both is over the same held-out postures.
+    """
     rows = []
     for seed in SEEDS:
         live_out, batch_out = root / f"sim-{preset}-{seed}", root / f"batch-{preset}-{seed}"
         common = ["--preset", preset, "--seed", str(seed), *knobs]
-        live_cmd, live_s = _cli(["live", "--clock", "sim", *common, "--out", str(live_out), "--no-progress"])
+        live_args = ["live", "--clock", "sim", *common, "--no-showcase", "--out", str(live_out), "--no-progress"]
+        live_cmd, live_s = _cli(live_args)
         batch_cmd, batch_s = _cli(["run", *common, "--out", str(batch_out), "--no-progress"])
         live, batch = fileio.read_json(live_out / "metrics.json"), fileio.read_json(batch_out / "metrics.json")
         rows.append(
@@ -93,7 +98,8 @@ def compare(root: Path, preset: str, knobs: list[str]) -> dict[str, Any]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--out", default="benchmarks/results/live.json")
-    parser.add_argument("--n-test", type=int, default=20)
+    parser.add_argument("--n-test", type=int, default=8)
+    parser.add_argument("--presets", default="best,paper", help="presets compared with the batch run, in order")
     parser.add_argument("--skip-wall", action="store_true")
     args = parser.parse_args()
     knobs = ["--n-test", str(args.n_test)]
@@ -107,7 +113,10 @@ def main() -> None:
         if not args.skip_wall:
             result["wall_paper_render_processes"] = wall(root, ["--preset", "paper", *knobs], [], "proc")
             result["wall_paper_threads_only"] = wall(root, ["--preset", "paper", *knobs], ["--render-in-thread"], "thr")
-        result["sim_vs_batch"] = [compare(root, preset, knobs) for preset in ("paper", "best")]
+        result["sim_vs_batch"] = []
+        for preset in args.presets.split(","):
+            result["sim_vs_batch"].append(compare(root, preset, knobs))
+            fileio.write_json(args.out, result)
     result["load_at_end"] = os.getloadavg()[0]
     fileio.write_json(args.out, result)
     print(json.dumps(result, indent=1))

@@ -54,7 +54,7 @@ def served(tmp_path):
     out = tmp_path / "run"
     argv = [sys.executable, "-m", "mirror_imitation.cli", "live", "--serve", "--port", str(port), "--out", str(out)]
     argv += ["--encoder", "pixels:16", "--t", "60", "--n-test", "2", "--no-showcase", "--joint-speed", "60"]
-    argv += ["--hold", "1"]
+    argv += ["--hold", "0.5"]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     try:
         line = _wait_for_line(proc, "dashboard: http://127.0.0.1:", timeout=60)

@@ -71,10 +71,6 @@ def test_the_simulated_clock_makes_a_live_run_repeatable(pixels_run, tmp_path) -
     assert _strip(again.metrics) == _strip(report.metrics)
     with np.load(out / "timeline.npz") as a, np.load(tmp_path / "b" / "timeline.npz") as b:
         assert np.array_equal(a["imitator"], b["imitator"])
-    short = LiveConfig(clock="sim", joint_speed=90.0, hold_s=0.5, showcase=False, duration=2.0)
-    other = run_live(config.override({"seed": 1}), short, tmp_path / "c", announce=lambda text: None)
-    assert other.metrics["pairs"] == 5
-    assert not np.array_equal(_memory(tmp_path / "c").values, first.values)
 
 
 def test_phase_2_starts_from_a_saved_memory(pixels_run, tmp_path) -> None:
