@@ -1,0 +1,53 @@
+"""The agents without the simulator: the body's joint speed, perception dropping frames."""
+
+import numpy as np
+import pytest
+
+from mirror_imitation.apps.live.agents import BodyAgent, PerceptionAgent
+from mirror_imitation.apps.live.blackboard import Blackboard
+from mirror_imitation.apps.live.clock import SimClock
+from mirror_imitation.apps.live.messages import CameraFrame, Goal
+from mirror_imitation.core.joints import REST_POSTURE
+
+
+class Pixels:
+    name, dim = "mean", 1
+
+    def encode(self, images):
+        return images.reshape(len(images), -1).mean(axis=1, keepdims=True).astype(np.float32)
+
+
+def test_the_body_moves_at_its_joint_speed_and_says_when_it_arrived() -> None:
+    clock = SimClock()
+    board = Blackboard(clock)
+    body = BodyAgent("learner", REST_POSTURE, speed=30.0, period=0.1, phases=frozenset({1}))
+    first = body.step(board, 0.0, None)
+    assert first["learner.arrived"] == 0 and not first["learner.posture"].moving
+    goal_posture = REST_POSTURE.copy()
+    goal_posture[1] += 30.0  # a 30 degree move of one joint: one second at 30 deg/s
+    goal = board.write("learner.goal", Goal.to(goal_posture))
+    postures, arrived_at = [], None
+    for tick in range(1, 20):
+        out = body.step(board, tick * 0.1, None)
+        if out is None:
+            break
+        postures.append(out["learner.posture"].posture)
+        if "learner.arrived" in out:
+            arrived_at = tick * 0.1
+            assert out["learner.arrived"] == goal.seq
+    steps = np.diff(np.stack([REST_POSTURE, *postures]), axis=0)
+    assert np.abs(steps).max() <= 3.0 + 1e-9  # 30 deg/s for 0.1 s
+    assert arrived_at == pytest.approx(1.0)
+    assert np.allclose(postures[-1], goal_posture)
+    assert body.step(board, 2.5, None) is None  # at rest until a new goal
+
+
+def test_perception_encodes_the_newest_frame_and_counts_the_dropped_ones() -> None:
+    board = Blackboard(SimClock())
+    perception = PerceptionAgent(Pixels(), {1: "mirror.frame"}, cost=0.1)
+    for index in (0, 1, 4):
+        image = np.full((4, 4, 3), index, np.uint8)
+        entry = board.write("mirror.frame", CameraFrame.of_image("mirror.frame", index, 0.0, image))
+        out = perception.step(board, 0.0, entry)
+    assert out["percept"].dropped == 2 and perception.dropped == 2
+    assert out["percept"].key[0] == pytest.approx(4.0)
