@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import fileio
+from mirror_imitation.apps.live.clock import PHASE
 from mirror_imitation.apps.live.outcome import LiveOutcome, score
 from mirror_imitation.apps.live.session import LiveConfig, LiveSession, load_memory
 from mirror_imitation.apps.live.sources import SourceSpec
@@ -41,6 +42,8 @@ log = logging.getLogger(__name__)
 LIVE_FILE = "live.json"
 TIMELINE_FILE = "timeline.npz"
 SOURCE_FILE = "source.npz"
+PROGRESS_S = 10.0
+"""Seconds of real time between two progress lines in the log."""
 
 
 @dataclass(frozen=True)
@@ -119,8 +122,26 @@ def run_live(
             frames.close()
 
 
+def _progress(session: LiveSession, every_s: float, stop: threading.Event) -> None:
+    """Log where the run is every ``every_s`` seconds of real time, until ``stop``."""
+    board = session.board
+    while not stop.wait(every_s):
+        if board.value(PHASE, 1) == 1:
+            log.info(
+                "phase 1 (t = %.1f s): %d of %d pairs",
+                session.runner.now(),
+                len(session.memory),
+                session.memory.capacity,
+            )
+        else:
+            shown = len(session.driver.taken)
+            log.info("phase 2 (t = %.1f s): %d of %d postures shown", session.runner.now(), shown, session.sets.n_shown)
+
+
 def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None, tell: Any) -> LiveReport:
     server = None
+    stop = threading.Event()
+    threading.Thread(target=_progress, args=(session, PROGRESS_S, stop), name="live-progress", daemon=True).start()
     try:
         if sock is not None and serve is not None:
             from mirror_imitation.apps.live.server import Dashboard, DashboardServer
@@ -138,6 +159,7 @@ def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None,
                 _wait_for_interrupt()
         return LiveReport(out, metrics, outcome)
     finally:
+        stop.set()
         if server is not None:
             server.stop()
         session.close()
