@@ -256,6 +256,9 @@ def _cmd_live(args: argparse.Namespace) -> None:
         "memory": args.memory,
         "showcase": args.showcase,
         "render_process": False if args.render_in_thread else None,
+        "game": args.game or None,
+        "still_threshold": args.still_threshold,
+        "still_frames": args.still_frames,
     }
     live = LiveConfig(**{k: v for k, v in knobs.items() if v is not None})
     out = Path(args.out) if args.out is not None else new_run_dir("runs", f"live-{config.preset}")
@@ -303,6 +306,18 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
         metavar="SOURCE",
         help="what the imitator watches in phase 2: twin (default), webcam[:N] or video FILE (needs the live extra)",
     )
+    p.add_argument(
+        "--game",
+        action="store_true",
+        help="phase 1 is the imitation game: the robot shows postures and the person of --source imitates them",
+    )
+    p.add_argument(
+        "--still-threshold",
+        type=float,
+        default=None,
+        help="game: the person holds still while the mean frame difference is below this (0-255, default 2)",
+    )
+    p.add_argument("--still-frames", type=int, default=None, help="game: frames the person must hold still (default 3)")
     p.add_argument("--serve", action="store_true", help="show the run on a dashboard in the browser")
     p.add_argument("--host", default="127.0.0.1", help="address of the dashboard (default 127.0.0.1: this machine)")
     p.add_argument("--port", type=int, default=8765, help="port of the dashboard (default 8765)")

@@ -80,3 +80,59 @@ def test_the_imitator_imitates_every_frame_of_a_video_of_the_twin(tmp_path) -> N
     assert np.isfinite(postures).all() and postures.shape == (n, 10)
     error = nmae_per_posture(postures, np.repeat(heldout.target, 3, axis=0))
     assert np.isfinite(error).all() and 0 <= error.mean() < 50
+
+
+def _moves(postures: np.ndarray, hold: int, between: int) -> np.ndarray:
+    """Each posture held ``hold`` frames, with ``between`` frames of straight movement from one to the next."""
+    frames = []
+    for i, posture in enumerate(postures):
+        if i:
+            for s in np.linspace(0, 1, between + 2)[1:-1]:
+                frames.append(postures[i - 1] + s * (posture - postures[i - 1]))
+        frames.extend([posture] * hold)
+    return np.stack(frames)
+
+
+@pytest.mark.e2e
+def test_the_imitation_game_with_a_video_person(tmp_path) -> None:
+    from mirror_imitation.core.joints import as_posture, mirror_posture
+
+    config = ExperimentConfig.from_preset("paper", encoder="pixels:16", t=3, eps=0.0, n_test=2, dataset_n=240)
+    pipe = build(config)
+    rng = np.random.default_rng(config.phase1.seed)
+    shown_by_robot = np.stack([as_posture(pipe.codec.decode(rng.uniform(-1, 1, 2))) for _ in range(3)])
+    heldout = pipe.test_sets["heldout"]
+    # The person faces the robot: it shows the mirror image of each robot posture, then two test postures.
+    person = np.concatenate([mirror_posture(shown_by_robot), heldout.shown])
+    twin = pipe.twin()
+    clip = tmp_path / "person.avi"
+    try:
+        n = write_clip(clip, twin, _moves(person, hold=4, between=3), fps=10.0)
+        held_keys = []
+        for posture in person[:3]:
+            twin.set_posture(posture)
+            held_keys.append(pipe.encoder.encode(twin.render()[None])[0])
+    finally:
+        twin.close()
+    live = LiveConfig(clock="sim", game=True, still_threshold=0.05, still_frames=3)
+    report = run_live(config, live, tmp_path / "game", source=SourceSpec("video", str(clip)), announce=lambda t: None)
+    assert report.metrics["live"]["status"] == "done" and report.metrics["live"]["source_frames"] == n
+    memory = report.outcome.memory
+    assert len(memory) == 3
+    np.testing.assert_allclose(memory.values, pipe.codec.encode(shown_by_robot), atol=1e-9)
+    np.testing.assert_array_equal(memory.keys, np.stack(held_keys))  # each key is of a still frame
+    with np.load(tmp_path / "game" / "source.npz") as z:
+        index, postures = z["frame_index"], z["postures"]
+    assert np.isfinite(postures).all()
+    # Frames 3 * (4 + 3) onwards are the test postures: 4 held frames, 3 moving, 4 held.
+    first_test = 3 * 7
+    for j, frames in enumerate((range(first_test, first_test + 4), range(first_test + 7, first_test + 11))):
+        answered = postures[np.isin(index, list(frames))]
+        assert len(answered) == 4
+        assert nmae_per_posture(answered, np.repeat(heldout.target[j : j + 1], 4, axis=0)).mean() < 50
+
+
+def test_the_game_needs_a_person(tmp_path, capsys) -> None:
+    assert main(["live", *SMALL, "--out", str(tmp_path / "out"), "--game"]) == 2
+    assert "--game needs a person to watch" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

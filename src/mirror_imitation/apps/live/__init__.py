@@ -4,7 +4,7 @@ Modules, one concept each: :mod:`.blackboard` (named, timestamped values),
 :mod:`.clock` (agents and the two runners), :mod:`.messages` (what agents
 write), :mod:`.agents` (body, camera, perception, association, babbling,
 twin driver), :mod:`.render` (rendering in a child process),
-:mod:`.sources` (video and webcam), :mod:`.session` (one live run),
+:mod:`.sources` (video and webcam), :mod:`.game` (the imitation game), :mod:`.session` (one live run),
 :mod:`.outcome` (what it produced), :mod:`.server` (the dashboard) and
 :mod:`.app` (the ``live`` command's results folder).
 """

@@ -90,6 +90,8 @@ def run_live(
     is told the dashboard's address and when the run is over.
     """
     tell = announce or (lambda text: print(text, file=sys.stderr))
+    if live.game and (source is None or source.kind == "twin"):
+        raise ValueError("--game needs a person to watch: give --source webcam[:N] or --source video FILE")
     out = check_new_out(out)
     if serve is not None:
         from mirror_imitation.apps.live.server import require_server

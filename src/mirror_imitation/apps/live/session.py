@@ -73,7 +73,10 @@ class LiveConfig:
     ``sim``), ``duration`` (clock seconds; the run stops then at the latest),
     ``hold_s`` (how long the twin holds each test posture after reaching it),
     ``showcase`` (the twin also shows the 8 showcase postures first),
-    ``memory`` (start phase 2 from this saved memory), ``render_process``
+    ``memory`` (start phase 2 from this saved memory), ``game`` (phase 1 is
+    the imitation game with the person of the source: a pair when the mean
+    absolute frame difference stayed below ``still_threshold`` for
+    ``still_frames`` frames), ``render_process``
     (with the wall clock, the cameras render in child processes, because
     PyBullet holds the GIL while it renders), and the simulated
     seconds of each agent's step (measured on this machine, 2 shared cores):
@@ -89,6 +92,9 @@ class LiveConfig:
     hold_s: float = 2.0
     showcase: bool = True
     memory: str | None = None
+    game: bool = False
+    still_threshold: float = 2.0
+    still_frames: int = 3
     render_process: bool = True
     camera_s: float = 0.055
     perception_s: float | None = None
@@ -109,6 +115,9 @@ class LiveConfig:
             _positive(name, getattr(self, name))
         if self.perception_s is not None:
             _positive("perception_s", self.perception_s)
+        _positive("--still-threshold", self.still_threshold)
+        if isinstance(self.still_frames, bool) or not isinstance(self.still_frames, int) or self.still_frames < 1:
+            raise ValueError(f"--still-frames must be a whole number >= 1, got {self.still_frames!r}")
 
     def perception_cost(self, encoder_name: str) -> float:
         """The simulated seconds of one encoding by ``encoder_name``."""
@@ -155,8 +164,12 @@ class LiveSession:
             Phase1Step(self.memory, [self.recorder]), pipe.codec, p1.max_frames, live.association_s
         )
         self.driver = TwinDriver(self._shows(), live.hold_s, live.driver_period_s, p1.mirror)
+        if live.game and source is None:
+            raise ValueError("the game needs a person to watch: give --source webcam[:N] or --source video FILE")
         self.perception = PerceptionAgent(
-            pipe.encoder, {1: MIRROR_FRAME, 2: TWIN_FRAME}, live.perception_cost(pipe.encoder.name)
+            pipe.encoder,
+            {1: TWIN_FRAME if live.game else MIRROR_FRAME, 2: TWIN_FRAME},
+            live.perception_cost(pipe.encoder.name),
         )
         learner_view = BodyView(self.learner)
         self.agents: list[Agent] = [
@@ -197,6 +210,19 @@ class LiveSession:
 
     def _phase1_agents(self, learner_view: BodyView) -> list[Agent]:
         p1, live = self.pipe.config.phase1, self.live
+        if live.game:
+            from mirror_imitation.apps.live.game import GameAgent
+
+            game = GameAgent(
+                self.association.phase1,
+                self.pipe.codec,
+                np.random.default_rng(p1.seed),
+                latent_range=p1.latent_range,
+                threshold=live.still_threshold,
+                frames=live.still_frames,
+                cost=live.babbling_s,
+            )
+            return [game]
         first = self.sets["showcase"].latents if p1.present_test and "showcase" in self.sets.sets else None
         babbling = BabblingAgent(
             self.pipe.codec,
@@ -224,7 +250,8 @@ class LiveSession:
         if self.source is not None:
             from mirror_imitation.apps.live.sources import SourceAgent
 
-            return [SourceAgent(self.source, paced=not self.eager)]
+            phases = frozenset({1, 2}) if self.live.game else frozenset({2})
+            return [SourceAgent(self.source, paced=not self.eager, phases=phases)]
         assert self.twin is not None
         camera = CameraAgent(
             "twin-camera",

@@ -141,7 +141,7 @@ class FrameSource:
 
 
 class SourceAgent(Agent):
-    """The imitator's camera in phase 2 when it watches a video or a webcam.
+    """The imitator's camera in phase 2 (and in the game's phase 1) when it watches a video or a webcam.
 
     It writes each frame under ``twin.frame`` every ``1/fps`` seconds; when
     ``paced`` (the simulated clock) it waits until perception took the last
@@ -150,10 +150,9 @@ class SourceAgent(Agent):
     """
 
     name = "source-camera"
-    phases = frozenset({2})
 
-    def __init__(self, source: FrameSource, paced: bool) -> None:
-        self.source, self.paced = source, paced
+    def __init__(self, source: FrameSource, paced: bool, phases: frozenset[int] = frozenset({2})) -> None:
+        self.source, self.paced, self.phases = source, paced, phases
         self.period = self.cost = 1.0 / source.fps
         self.index = 0
         self.ended = False
