@@ -134,14 +134,11 @@ class PerceptionAgent(Agent):
 
     name = "perception"
 
-    def __init__(
-        self, encoder: ImageEncoder, sources: Mapping[int, str], cost: float, prepare: Callable | None = None
-    ) -> None:
+    def __init__(self, encoder: ImageEncoder, sources: Mapping[int, str], cost: float) -> None:
         self.encoder = encoder
         self.sources = dict(sources)
         self.cost = cost
         self.phases = frozenset(self.sources)
-        self.prepare = prepare
         self.last_index: dict[str, int] = {}
         self.dropped = 0
 
@@ -153,8 +150,7 @@ class PerceptionAgent(Agent):
         """Encode the newest frame."""
         assert trigger is not None
         frame: CameraFrame = trigger.value
-        image = frame.image if self.prepare is None else self.prepare(frame.image)
-        key = self.encoder.encode(image[None])[0]
+        key = self.encoder.encode(frame.image[None])[0]
         dropped = frame.index - self.last_index.get(frame.source, -1) - 1
         self.last_index[frame.source] = frame.index
         self.dropped += dropped
