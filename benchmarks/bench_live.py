@@ -87,9 +87,7 @@ def compare(root: Path, preset: str, knobs: list[str]) -> dict[str, Any]:
             }
         )
     mean = {
-        side: {
-            k: round(sum(r[side][k] for r in rows) / len(rows), 3) for k in ("nmae_percent", "nmae_raw_percent")
-        }
+        side: {k: round(sum(r[side][k] for r in rows) / len(rows), 3) for k in ("nmae_percent", "nmae_raw_percent")}
         for side in ("live", "batch")
     }
     return {"preset": preset, "runs": rows, "mean": mean}
