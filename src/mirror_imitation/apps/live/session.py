@@ -1,0 +1,374 @@
+"""One live run: the agents of both phases on one blackboard, run by a clock, and what they measured.
+
+:class:`LiveConfig` holds the knobs that the batch run does not have (the
+joint speed, the clock, the duration, the hold of each twin posture, the
+simulated cost of each agent, a saved memory to start phase 2 from).
+:class:`LiveSession` builds the agents from a
+:class:`~mirror_imitation.experiment.pipeline.Pipeline` and runs them:
+phase 1 at the mirror until the memory holds t pairs, then phase 2 with the
+twin moving through the test postures. :class:`LiveOutcome` is what came
+out: the memory, the phase-1 record, the imitation of every posture shown,
+the imitation error over time, the lag and each agent's rate.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation.apps.live.agents import (
+    AssociationAgent,
+    BabblingAgent,
+    BodyAgent,
+    CameraAgent,
+    PerceptionAgent,
+    Shown,
+    TwinDriver,
+)
+from mirror_imitation.apps.live.blackboard import Blackboard
+from mirror_imitation.apps.live.clock import (
+    CLOCKS,
+    PHASE,
+    Agent,
+    Runner,
+    SimClock,
+    SimClockRunner,
+    WallClock,
+    WallClockRunner,
+)
+from mirror_imitation.apps.live.messages import IMITATOR_FRAME, MIRROR_FRAME, TWIN_DONE, TWIN_FRAME, BodyView
+from mirror_imitation.apps.live.outcome import LiveOutcome
+from mirror_imitation.apps.live.sources import FrameSource
+from mirror_imitation.core.joints import REST_POSTURE
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Phase1Step
+from mirror_imitation.experiment.phase2 import Imitation
+from mirror_imitation.experiment.pipeline import Pipeline
+from mirror_imitation.experiment.testsets import TestSets
+
+log = logging.getLogger(__name__)
+
+DEFAULT_JOINT_SPEED = 45.0
+"""Degrees per second of the fastest joint of a movement (the default)."""
+
+
+def _positive(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a positive number, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """The live run's own knobs.
+
+    ``joint_speed`` (deg/s of the fastest joint), ``clock`` (``wall`` or
+    ``sim``), ``duration`` (clock seconds; the run stops then at the latest),
+    ``hold_s`` (how long the twin holds each test posture after reaching it),
+    ``showcase`` (the twin also shows the 8 showcase postures first),
+    ``memory`` (start phase 2 from this saved memory), ``game`` (phase 1 is
+    the imitation game with the person of the source: a pair when the mean
+    absolute frame difference stayed below ``still_threshold`` for
+    ``still_frames`` frames), ``render_process``
+    (with the wall clock, the cameras render in child processes, because
+    PyBullet holds the GIL while it renders), and the simulated
+    seconds of each agent's step (measured on this machine, 2 shared cores):
+    ``camera_s`` (a render), ``perception_s`` (an encoding; None: 0.1 s for a
+    ViT, 0.005 s for pixels), ``association_s``, ``babbling_s``,
+    ``body_period_s`` (the control tick) and ``driver_period_s`` (how often the
+    imitation is sampled).
+    """
+
+    joint_speed: float = DEFAULT_JOINT_SPEED
+    clock: str = "wall"
+    duration: float = 3600.0
+    hold_s: float = 2.0
+    showcase: bool = True
+    memory: str | None = None
+    game: bool = False
+    still_threshold: float = 2.0
+    still_frames: int = 3
+    render_process: bool = True
+    camera_s: float = 0.055
+    perception_s: float | None = None
+    association_s: float = 0.002
+    babbling_s: float = 0.001
+    body_period_s: float = 0.02
+    driver_period_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "joint_speed", _positive("--joint-speed (deg/s of the fastest joint)", self.joint_speed)
+        )
+        if self.clock not in CLOCKS:
+            raise ValueError(f"--clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
+        _positive("--duration (seconds)", self.duration)
+        _positive("--hold (seconds)", self.hold_s)
+        for name in ("camera_s", "association_s", "babbling_s", "body_period_s", "driver_period_s"):
+            _positive(name, getattr(self, name))
+        if self.perception_s is not None:
+            _positive("perception_s", self.perception_s)
+        _positive("--still-threshold", self.still_threshold)
+        if isinstance(self.still_frames, bool) or not isinstance(self.still_frames, int) or self.still_frames < 1:
+            raise ValueError(f"--still-frames must be a whole number >= 1, got {self.still_frames!r}")
+
+    def perception_cost(self, encoder_name: str) -> float:
+        """The simulated seconds of one encoding by ``encoder_name``."""
+        if self.perception_s is not None:
+            return self.perception_s
+        return 0.005 if encoder_name.startswith("pixels") else 0.1
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready data."""
+        return asdict(self)
+
+
+class LiveSession:
+    """The agents of one live run on a blackboard, ready to :meth:`run`.
+
+    Args:
+        pipe: the experiment's parts (encoder, codec, test sets).
+        live: the live knobs.
+        memory: a saved memory: phase 1 is skipped.
+        display: also render the imitator for a dashboard (phase 2).
+    """
+
+    def __init__(
+        self,
+        pipe: Pipeline,
+        live: LiveConfig,
+        memory: AssociativeMemory | None = None,
+        display: bool = False,
+        source: FrameSource | None = None,
+    ) -> None:
+        self.pipe, self.live, self.source = pipe, live, source
+        self.clock: Callable[[], float] = WallClock() if live.clock == "wall" else SimClock()
+        self.board = Blackboard(self.clock)
+        self.sets = self._shown_sets()
+        self.learned = memory is not None
+        self.memory = memory if memory is not None else pipe.new_memory()
+        self.recorder = Phase1Recorder()
+        self.eager = live.clock == "wall"
+        self.learner = pipe.learner()
+        self.twin = pipe.twin() if source is None else None
+        self._processes: list[Any] = []
+        p1 = pipe.config.phase1
+        self.association = AssociationAgent(
+            Phase1Step(self.memory, [self.recorder]), pipe.codec, p1.max_frames, live.association_s
+        )
+        self.driver = TwinDriver(self._shows(), live.hold_s, live.driver_period_s, p1.mirror)
+        if live.game and source is None:
+            raise ValueError("the game needs a person to watch: give --source webcam[:N] or --source video FILE")
+        self.perception = PerceptionAgent(
+            pipe.encoder,
+            {1: TWIN_FRAME if live.game else MIRROR_FRAME, 2: TWIN_FRAME},
+            live.perception_cost(pipe.encoder.name),
+        )
+        learner_view = BodyView(self.learner)
+        self.agents: list[Agent] = [
+            BodyAgent("learner", REST_POSTURE, live.joint_speed, live.body_period_s, frozenset({1, 2})),
+            *self._phase1_agents(learner_view),
+            self.perception,
+            self.association,
+            *self._phase2_agents(),
+        ]
+        if display:
+            self.agents.append(
+                CameraAgent(
+                    "imitator-view",
+                    learner_view.render,
+                    "learner.posture",
+                    IMITATOR_FRAME,
+                    period=0.2,
+                    cost=0.0,
+                    phases=frozenset({2}),
+                    eager=False,
+                )
+            )
+        self.goals = self.board.subscribe(["learner.goal", PHASE])
+        if self.learned:
+            self.board.write(PHASE, 2, time=0.0)
+        self.runner: Runner = self._runner()
+        self.status = "running"
+
+    def _render(self, view: BodyView) -> Callable[[np.ndarray], np.ndarray]:
+        """Renders a body's posture: in a child process with the wall clock (PyBullet holds the GIL)."""
+        if not (self.eager and self.live.render_process):
+            return view.render
+        from mirror_imitation.apps.live.render import RenderProcess
+
+        process = RenderProcess(self.pipe.config.body.backend, view.body.appearance, view.body.camera)
+        self._processes.append(process)
+        return process.render
+
+    def _phase1_agents(self, learner_view: BodyView) -> list[Agent]:
+        p1, live = self.pipe.config.phase1, self.live
+        if live.game:
+            from mirror_imitation.apps.live.game import GameAgent
+
+            game = GameAgent(
+                self.association.phase1,
+                self.pipe.codec,
+                np.random.default_rng(p1.seed),
+                latent_range=p1.latent_range,
+                threshold=live.still_threshold,
+                frames=live.still_frames,
+                cost=live.babbling_s,
+            )
+            return [game]
+        first = self.sets["showcase"].latents if p1.present_test and "showcase" in self.sets.sets else None
+        babbling = BabblingAgent(
+            self.pipe.codec,
+            np.random.default_rng(p1.seed),
+            latent_range=p1.latent_range,
+            path=p1.path,
+            step_deg=p1.step_deg,
+            first=first,
+            cost=live.babbling_s,
+        )
+        camera = CameraAgent(
+            "mirror-camera",
+            self._render(learner_view),
+            "learner.posture",
+            MIRROR_FRAME,
+            period=live.camera_s,
+            cost=live.camera_s,
+            phases=frozenset({1}),
+            eager=self.eager,
+        )
+        return [babbling, camera]
+
+    def _phase2_agents(self) -> list[Agent]:
+        live = self.live
+        if self.source is not None:
+            from mirror_imitation.apps.live.sources import SourceAgent
+
+            phases = frozenset({1, 2}) if self.live.game else frozenset({2})
+            return [SourceAgent(self.source, paced=not self.eager, phases=phases)]
+        assert self.twin is not None
+        camera = CameraAgent(
+            "twin-camera",
+            self._render(BodyView(self.twin)),
+            "twin.posture",
+            TWIN_FRAME,
+            period=live.camera_s,
+            cost=live.camera_s,
+            phases=frozenset({2}),
+            eager=self.eager,
+        )
+        twin_body = BodyAgent("twin", REST_POSTURE, live.joint_speed, live.body_period_s, frozenset({2}))
+        return [twin_body, camera, self.driver]
+
+    def _shown_sets(self) -> TestSets:
+        sets = self.pipe.test_sets
+        keys = [k for k in sets if k != "showcase" or self.live.showcase]
+        return TestSets({k: sets[k] for k in keys}, sets.main)
+
+    def _shows(self) -> list[Shown]:
+        return [Shown(key, i, ts.shown[i], ts.target[i]) for key, ts in self.sets.items() for i in range(len(ts.shown))]
+
+    def _stop(self) -> bool:
+        return self.board.value(TWIN_DONE, False)
+
+    def _runner(self) -> Runner:
+        if isinstance(self.clock, SimClock):
+            return SimClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration)
+        assert isinstance(self.clock, WallClock)
+        return WallClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration)
+
+    def run(self) -> LiveOutcome:
+        """Run both phases (or phase 2 from the saved memory) until the twin is done, the duration is up,
+        an agent fails or Ctrl-C; the outcome of what was done. Call :meth:`close` after."""
+        t0 = time.perf_counter()
+        status = "done"
+        try:
+            self.runner.run()
+        except KeyboardInterrupt:
+            status = "interrupted"
+        finally:
+            if isinstance(self.runner, WallClockRunner):
+                self.runner.shutdown()
+            self.board.close()
+        if self.runner.failures:
+            status = "failed"
+        elif status == "done" and not self.board.value(TWIN_DONE, False):
+            status = "duration"
+        self.status = status
+        return self._outcome(status, time.perf_counter() - t0)
+
+    def close(self) -> None:
+        """Close both bodies (after the run and after the dashboard stopped showing their images)."""
+        for process in self._processes:
+            process.close()
+        self.learner.close()
+        if self.twin is not None:
+            self.twin.close()
+        if self.source is not None:
+            self.source.close()
+
+    def _outcome(self, status: str, real_s: float) -> LiveOutcome:
+        goals = self.goals.drain()
+        phase_entries = [e for e in goals if e.name == PHASE]
+        phase1_s = 0.0 if self.learned or not phase_entries else phase_entries[0].time
+        latencies = [
+            e.time - e.value.frame_time for e in goals if e.name == "learner.goal" and e.value.frame_time is not None
+        ]
+        if self.recorder.postures:
+            record = self.recorder.record(not self.memory.full, phase1_s)
+        else:
+            record = Phase1Record(np.zeros((0, 10)), np.zeros((0, 2)), np.zeros(0, bool), False, 0.0)
+        imitations: dict[str, Imitation] = {}
+        done = len(self.driver.taken)
+        start = 0
+        for key, ts in self.sets.items():
+            n = max(0, min(len(ts.shown), done - start))
+            if n:
+                imitations[key] = Imitation(
+                    np.stack(self.driver.answers[start : start + n]), np.stack(self.driver.taken[start : start + n])
+                )
+            start += len(ts.shown)
+        phase2_goals = [e.value for e in goals if e.name == "learner.goal" and e.value.frame_index is not None]
+        source_goals = phase2_goals if self.source is not None else []
+        trace = self.driver.trace
+        fpm = [n for seq, n in sorted(self.association.frames_per_goal.items()) if seq > 0]
+        return LiveOutcome(
+            memory=self.memory,
+            record=record,
+            sets=self.sets,
+            imitations=imitations,
+            status=status,
+            clock_s=self.runner.now(),
+            real_s=real_s,
+            phase1_s=phase1_s,
+            agents=self.runner.agent_summary(),
+            frames_per_movement=fpm,
+            dropped_frames=self.perception.dropped,
+            goal_latencies_s=latencies,
+            trace_t=np.array([t for t, _, _ in trace]),
+            trace_target=np.array([p for _, p, _ in trace]).reshape(-1, 10),
+            trace_imitator=np.array([p for _, _, p in trace]).reshape(-1, 10),
+            failures=[{"agent": f.agent, "error": f.error} for f in self.runner.failures],
+            source="twin" if self.source is None else self.source.spec.describe(),
+            source_frames=0 if self.source is None else self._source_agent_frames(),
+            source_index=np.array([g.frame_index for g in source_goals], dtype=int),
+            source_postures=np.array([g.posture for g in source_goals]).reshape(-1, 10),
+            source_latents=np.array([g.latent for g in source_goals]).reshape(-1, 2),
+        )
+
+    def _source_agent_frames(self) -> int:
+        return sum(getattr(a, "index", 0) for a in self.agents if a.name == "source-camera")
+
+
+def load_memory(path: str | Path, pipe: Pipeline) -> AssociativeMemory:
+    """A saved memory for phase 2, checked against the encoder (key dimension and name)."""
+    memory = AssociativeMemory.load(path, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.encoder.name)
+    if len(memory) == 0:
+        raise ValueError(f"{path} holds no pairs; phase 2 needs a memory that phase 1 filled")
+    return memory
