@@ -1,6 +1,6 @@
 """The ``mirror-imitation`` command: parse options, build a config, call an application.
 
-Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``.
+Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``, ``bench``.
 ``mirror-imitation <command> --help`` lists each one's options. Errors the
 user can fix are printed as one ``error:`` line (exit 2); Ctrl-C during a run
 says how to resume it (exit 130).
@@ -135,6 +135,21 @@ def _cmd_encode(args: argparse.Namespace) -> None:
     print(
         f"encoder {encoder.name}: {features.shape[1]} features per image, {ms:.1f} ms per image over {len(images)} image(s)"
     )
+
+
+def _cmd_bench(args: argparse.Namespace) -> None:
+    from mirror_imitation.apps.bench import BenchConfig, options_from_lists, run_bench, table, write_bench
+
+    lists = {k: getattr(args, k) for k in ("bodies", "encoders", "batch_sizes", "workers", "rules")}
+    numbers = {k: getattr(args, k) for k in ("frames", "repeats", "images", "t") if getattr(args, k) is not None}
+    config = BenchConfig(**options_from_lists(lists), **numbers, **({"pooling": args.pooling} if args.pooling else {}))
+    out = Path(args.out)
+    if out.is_dir():
+        raise ValueError(f"--out {out} is a folder; name a .json file")
+    result = run_bench(config, log=None if args.quiet else lambda msg: print(msg, file=sys.stderr))
+    write_bench(result, out)
+    print(table(result))
+    print(f"wrote {out}")
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
@@ -289,6 +304,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--pooling", default="cls", help="token pooling of ViT encoders (cls, mean, grid:G, cls+mean)")
     p.set_defaults(func=_cmd_encode)
+
+    p = sub.add_parser(
+        "bench", parents=[common], help="time every stage (render, encode, value, query, decode, phase 1) to JSON"
+    )
+    p.add_argument("--out", default="bench.json", help="output JSON file (default bench.json)")
+    p.add_argument("--bodies", default=None, help="body backends, comma-separated (default pybullet-icub)")
+    p.add_argument(
+        "--encoders", default=None, help="encoders, comma-separated (default dinov2-vits14,dinov2-vits14-int8)"
+    )
+    p.add_argument("--pooling", default=None, help="ViT pooling of the encoders (default cls)")
+    p.add_argument("--batch-sizes", default=None, help="encoder batch sizes, comma-separated (default 1,8)")
+    p.add_argument("--workers", default=None, help="render worker counts of phase 1, comma-separated (default 0,1)")
+    p.add_argument("--rules", default=None, help="association rules to time a query of (default dot,cosine)")
+    p.add_argument("--frames", type=int, default=None, help="phase-1 frames per measurement (default 48)")
+    p.add_argument("--images", type=int, default=None, help="images (and postures) per stage measurement (default 8)")
+    p.add_argument("--repeats", type=int, default=None, help="interleaved rounds; the median is kept (default 3)")
+    p.add_argument("--t", type=int, default=None, help="pairs in the memory when a query is timed (default 100)")
+    p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("run", parents=[common], help="run the whole experiment: mirror phase, twin phase, NMAE")
     add_run_arguments(p)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import closing
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +26,7 @@ from mirror_imitation.core.joints import as_postures
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
-from mirror_imitation.sim import Body
+from mirror_imitation.sim import DEFAULT_BODY, Body
 from mirror_imitation.sim.motion import joint_path
 
 ENCODE_CHUNK = 8
@@ -229,14 +230,28 @@ def run_phase1(
     latent_range: float = 1.0,
     first: np.ndarray | None = None,
     sinks: Sequence[Sink] = (),
+    render_workers: int = 0,
+    backend: str = DEFAULT_BODY,
 ) -> Phase1Record:
     """Phase 1 at the mirror (Algorithm 1): fill ``memory`` with up to its capacity of pairs.
 
     ``body`` sees itself (its camera should mirror); babbling is drawn from
-    ``seed``; at most ``max_frames`` frames are seen.
+    ``seed``; at most ``max_frames`` frames are seen. With ``render_workers``
+    > 0, that many processes render (each with its own ``backend`` body)
+    while this one encodes: the same frames bit for bit, sooner (see
+    :mod:`mirror_imitation.experiment.overlap`).
     """
     t0 = time.perf_counter()
     stream = babbling_postures(body, codec, np.random.default_rng(seed), step_deg, first, path, latent_range)
     recorder = Phase1Recorder()
-    replay(observe(body, encoder, codec, stream, limit=max_frames), memory, [recorder, *sinks])
+    if render_workers:
+        from mirror_imitation.experiment.overlap import observe_overlapped
+
+        frames = observe_overlapped(
+            body, backend, encoder, codec, stream, limit=max_frames, chunk=ENCODE_CHUNK, workers=render_workers
+        )
+    else:
+        frames = observe(body, encoder, codec, stream, limit=max_frames)
+    with closing(frames):
+        replay(frames, memory, [recorder, *sinks])
     return recorder.record(not memory.full, time.perf_counter() - t0)

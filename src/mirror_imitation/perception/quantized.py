@@ -40,7 +40,7 @@ INT8_NAME = "dinov2-vits14-int8"
 
 
 @contextmanager
-def _quiet_root_warnings() -> Iterator[None]:
+def quiet_root_warnings() -> Iterator[None]:
     """Hide the quantiser's advice to pre-process the model (a root-logger warning), restoring the level after."""
     previous = logging.root.manager.disable
     logging.disable(logging.WARNING)
@@ -60,7 +60,7 @@ def dinov2_int8_path() -> Path:
 
         src = dinov2_backbone_path()
         try:
-            with _quiet_root_warnings():
+            with quiet_root_warnings():
                 quantize_dynamic(str(src), str(tmp), weight_type=QuantType.QInt8)
         except Exception as err:
             raise RuntimeError(

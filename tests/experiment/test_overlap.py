@@ -1,0 +1,117 @@
+"""Rendering in worker processes while the main process encodes (mirror_imitation.experiment.overlap)."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.overlap import RenderWorkerError, RenderWorkers
+from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Recorder, run_phase1
+from mirror_imitation.perception import make_encoder
+from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim import make_body
+from mirror_imitation.sim.scene import Appearance, Camera
+
+
+@pytest.fixture(scope="module")
+def codec() -> PostureCodec:
+    return PostureCodec.default()
+
+
+def _run(codec: PostureCodec, workers: int, capacity: int, encoder_spec: str = "pixels:24") -> dict[str, np.ndarray]:
+    """Phase 1 of a few frames; everything it produced, and where the body ended."""
+    encoder = make_encoder(encoder_spec)
+    body = make_body(camera=Camera(mirror=True))
+    memory = AssociativeMemory(encoder.dim, codec.latent_dim, rule="cosine", d=0.05, eps=0.05, capacity=capacity)
+    keys = Phase1Recorder(keep_keys=True)
+    try:
+        record = run_phase1(
+            body, encoder, codec, memory, seed=4, step_deg=12.0, max_frames=21, sinks=[keys], render_workers=workers
+        )
+        end = body.posture
+    finally:
+        body.close()
+    return {
+        "postures": record.postures,
+        "values": record.values,
+        "kept": record.kept,
+        "keys": np.stack(keys.keys),
+        "memory_keys": memory.keys,
+        "memory_values": memory.values,
+        "end": end,
+    }
+
+
+@pytest.mark.parametrize("capacity", [6, 50], ids=["memory-fills-early", "frame-limit"])
+def test_overlapped_phase1_is_bit_for_bit_the_sequential_one(codec: PostureCodec, capacity: int) -> None:
+    sequential = _run(codec, 0, capacity)
+    for workers in (1, 2):
+        overlapped = _run(codec, workers, capacity)
+        for name, array in sequential.items():
+            assert array.tobytes() == overlapped[name].tobytes(), f"{name} differs with {workers} render workers"
+    frames = len(sequential["kept"])
+    assert frames == 21 if capacity == 50 else (frames < 21 and len(sequential["memory_keys"]) == capacity)
+
+
+def test_overlap_keeps_vit_keys_bit_for_bit(codec: PostureCodec) -> None:
+    sequential = _run(codec, 0, 4, "dinov2-vits14")
+    overlapped = _run(codec, 1, 4, "dinov2-vits14")
+    assert sequential["keys"].tobytes() == overlapped["keys"].tobytes()
+
+
+def test_workers_render_what_the_main_body_renders() -> None:
+    camera = Camera(mirror=True, size=96)
+    postures = [np.array([-50.0, 80, 10, 60, 0, -20, 40, 0, 30, 0]), np.zeros(10)]
+    body = make_body(appearance=Appearance(color=(0.1, 0.2, 0.7)), camera=camera)
+    with RenderWorkers(1, "pybullet-icub", body.appearance, body.camera) as pool:
+        pool.submit(postures)
+        images = pool.collect()
+    expected = []
+    for p in postures:
+        body.set_posture(p)
+        expected.append(body.render())
+    body.close()
+    assert images.shape == (2, 96, 96, 3) and np.array_equal(images, np.stack(expected))
+
+
+def test_a_worker_that_dies_stops_phase1_with_a_clear_error(codec: PostureCodec) -> None:
+    encoder = make_encoder("pixels:16")
+    body = make_body(camera=Camera(mirror=True))
+    memory = AssociativeMemory(encoder.dim, codec.latent_dim, rule="cosine", d=0.05, eps=0.0, capacity=500)
+    killed: list[int] = []
+
+    def kill_the_worker(event: Phase1Event) -> None:
+        if event.frame.index == 2:
+            workers = [p for p in multiprocessing.active_children() if p.name.startswith("mirror-imitation-render")]
+            assert len(workers) == 1
+            os.kill(int(workers[0].pid), signal.SIGKILL)
+            killed.append(int(workers[0].pid))
+
+    try:
+        with pytest.raises(RenderWorkerError, match=r"render worker 0 \(pid \d+.*died.*nothing was saved"):
+            run_phase1(
+                body,
+                encoder,
+                codec,
+                memory,
+                seed=0,
+                step_deg=3.0,
+                max_frames=400,
+                sinks=[kill_the_worker],
+                render_workers=1,
+            )
+    finally:
+        body.close()
+    assert killed and not [p for p in multiprocessing.active_children() if p.pid in killed]
+
+
+def test_a_body_the_worker_cannot_build_is_reported() -> None:
+    with pytest.raises(RenderWorkerError, match="could not build body 'no-such-body'"):
+        RenderWorkers(1, "no-such-body", Appearance(), Camera())
+    with pytest.raises(ValueError, match="positive integer"):
+        RenderWorkers(0, "pybullet-icub", Appearance(), Camera())
