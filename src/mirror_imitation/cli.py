@@ -201,6 +201,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         help="finish an interrupted run in this folder from its config.json (no other options)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--render-workers",
+        type=int,
+        default=0,
+        help="processes that render phase 1 while the main one encodes (same results; default 0)",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
@@ -248,7 +254,11 @@ def _cmd_run(args: argparse.Namespace) -> None:
         config = config_from_args(args)
         out = Path(args.out) if args.out is not None else new_run_dir("runs", config.preset)
     print(f"results: {out}", file=sys.stderr)
-    result = run_experiment(config, out, progress=not args.no_progress, resume=args.resume is not None)
+    if args.render_workers < 0:
+        raise ValueError(f"--render-workers must be 0 or more, got {args.render_workers}")
+    result = run_experiment(
+        config, out, progress=not args.no_progress, resume=args.resume is not None, render_workers=args.render_workers
+    )
     print(detail_line(result, out))
     print(summary_line(result, config))
 
@@ -356,6 +366,7 @@ def _os_error_message(err: OSError) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mirror-imitation`` console script."""
     from mirror_imitation.apps.run import RunInterrupted
+    from mirror_imitation.experiment.overlap import RenderWorkerError
 
     args = build_parser().parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))
     setup_logging(args.verbose, args.quiet)
@@ -368,6 +379,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
         return 130
+    except RenderWorkerError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     except (ValueError, FileNotFoundError, FileExistsError, ModuleNotFoundError, PermissionError, MemoryError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -173,7 +173,12 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
 
 
 def run_experiment(
-    config: ExperimentConfig, out: str | Path, *, progress: bool = True, resume: bool = False
+    config: ExperimentConfig,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    resume: bool = False,
+    render_workers: int = 0,
 ) -> RunResult:
     """Run both phases into folder ``out``; return the result (also written to ``metrics.json``).
 
@@ -182,6 +187,8 @@ def run_experiment(
         out: results folder; must be new or empty unless ``resume``.
         progress: show progress bars on stderr.
         resume: ``out`` holds this config from an interrupted run; reuse its phase 1 if saved.
+        render_workers: processes that render phase 1's frames while this one encodes
+            (0: render here); the results are the same bit for bit.
 
     Raises:
         RunInterrupted: Ctrl-C; the folder can be resumed.
@@ -191,12 +198,12 @@ def run_experiment(
     out.mkdir(parents=True, exist_ok=True)
     with locked(out):
         try:
-            return _run(pipe, out, progress, resume)
+            return _run(pipe, out, progress, resume, render_workers)
         except KeyboardInterrupt:
             raise RunInterrupted(out) from None
 
 
-def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool) -> RunResult:
+def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers: int) -> RunResult:
     config = pipe.config
     if not resume:
         fileio.write_json(out / CONFIG_FILE, config.to_dict())
@@ -214,7 +221,7 @@ def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool) -> RunResult:
                     if event.kept:
                         bar.update(1)
 
-                record = pipe.phase1(learner, memory, [tick])
+                record = pipe.phase1(learner, memory, [tick], render_workers)
             _save_phase1(out, config, memory, record)
         if record.cap_hit:
             log.warning(

@@ -87,8 +87,14 @@ class Pipeline:
             encoder=self.encoder.name,
         )
 
-    def phase1(self, learner: Body, memory: AssociativeMemory, sinks: Sequence[Sink] = ()) -> Phase1Record:
-        """Babble at the mirror until ``memory`` is full (or the frame cap)."""
+    def phase1(
+        self, learner: Body, memory: AssociativeMemory, sinks: Sequence[Sink] = (), render_workers: int = 0
+    ) -> Phase1Record:
+        """Babble at the mirror until ``memory`` is full (or the frame cap).
+
+        ``render_workers`` > 0 renders in that many processes while this one
+        encodes: the same record bit for bit, sooner.
+        """
         p1 = self.config.phase1
         first = self.test_sets["showcase"].latents if p1.present_test else None
         return run_phase1(
@@ -103,6 +109,8 @@ class Pipeline:
             latent_range=p1.latent_range,
             first=first,
             sinks=sinks,
+            render_workers=render_workers,
+            backend=self.config.body.backend,
         )
 
     def phase2(

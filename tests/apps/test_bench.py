@@ -1,0 +1,101 @@
+"""``mirror-imitation bench`` and runs with render workers (mirror_imitation.apps.bench, apps.run)."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from mirror_imitation.apps.bench import BenchConfig, parse_list, vit_gmac
+from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.cli import main
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.overlap import RenderWorkerError
+
+GOLDEN = json.loads((Path(__file__).parent.parent / "data" / "golden_metrics.json").read_text())
+
+
+def test_vit_s14_work_is_counted_from_its_shape() -> None:
+    assert vit_gmac(224) == pytest.approx(6.12, abs=0.01)  # 257 tokens, 12 blocks of width 384
+    assert vit_gmac(112) < vit_gmac(168) < vit_gmac(224) / 1.5
+    assert vit_gmac(224, blocks=6) == pytest.approx(vit_gmac(224) / 2, rel=0.01)
+
+
+def test_bench_config_refuses_nonsense() -> None:
+    with pytest.raises(ValueError, match="frames"):
+        BenchConfig(frames=0)
+    with pytest.raises(ValueError, match="worker counts"):
+        BenchConfig(workers=(-1,))
+    assert parse_list("1, 8", int) == (1, 8)
+    with pytest.raises(ValueError, match="comma-separated"):
+        parse_list(" , ")
+
+
+@pytest.mark.e2e
+def test_bench_writes_every_stage_for_every_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "bench.json"
+    argv = ["bench", "--out", str(out), "--encoders", "pixels:16,dinov2-vits14", "--batch-sizes", "1,2"]
+    argv += ["--workers", "0,1", "--frames", "4", "--images", "2", "--repeats", "1", "--t", "10", "-q"]
+    assert main(argv) == 0
+    data = json.loads(out.read_text())
+    assert data["limits"]["ort_fp32_gflops"] > 0 and data["limits"]["ort_int8_gops"] > 0
+    assert [r["body"] for r in data["render"]] == ["pybullet-icub"] and data["render"][0]["ms_per_frame"] > 0
+    encode = {(r["encoder"], r["batch"]): r for r in data["encode"]}
+    assert set(encode) == {("pixels:16", 1), ("pixels:16", 2), ("dinov2-vits14", 1), ("dinov2-vits14", 2)}
+    assert encode["pixels:16", 1]["ratio_to_limit"] is None
+    vit = encode["dinov2-vits14", 1]
+    assert vit["gmac"] == pytest.approx(6.12, abs=0.01)
+    assert vit["ratio_to_limit"] == pytest.approx(vit["ms_per_image"] / vit["limit_ms"])
+    assert data["value_ms"] > 0 and data["decode_ms"] > 0 and {q["rule"] for q in data["query"]} == {"dot", "cosine"}
+    phase1 = {(r["encoder"], r["render_workers"]): r["frames_per_s"] for r in data["phase1"]}
+    assert len(phase1) == 4 and min(phase1.values()) > 0
+    assert len(data["machine"]["load_before"]) == 3 and len(data["machine"]["load_after"]) == 3
+    assert "frames/s" in capsys.readouterr().out
+
+
+def test_bench_refuses_a_folder_as_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "--out", str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err
+
+
+@pytest.mark.e2e
+def test_a_run_with_a_render_worker_gives_the_golden_metrics(tmp_path: Path) -> None:
+    spec = GOLDEN["paper"]
+    config = ExperimentConfig.from_preset(spec["preset"], **spec["overrides"])
+    metrics = run_experiment(config, tmp_path / "run", progress=False, render_workers=1).metrics()
+    for key, value in spec["metrics"].items():
+        assert metrics[key] == value, f"{key} changed from {value!r} to {metrics[key]!r} with a render worker"
+
+
+def _kill_the_first_render_worker(stop: threading.Event) -> None:
+    while not stop.is_set():
+        for child in multiprocessing.active_children():
+            if child.name.startswith("mirror-imitation-render") and child.pid:
+                os.kill(child.pid, signal.SIGKILL)
+                return
+        time.sleep(0.02)
+
+
+@pytest.mark.e2e
+def test_a_run_whose_render_worker_dies_stops_and_saves_no_phase1(tmp_path: Path) -> None:
+    config = ExperimentConfig.from_preset(
+        "paper", t=250, n_test=3, dataset_n=240, max_frames=300, step_deg=6.0, encoder="pixels:16", pooling="cls"
+    )
+    out = tmp_path / "run"
+    stop = threading.Event()
+    killer = threading.Thread(target=_kill_the_first_render_worker, args=(stop,), daemon=True)
+    killer.start()
+    try:
+        with pytest.raises(RenderWorkerError, match="died"):
+            run_experiment(config, out, progress=False, render_workers=1)
+    finally:
+        stop.set()
+        killer.join()
+    assert sorted(p.name for p in out.iterdir()) == [".lock", "config.json"]
+    assert not [c for c in multiprocessing.active_children() if c.name.startswith("mirror-imitation-render")]
