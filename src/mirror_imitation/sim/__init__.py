@@ -3,7 +3,8 @@
 A body follows the :class:`Body` protocol (``posture``, ``set_posture``,
 ``render``, ``close``) and is built by name from :data:`BODIES` with
 :func:`make_body`; ``pybullet-icub`` (the iCub in headless PyBullet) is the
-first backend. :func:`check_body` checks a backend against the contract, as
+first backend, ``mujoco-icub`` (the same URDF in MuJoCo; optional extra
+``mujoco``) the second. :func:`check_body` checks a backend against the contract, as
 Gymnasium's ``check_env`` does for environments. Smooth movement lives in
 :mod:`mirror_imitation.sim.motion`, not in the backends.
 """
@@ -53,6 +54,12 @@ BodyFactory = Callable[[Appearance, Camera], Body]
 BODIES: Registry[BodyFactory] = Registry("body backend", "mirror_imitation.bodies")
 """Body backends by name."""
 BODIES.register("pybullet-icub", "mirror_imitation.sim.pybullet_icub:PyBulletICub", doc="the iCub in headless PyBullet")
+BODIES.register(
+    "mujoco-icub",
+    "mirror_imitation.sim.mujoco_icub:MujocoICub",
+    accepts={"extra": "mujoco"},
+    doc="the iCub in MuJoCo, rendered offscreen (optional extra: pip install -e '.[mujoco]')",
+)
 
 
 def make_body(name: str = DEFAULT_BODY, appearance: Appearance = Appearance(), camera: Camera = Camera()) -> Body:

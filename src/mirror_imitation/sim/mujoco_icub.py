@@ -1,0 +1,193 @@
+"""The second body backend: the same iCub URDF in MuJoCo, rendered offscreen with OpenGL (EGL or OSMesa).
+
+MuJoCo (the optional extra ``mujoco``) reads the icub-models URDF after two
+small edits, made in memory: the ``package://`` mesh paths become absolute,
+and a ``<mujoco><compiler discardvisual="false"/></mujoco>`` element keeps
+the visual geoms with their URDF colours (MuJoCo's importer otherwise keeps
+only the collision geoms, which carry no colour). The visual geoms are drawn
+(geom group 1), the collision copies are hidden. The base is fixed (the URDF
+has no floating joint), so postures are set as joint positions followed by
+``mj_kinematics``: exact and instant, no physics.
+
+The camera is MuJoCo's free camera placed like the PyBullet one (looking
+from ``eye`` at ``target``, vertical field of view ``fov_deg``); the robot's
+cover parts (the geoms of the URDF's red material) take
+``appearance.color``, and every pixel where nothing was drawn (depth at the
+far plane) is painted ``appearance.background``, as the PyBullet backend
+paints the pixels its segmentation marks empty. Colour and depth come from
+one render pass. Silhouettes match PyBullet's (IoU about 0.94 over random
+postures); shading differs (MuJoCo's head light, no shadows).
+
+OpenGL: ``MUJOCO_GL`` picks the backend before MuJoCo is first imported;
+this module sets it to ``egl`` (Mesa's software EGL works without a GPU or a
+display) unless it is already set, e.g. to ``osmesa``. Registered in
+:data:`mirror_imitation.sim.BODIES` as ``mujoco-icub``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
+from mirror_imitation.core.kinematics import urdf_path
+from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
+
+MUJOCO_EXTRA = 'pip install -e ".[mujoco]"'
+"""How to install the optional extra this backend needs."""
+
+_MUJOCO_ELEMENT = '<mujoco><compiler discardvisual="false"/></mujoco>'
+VISUAL_GROUP = 1
+"""MuJoCo's URDF importer puts visual geoms in group 1 (collision geoms in group 0)."""
+
+
+def import_mujoco() -> Any:
+    """Import MuJoCo with ``MUJOCO_GL`` defaulting to ``egl``; a one-line error naming the extra if it is missing."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    try:
+        import mujoco
+    except ImportError as err:
+        raise ModuleNotFoundError(f"the mujoco-icub body needs MuJoCo: {MUJOCO_EXTRA}") from err
+    return mujoco
+
+
+def mujoco_urdf_text() -> str:
+    """The icub-models URDF as MuJoCo reads it: absolute mesh paths and visual geoms kept."""
+    src = urdf_path()
+    text = src.read_text(encoding="utf-8").replace("package://", src.parents[3].as_posix() + "/")
+    start = text.find("<robot")
+    if start < 0:
+        raise RuntimeError(f"{src} is not a URDF (no <robot> element); reinstall icub-models==3.2.0")
+    end = text.index(">", start) + 1
+    return text[:end] + _MUJOCO_ELEMENT + text[end:]
+
+
+def free_camera(mujoco: Any, camera: Camera) -> Any:
+    """MuJoCo's free camera looking from ``camera.eye`` at ``camera.target`` (both shifted by the offset)."""
+    eye = np.add(camera.eye, camera.offset)
+    target = np.add(camera.target, camera.offset)
+    forward = target - eye
+    distance = float(np.linalg.norm(forward))
+    forward /= distance
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = target
+    cam.distance = distance
+    cam.azimuth = float(np.degrees(np.arctan2(forward[1], forward[0])))
+    cam.elevation = float(np.degrees(np.arcsin(forward[2])))
+    return cam
+
+
+class MujocoICub:
+    """One iCub in its own MuJoCo model and offscreen OpenGL context: a :class:`~mirror_imitation.sim.Body`.
+
+    Example::
+
+        robot = MujocoICub(Appearance(color=parse_color("blue")), Camera(mirror=True))
+        robot.set_posture([0, 90, 0, 50, 0] + [-30, 30, 0, 45, 0])
+        image = robot.render()          # (224, 224, 3) uint8
+
+    Raises:
+        ModuleNotFoundError: MuJoCo is not installed (the message names the extra).
+    """
+
+    def __init__(self, appearance: Appearance = Appearance(), camera: Camera = Camera()) -> None:
+        mujoco = import_mujoco()
+        self._mj = mujoco
+        self.appearance = appearance
+        self.camera = camera
+        try:
+            model = mujoco.MjModel.from_xml_string(mujoco_urdf_text())
+        except ValueError as err:
+            raise RuntimeError(f"MuJoCo cannot load the iCub URDF ({err}); reinstall icub-models==3.2.0") from err
+        red = np.all(np.abs(model.geom_rgba[:, :3] - np.array(ICUB_RED)) < 1e-3, axis=1)
+        model.geom_rgba[red, :3] = appearance.color
+        model.vis.global_.fovy = camera.fov_deg
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, camera.size)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, camera.size)
+        model.vis.headlight.ambient[:] = 0.35
+        model.vis.headlight.diffuse[:] = 0.55
+        self._model, self._data = model, mujoco.MjData(model)
+        missing = [n for n in JOINT_NAMES if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) < 0]
+        if missing:
+            raise RuntimeError(f"the iCub URDF lacks joints {missing}; is icub-models==3.2.0 installed?")
+        self._qpos = np.array([model.joint(n).qposadr[0] for n in JOINT_NAMES])
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[:] = 0
+        self._option.geomgroup[VISUAL_GROUP] = 1
+        self._cam = free_camera(mujoco, camera)
+        self._gl: Any = None
+        self._open_gl()
+        self._posture = REST_POSTURE.copy()
+        self.set_posture(REST_POSTURE)
+
+    def _open_gl(self) -> None:
+        mujoco, size = self._mj, self.camera.size
+        try:
+            self._gl = mujoco.GLContext(size, size)
+            self._gl.make_current()
+        except Exception as err:
+            self._gl = None
+            raise RuntimeError(
+                f"MuJoCo could not open an offscreen OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')} "
+                f"({err}); install Mesa (libegl1, or libosmesa6 and set MUJOCO_GL=osmesa)"
+            ) from err
+        self._scene = mujoco.MjvScene(self._model, maxgeom=1000)
+        self._context = mujoco.MjrContext(self._model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self._viewport = mujoco.MjrRect(0, 0, size, size)
+        self._rgb = np.empty((size, size, 3), dtype=np.uint8)
+        self._depth = np.empty((size, size), dtype=np.float32)
+
+    @property
+    def posture(self) -> np.ndarray:
+        """The current posture (10 angles in degrees, paper order); a copy."""
+        return self._posture.copy()
+
+    def set_posture(self, posture: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Take ``posture`` at once (degrees, paper order), clamped into the paper's ranges; the posture taken."""
+        p = as_posture(posture)
+        self._data.qpos[self._qpos] = np.deg2rad(p)
+        self._mj.mj_kinematics(self._model, self._data)
+        self._posture = p
+        return p.copy()
+
+    def render(self) -> np.ndarray:
+        """The camera's image of the robot: (size, size, 3) uint8 RGB, mirrored if the camera is."""
+        if self._gl is None:
+            raise RuntimeError("this MuJoCo body is closed")
+        mujoco = self._mj
+        self._gl.make_current()
+        mujoco.mjv_updateScene(
+            self._model, self._data, self._option, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
+        mujoco.mjr_render(self._viewport, self._scene, self._context)
+        mujoco.mjr_readPixels(self._rgb, self._depth, self._viewport, self._context)
+        image = np.flipud(self._rgb).copy()
+        empty = np.flipud(self._depth) >= 1.0
+        image[empty] = np.round(np.array(self.appearance.background) * 255).astype(np.uint8)
+        if self.camera.mirror:
+            image = np.ascontiguousarray(image[:, ::-1])
+        return image
+
+    def close(self) -> None:
+        """Free the OpenGL context (idempotent)."""
+        if self._gl is not None:
+            self._context.free()
+            self._gl.free()
+        self._gl = None
+
+    def __enter__(self) -> MujocoICub:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
