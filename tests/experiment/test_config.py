@@ -66,7 +66,7 @@ def test_a_flat_version_1_config_still_loads() -> None:
         ({"camera_offset": 5}, r"camera_offset must be 3 numbers"),
         ({"camera_offset": ("a", 0, 0)}, r"camera_offset must be 3 finite numbers"),
         ({"mirror": "no"}, r"phase1\.mirror must be true or false, got 'no'"),
-        ({"body": "mujoco-icub"}, "unknown body backend 'mujoco-icub'.*pybullet-icub"),
+        ({"body": "gazebo-icub"}, "unknown body backend 'gazebo-icub'.*mujoco-icub.*pybullet-icub"),
         ({"dataset_n": 30}, "multiple of 4"),
     ],
 )
