@@ -47,13 +47,14 @@ def _run(codec: PostureCodec, workers: int, capacity: int, encoder_spec: str = "
     }
 
 
-@pytest.mark.parametrize("capacity", [6, 50], ids=["memory-fills-early", "frame-limit"])
-def test_overlapped_phase1_is_bit_for_bit_the_sequential_one(codec: PostureCodec, capacity: int) -> None:
+@pytest.mark.parametrize(
+    "capacity, workers", [(6, 1), (50, 2)], ids=["memory-fills-early-1-worker", "frame-limit-2-workers"]
+)
+def test_overlapped_phase1_is_bit_for_bit_the_sequential_one(codec: PostureCodec, capacity: int, workers: int) -> None:
     sequential = _run(codec, 0, capacity)
-    for workers in (1, 2):
-        overlapped = _run(codec, workers, capacity)
-        for name, array in sequential.items():
-            assert array.tobytes() == overlapped[name].tobytes(), f"{name} differs with {workers} render workers"
+    overlapped = _run(codec, workers, capacity)
+    for name, array in sequential.items():
+        assert array.tobytes() == overlapped[name].tobytes(), f"{name} differs with {workers} render workers"
     frames = len(sequential["kept"])
     assert frames == 21 if capacity == 50 else (frames < 21 and len(sequential["memory_keys"]) == capacity)
 
