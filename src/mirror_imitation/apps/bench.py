@@ -11,7 +11,9 @@ round after round, and the median of the rounds is kept):
 - ``render``: milliseconds a frame for each body backend;
 - ``encode``: milliseconds an image for each encoder option at each batch
   size, with the work of a ViT-S/14 (multiply-adds counted from its shape) and
-  the ratio of the measured time to the time the limit would allow;
+  the ratio of the measured time to the time the limit would allow (of the
+  median round, and of the best round: the limit is a best too, so under a
+  background load the best ratio is the like-for-like one);
 - ``value`` / ``decode``: the posture codec H and G on one posture / latent;
 - ``query``: one memory read A(q) at t pairs for each association rule;
 - ``phase1``: frames a second of phase 1 end to end (babbling, rendering,
@@ -223,6 +225,8 @@ def bench_encode(config: BenchConfig, images: np.ndarray, limits: dict[str, floa
                 "gmac": gmac,
                 "limit_ms": limit,
                 "ratio_to_limit": None if limit is None else ms / limit,
+                "best_ms_per_image": min(r),
+                "best_ratio_to_limit": None if limit is None else min(r) / limit,
             }
         )
     return rows
