@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.perception import ENCODERS, check_encoder, make_encoder, quantized, vit_onnx
 from mirror_imitation.sim import make_body
 from mirror_imitation.sim.scene import Camera
@@ -66,6 +67,14 @@ def test_int8_model_is_cached_and_remade_when_damaged(tmp_path: Path, monkeypatc
     path.write_bytes(path.read_bytes()[:1000])
     assert quantized.dinov2_int8_path() == path
     assert make_encoder("dinov2-vits14-int8").dim == 384
+
+
+def test_the_int8_preset_is_best_vit_with_the_int8_encoder() -> None:
+    int8 = ExperimentConfig.from_preset("best-vit-int8").to_dict()
+    fp32 = ExperimentConfig.from_preset("best-vit").to_dict()
+    assert int8["perception"]["encoder"] == "dinov2-vits14-int8"
+    int8["perception"]["encoder"] = fp32["perception"]["encoder"]
+    assert {k: v for k, v in int8.items() if k != "preset"} == {k: v for k, v in fp32.items() if k != "preset"}
 
 
 def test_int8_refuses_padding() -> None:

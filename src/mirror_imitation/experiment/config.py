@@ -12,7 +12,9 @@ A config is written as ``config.json`` beside every result (format version
 2, nested); :meth:`ExperimentConfig.from_dict` also reads the flat files of
 format version 1. Presets name tested settings in flat field names (the
 aliases of :data:`FIELDS`): ``paper`` is the paper's; ``best`` and
-``best-vit`` are the best settings found on the validation postures.
+``best-vit`` are the best settings found on the validation postures;
+``best-vit-int8`` is ``best-vit`` with the int8 ViT (its NMAE cost against
+fp32, +0.16 points over 3 seeds, is in ``benchmarks/results/int8_accuracy.json``).
 """
 
 from __future__ import annotations
@@ -51,6 +53,14 @@ PRESETS: dict[str, dict[str, Any]] = {
         "path": "latent",
     },
     "best-vit": {"t": 100, "d": 0.05, "eps": 0.2, "rule": "cosine", "encoder": "dinov2-vits14", "pooling": "grid:4"},
+    "best-vit-int8": {
+        "t": 100,
+        "d": 0.05,
+        "eps": 0.2,
+        "rule": "cosine",
+        "encoder": "dinov2-vits14-int8",
+        "pooling": "grid:4",
+    },
 }
 """Named settings (flat field names); explicit options override them."""
 
