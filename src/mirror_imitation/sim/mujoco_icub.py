@@ -108,6 +108,7 @@ class MujocoICub:
         model.vis.global_.fovy = camera.fov_deg
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, camera.size)
         model.vis.global_.offheight = max(model.vis.global_.offheight, camera.size)
+        model.vis.quality.offsamples = 0  # no multisampling: edges do not blend with the black clear colour
         model.vis.headlight.ambient[:] = 0.35
         model.vis.headlight.diffuse[:] = 0.55
         self._model, self._data = model, mujoco.MjData(model)
