@@ -1,6 +1,6 @@
 """The ``mirror-imitation`` command: parse options, build a config, call an application.
 
-Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``, ``study``, ``live``.
+Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``, ``study``, ``live``, ``bench``.
 ``mirror-imitation <command> --help`` lists each one's options. Errors the
 user can fix are printed as one ``error:`` line (exit 2); Ctrl-C during a run
 says how to resume it (exit 130).
@@ -137,6 +137,21 @@ def _cmd_encode(args: argparse.Namespace) -> None:
     )
 
 
+def _cmd_bench(args: argparse.Namespace) -> None:
+    from mirror_imitation.apps.bench import BenchConfig, options_from_lists, run_bench, table, write_bench
+
+    lists = {k: getattr(args, k) for k in ("bodies", "encoders", "batch_sizes", "workers", "rules")}
+    numbers = {k: getattr(args, k) for k in ("frames", "repeats", "images", "t") if getattr(args, k) is not None}
+    config = BenchConfig(**options_from_lists(lists), **numbers, **({"pooling": args.pooling} if args.pooling else {}))
+    out = Path(args.out)
+    if out.is_dir():
+        raise ValueError(f"--out {out} is a folder; name a .json file")
+    result = run_bench(config, log=None if args.quiet else lambda msg: print(msg, file=sys.stderr))
+    write_bench(result, out)
+    print(table(result))
+    print(f"wrote {out}")
+
+
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``mirror-imitation run``; each dest is a flat config field (see ``FIELDS``)."""
     p.add_argument("--preset", default=None, choices=sorted(PRESETS), help="base setting (default: paper)")
@@ -186,6 +201,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         help="finish an interrupted run in this folder from its config.json (no other options)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--render-workers",
+        type=int,
+        default=0,
+        help="processes that render phase 1 while the main one encodes (same results; default 0)",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
@@ -235,7 +256,11 @@ def _cmd_run(args: argparse.Namespace) -> None:
         config = config_from_args(args)
         out = Path(args.out) if args.out is not None else new_run_dir("runs", config.preset)
     print(f"results: {out}", file=sys.stderr)
-    result = run_experiment(config, out, progress=not args.no_progress, resume=args.resume is not None)
+    if args.render_workers < 0:
+        raise ValueError(f"--render-workers must be 0 or more, got {args.render_workers}")
+    result = run_experiment(
+        config, out, progress=not args.no_progress, resume=args.resume is not None, render_workers=args.render_workers
+    )
     print(detail_line(result, out))
     print(summary_line(result, config))
 
@@ -425,6 +450,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pooling", default="cls", help="token pooling of ViT encoders (cls, mean, grid:G, cls+mean)")
     p.set_defaults(func=_cmd_encode)
 
+    p = sub.add_parser(
+        "bench", parents=[common], help="time every stage (render, encode, value, query, decode, phase 1) to JSON"
+    )
+    p.add_argument("--out", default="bench.json", help="output JSON file (default bench.json)")
+    p.add_argument("--bodies", default=None, help="body backends, comma-separated (default pybullet-icub)")
+    p.add_argument(
+        "--encoders", default=None, help="encoders, comma-separated (default dinov2-vits14,dinov2-vits14-int8)"
+    )
+    p.add_argument("--pooling", default=None, help="ViT pooling of the encoders (default cls)")
+    p.add_argument("--batch-sizes", default=None, help="encoder batch sizes, comma-separated (default 1,8)")
+    p.add_argument("--workers", default=None, help="render worker counts of phase 1, comma-separated (default 0,1)")
+    p.add_argument("--rules", default=None, help="association rules to time a query of (default dot,cosine)")
+    p.add_argument("--frames", type=int, default=None, help="phase-1 frames per measurement (default 48)")
+    p.add_argument("--images", type=int, default=None, help="images (and postures) per stage measurement (default 8)")
+    p.add_argument("--repeats", type=int, default=None, help="interleaved rounds; the median is kept (default 3)")
+    p.add_argument("--t", type=int, default=None, help="pairs in the memory when a query is timed (default 100)")
+    p.set_defaults(func=_cmd_bench)
+
     p = sub.add_parser("run", parents=[common], help="run the whole experiment: mirror phase, twin phase, NMAE")
     add_run_arguments(p)
     p.set_defaults(func=_cmd_run)
@@ -483,6 +526,7 @@ def _os_error_message(err: OSError) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mirror-imitation`` console script."""
     from mirror_imitation.apps.run import RunInterrupted
+    from mirror_imitation.experiment.overlap import RenderWorkerError
 
     args = build_parser().parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))
     setup_logging(args.verbose, args.quiet)
@@ -495,6 +539,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("\ninterrupted", file=sys.stderr)
         return 130
+    except RenderWorkerError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     except (ValueError, OSError, ModuleNotFoundError, MemoryError) as err:
         raised_by_os = isinstance(err, OSError) and err.errno is not None
         print(f"error: {_os_error_message(err) if raised_by_os else err}", file=sys.stderr)  # type: ignore[arg-type]
