@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.experiment.phase1 import Frame
+from mirror_imitation.experiment.frames import Frame
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body, make_body

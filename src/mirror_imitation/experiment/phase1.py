@@ -24,6 +24,7 @@ import numpy as np
 
 from mirror_imitation.core.joints import as_postures
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.frames import Frame
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import DEFAULT_BODY, Body
@@ -31,17 +32,6 @@ from mirror_imitation.sim.motion import joint_path
 
 ENCODE_CHUNK = 8
 """Frames rendered before they are encoded together (does not change any result)."""
-
-
-@dataclass(frozen=True)
-class Frame:
-    """One phase-1 observation: the ``posture`` at the frame's time, its ``value`` H(posture),
-    and the ``key`` F(image) of what the robot saw."""
-
-    index: int
-    posture: np.ndarray
-    value: np.ndarray
-    key: np.ndarray
 
 
 @dataclass(frozen=True)
