@@ -120,14 +120,7 @@ def _phase1_json(config: ExperimentConfig) -> str:
 
 def _save_phase1(out: Path, config: ExperimentConfig, memory: AssociativeMemory, record: Phase1Record) -> None:
     memory.save(out / MEMORY_FILE)
-    fileio.write_npz(
-        out / PHASE1_FILE,
-        postures=record.postures,
-        values=record.values,
-        kept=record.kept,
-        info=np.array([record.cap_hit, record.seconds]),
-        config=np.array(_phase1_json(config)),
-    )
+    record.save(out / PHASE1_FILE, config=np.array(_phase1_json(config)))
 
 
 def _changed(saved: dict[str, Any], now: dict[str, Any]) -> list[str]:

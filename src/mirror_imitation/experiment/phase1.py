@@ -19,9 +19,11 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import closing
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from mirror_imitation import fileio
 from mirror_imitation.core.joints import as_postures
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.frames import Frame
@@ -80,6 +82,11 @@ class Phase1Record:
     kept: np.ndarray
     cap_hit: bool
     seconds: float
+
+    def save(self, path: str | Path, **extra: np.ndarray) -> None:
+        """Write the record (and ``extra`` arrays) to an ``.npz`` file atomically."""
+        info = np.array([self.cap_hit, self.seconds])
+        fileio.write_npz(path, postures=self.postures, values=self.values, kept=self.kept, info=info, **extra)
 
 
 @dataclass

@@ -34,6 +34,7 @@ import numpy as np
 
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
+from mirror_imitation.sim.base import ClosesItself
 from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
 
 MUJOCO_EXTRA = 'pip install -e ".[mujoco]"'
@@ -81,7 +82,7 @@ def free_camera(mujoco: Any, camera: Camera) -> Any:
     return cam
 
 
-class MujocoICub:
+class MujocoICub(ClosesItself):
     """One iCub in its own MuJoCo model and offscreen OpenGL context: a :class:`~mirror_imitation.sim.Body`.
 
     Example::
@@ -180,15 +181,3 @@ class MujocoICub:
             self._context.free()
             self._gl.free()
         self._gl = None
-
-    def __enter__(self) -> MujocoICub:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:
-            pass

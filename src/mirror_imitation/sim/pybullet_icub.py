@@ -25,6 +25,7 @@ import numpy as np
 from mirror_imitation import fileio
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
+from mirror_imitation.sim.base import ClosesItself
 from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
 
 log = logging.getLogger(__name__)
@@ -83,7 +84,7 @@ def _whole_urdf(path: Path) -> bool:
         return False
 
 
-class PyBulletICub:
+class PyBulletICub(ClosesItself):
     """One iCub in its own headless PyBullet client: a :class:`~mirror_imitation.sim.Body`.
 
     Example::
@@ -198,15 +199,3 @@ class PyBulletICub:
         if self._client is not None and self._pb.isConnected(self._client):
             self._pb.disconnect(self._client)
         self._client = None
-
-    def __enter__(self) -> PyBulletICub:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:
-            pass

@@ -200,13 +200,7 @@ def write_results(out: Path, pipe: Pipeline, outcome: LiveOutcome) -> dict[str, 
     record = outcome.record
     if len(outcome.memory):
         outcome.memory.save(out / MEMORY_FILE)
-    fileio.write_npz(
-        out / PHASE1_FILE,
-        postures=record.postures,
-        values=record.values,
-        kept=record.kept,
-        info=np.array([record.cap_hit, record.seconds]),
-    )
+    record.save(out / PHASE1_FILE)
     error = nmae_per_posture(outcome.trace_imitator, outcome.trace_target) if len(outcome.trace_t) else np.zeros(0)
     fileio.write_npz(
         out / TIMELINE_FILE,
