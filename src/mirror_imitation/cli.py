@@ -17,7 +17,18 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from mirror_imitation import __version__
-from mirror_imitation.experiment.config import FIELDS, PATHS, PRESETS, SPLITS, ExperimentConfig, parse_d
+from mirror_imitation.experiment.config import (
+    CALIBRATIONS,
+    FIELDS,
+    GOALS,
+    PATHS,
+    PRESETS,
+    SPLITS,
+    TWIN_SHOWS,
+    ExperimentConfig,
+    parse_d,
+)
+from mirror_imitation.posture.codec import CODECS
 
 VALUE_OPTIONS = ("--posture", "--camera-offset")
 """Options whose value may start with '-' (a negative first number): joined to it as --opt=VALUE."""
@@ -110,9 +121,9 @@ def _cmd_train_vae(args: argparse.Namespace) -> None:
     if out.exists() and any(out.iterdir()) and not args.force:
         raise FileExistsError(f"{out} exists and is not empty; choose another --out or add --force")
     data = BabblingDataset.load(args.postures) if args.postures else None
-    knobs = {
-        k: getattr(args, k) for k in ("epochs", "batch_size", "lr", "kl_weight", "noise_std", "cycle_weight", "seed")
-    }
+    names = ("epochs", "batch_size", "lr", "kl_weight", "noise_std", "cycle_weight", "seed", "latent_dim", "hidden")
+    knobs = {k: getattr(args, k) for k in names}
+    knobs["per_arm"] = args.per_arm or None
     config = VAEConfig(
         **{k: v for k, v in knobs.items() if v is not None}, dataset=data.config if data else BabblingConfig()
     )
@@ -189,11 +200,53 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="babbling goals G(z) with z uniform in [-r, r]^2 (default 1, the paper's)",
     )
+    p.add_argument(
+        "--goals",
+        default=None,
+        choices=GOALS,
+        help="babbling goes to G(z), z in the latent box (default, the paper's), or to postures of the dataset's train split",
+    )
     p.add_argument("--max-frames", type=int, default=None, help="safety cap on phase-1 frames (default 5000)")
     p.add_argument(
         "--no-mirror", action="store_false", default=None, dest="mirror", help="phase 1 sees an unflipped front view"
     )
     p.add_argument("--vae", default=None, dest="vae_dir", help="VAE folder (default: the packaged VAE)")
+    p.add_argument(
+        "--posture-model",
+        default=None,
+        choices=CODECS,
+        help="vae (default) or identity: the joint angles themselves, the control that shows what the VAE costs",
+    )
+    p.add_argument(
+        "--latent-dim",
+        type=int,
+        default=None,
+        help="k, the VAE's latent dimension, 1-10 (default 2, the packaged VAE; others are trained once and cached)",
+    )
+    p.add_argument(
+        "--vae-per-arm", action="store_true", default=None, help="a VAE with one latent block per arm (k even)"
+    )
+    p.add_argument(
+        "--per-arm",
+        action="store_true",
+        default=None,
+        help="associate each arm on its own: keys of each image half, one value block per arm",
+    )
+    p.add_argument(
+        "--d-phase1", default=None, help="scale of phase 1's novelty test (default: d; the authors' code used 50)"
+    )
+    p.add_argument(
+        "--calibrate",
+        default=None,
+        choices=CALIBRATIONS,
+        help="the robot picks d for phase 2 itself: by its own unkept mirror frames, or leave-one-out (default none)",
+    )
+    p.add_argument(
+        "--twin-shows",
+        default=None,
+        choices=TWIN_SHOWS,
+        help="the twin takes a held-out posture x projected onto the posture model (G(H(x)), the paper's) or raw x",
+    )
     p.add_argument("--config", default=None, dest="config_file", help="repeat the run of a saved config.json")
     p.add_argument(
         "--resume",
@@ -212,8 +265,9 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     """The resolved config of ``run`` options: a saved config (``--config``) or a preset, then the options."""
     overrides = {name: getattr(args, name) for name in FIELDS if getattr(args, name, None) is not None}
-    if "d" in overrides:
-        overrides["d"] = parse_d(overrides["d"])
+    for name in ("d", "d_phase1"):
+        if name in overrides:
+            overrides[name] = parse_d(overrides[name])
     if args.config_file:
         from mirror_imitation.fileio import read_json
 
@@ -437,6 +491,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise-std", type=float, default=None, help="std of the latent sampling noise")
     p.add_argument("--cycle-weight", type=float, default=None, help="weight of ||H(G(z)) - z||^2 for z in [-1,1]^2")
     p.add_argument("--seed", type=int, default=None, help="training seed (default 0)")
+    p.add_argument(
+        "--latent-dim", type=int, default=None, help="k, the latent dimension, 1-10 (default 2, the paper's)"
+    )
+    p.add_argument("--hidden", type=int, default=None, help="width of the hidden layer (default 6, the paper's)")
+    p.add_argument(
+        "--per-arm", action="store_true", help="one VAE of one arm shared by both arms: k/2 latent features each"
+    )
     p.add_argument("--force", action="store_true", help="write into --out even if it is not empty")
     p.set_defaults(func=_cmd_train_vae)
 

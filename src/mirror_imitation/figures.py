@@ -70,13 +70,29 @@ def render_postures(
     return images
 
 
+def latent_plane_points(plane: np.ndarray, k: int) -> np.ndarray:
+    """Points (N, 2) of the plane of the first two latent axes as k-d latent points (other axes 0)."""
+    out = np.zeros((len(plane), k))
+    out[:, : min(2, k)] = plane[:, : min(2, k)]
+    return out
+
+
+def _plane(latents: np.ndarray) -> np.ndarray:
+    """The first two coordinates of latent points (a 1-d latent gets a zero second axis)."""
+    z = np.atleast_2d(np.asarray(latents, dtype=np.float64))
+    return z[:, :2] if z.shape[1] >= 2 else np.hstack([z, np.zeros((len(z), 1))])
+
+
 def plot_latent_plane(codec: PostureCodec, path: str | Path, grid: int = 5, resolution: int = 81) -> None:
     """Fig. 1 left: the latent plane [-1, 1]^2 coloured by the decoded right wrist's height,
-    with the left wrist's height as contour lines and the decoded robot drawn at a grid of points."""
+    with the left wrist's height as contour lines and the decoded robot drawn at a grid of points.
+
+    For k > 2 the plane is that of the first two latent axes, the others at 0.
+    """
     from matplotlib.offsetbox import AnnotationBbox, OffsetImage
 
     axis = np.linspace(-1.0, 1.0, resolution)
-    zz = np.stack(np.meshgrid(axis, axis), axis=-1).reshape(-1, 2)
+    zz = latent_plane_points(np.stack(np.meshgrid(axis, axis), axis=-1).reshape(-1, 2), codec.latent_dim)
     postures = codec.decode(zz)
     right = ArmKinematics("r").forward(postures[:, :5])[:, 2].reshape(resolution, resolution) * 100
     left = ArmKinematics("l").forward(postures[:, 5:])[:, 2].reshape(resolution, resolution) * 100
@@ -88,7 +104,8 @@ def plot_latent_plane(codec: PostureCodec, path: str | Path, grid: int = 5, reso
     fig.colorbar(im, ax=ax, label="right wrist height (cm); contours: left wrist height (cm)")
     points = np.linspace(-0.8, 0.8, grid)
     centres = np.array([(x, y) for y in points for x in points])
-    for (x, y), img in zip(centres, render_postures(codec.decode(centres)), strict=True):
+    decoded = codec.decode(latent_plane_points(centres, codec.latent_dim))
+    for (x, y), img in zip(centres, render_postures(decoded), strict=True):
         ax.add_artist(AnnotationBbox(OffsetImage(img, zoom=0.33), (x, y), frameon=True, pad=0.05))
     ax.set_xlim(-1, 1)
     ax.set_ylim(-1, 1)
@@ -115,7 +132,11 @@ def save_image(path: str | Path, image: np.ndarray) -> None:
 
 
 def plot_pairs(values: np.ndarray, kept: np.ndarray, path: str | Path) -> None:
-    """Fig. 1 right: the value H(p) of every phase-1 frame; kept pairs red, redundant ones green."""
+    """Fig. 1 right: the value H(p) of every phase-1 frame; kept pairs red, redundant ones green.
+
+    For k > 2 the first two latent axes are drawn.
+    """
+    values = _plane(values)
     fig = new_figure((6.5, 6))
     ax = fig.subplots()
     ax.plot(values[:, 0], values[:, 1], color="0.8", lw=0.6, zorder=1, label="babbling path")
@@ -166,6 +187,7 @@ def plot_phase2_latents(stored: np.ndarray, targets: np.ndarray, answers: np.nda
     """Where the memory answered: an arrow from each target's latent point H(target) to the answer A(q)."""
     from matplotlib.patches import Rectangle
 
+    stored, targets, answers = _plane(stored), _plane(targets), _plane(answers)
     fig = new_figure((6.5, 6))
     ax = fig.subplots()
     ax.scatter(stored[:, 0], stored[:, 1], s=14, c="tab:red", alpha=0.5, label="stored values")

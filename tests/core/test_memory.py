@@ -224,3 +224,55 @@ def test_query_errors() -> None:
         memory.add(np.ones(10), [0.0, 1.0])
     with pytest.raises(ValueError, match="NaN"):
         memory.add(np.full(384, np.nan), [0.0, 1.0])
+
+
+def test_blocks_answer_each_value_block_from_its_own_key_part() -> None:
+    rng = np.random.default_rng(3)
+    keys, values = rng.standard_normal((12, 8)), rng.standard_normal((12, 5))
+    both = AssociativeMemory(8, 5, rule="cosine", d=0.1, capacity=12, value_blocks=(2, 3))
+    right = AssociativeMemory(4, 2, rule="cosine", d=0.1, capacity=12)
+    left = AssociativeMemory(4, 3, rule="cosine", d=0.1, capacity=12)
+    for k, v in zip(keys, values, strict=True):
+        both.add(k, v)
+        right.add(k[:4], v[:2])
+        left.add(k[4:], v[2:])
+    q = rng.standard_normal((6, 8))
+    answers, weights = both.query(q)
+    np.testing.assert_allclose(answers[:, :2], right.query(q[:, :4])[0], rtol=1e-12)
+    np.testing.assert_allclose(answers[:, 2:], left.query(q[:, 4:])[0], rtol=1e-12)
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0, atol=1e-12)
+    with pytest.raises(ValueError, match="value_blocks"):
+        AssociativeMemory(9, 5, value_blocks=(2, 3))
+    with pytest.raises(ValueError, match="value_blocks"):
+        AssociativeMemory(8, 5, value_blocks=(2, 2))
+
+
+def test_a_block_memory_keeps_a_pair_when_any_arm_is_new() -> None:
+    memory = AssociativeMemory(4, 2, rule="cosine", d=0.05, eps=0.1, capacity=10, value_blocks=(1, 1))
+    memory.add([1.0, 0.0, 1.0, 0.0], [0.0, 0.0])
+    assert not memory.would_add([1.0, 0.0, 1.0, 0.0], [0.05, 0.05])
+    assert memory.would_add([1.0, 0.0, 1.0, 0.0], [0.0, 0.5])
+
+
+def test_d_phase1_scales_the_novelty_test_only(tmp_path: Path) -> None:
+    a = filled("dot", d="sqrt", eps=0.5)
+    b = filled("dot", d="sqrt", eps=0.5, d_phase1=50.0)
+    q = np.random.default_rng(5).standard_normal((4, 16))
+    np.testing.assert_array_equal(a.query(q)[0], b.query(q)[0])
+    assert b.scale_phase1 == 50.0 and a.scale_phase1 == a.scale
+    mean = b.values.mean(axis=0)
+    flat = b.query(q[0], scale=b.scale_phase1)[0]
+    assert np.linalg.norm(flat - mean) < np.linalg.norm(b.query(q[0])[0] - mean)
+    b.save(tmp_path / "m.npz")
+    again = AssociativeMemory.load(tmp_path / "m.npz")
+    assert again.d_phase1 == 50.0 and again.value_blocks is None
+
+
+def test_rescaled_keeps_the_pairs_and_changes_only_the_scale(tmp_path: Path) -> None:
+    memory = filled("cosine", d=0.05, value_blocks=(1, 2))
+    copy = memory.rescaled(0.2)
+    np.testing.assert_array_equal(copy.keys, memory.keys)
+    np.testing.assert_array_equal(copy.values, memory.values)
+    assert copy.scale == 0.2 and copy.scale_phase1 == 0.05 and copy.value_blocks == (1, 2)
+    memory.save(tmp_path / "m.npz")
+    assert AssociativeMemory.load(tmp_path / "m.npz").value_blocks == (1, 2)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from mirror_imitation.core.joints import PAPER_RANGES_DEG, REST_POSTURE
-from mirror_imitation.posture.codec import PostureCodec, choose_showcase, default_vae_dir
+from mirror_imitation.posture.codec import IdentityCodec, PostureCodec, VAECodec, choose_showcase, default_vae_dir
+from mirror_imitation.posture.models import make_codec
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +63,7 @@ def test_bad_input_is_refused(codec: PostureCodec, tmp_path) -> None:
     with pytest.raises(ValueError, match=r"shape \(N, 2\)"):
         codec.decode(np.zeros(3))
     with pytest.raises(FileNotFoundError, match="train-vae --out"):
-        PostureCodec(tmp_path)
+        VAECodec(tmp_path)
 
 
 def test_showcase_points_are_distinct_and_fixed(codec: PostureCodec) -> None:
@@ -82,3 +83,23 @@ def test_showcase_points_are_distinct_and_fixed(codec: PostureCodec) -> None:
     )
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
     np.testing.assert_array_equal(np.array(json.loads(out)), here)  # another process picks the same points
+
+
+def test_the_identity_codec_is_the_moving_joints_scaled() -> None:
+    codec = IdentityCodec()
+    assert codec.latent_dim == 8 and codec.arm_blocks == (4, 4)
+    rng = np.random.default_rng(0)
+    p = rng.uniform(PAPER_RANGES_DEG[:, 0], PAPER_RANGES_DEG[:, 1], (20, 10))
+    p[:, [4, 9]] = 0.0  # wrist_prosup does not move
+    z = codec.encode(p)
+    assert z.shape == (20, 8) and np.abs(z).max() <= 1.0
+    np.testing.assert_allclose(codec.decode(z), p, atol=1e-9)
+    np.testing.assert_allclose(codec.encode(PAPER_RANGES_DEG[:, 1]), np.ones(8))
+    assert codec.showcase_latents().shape == (8, 8)
+
+
+def test_make_codec_names_the_models() -> None:
+    assert isinstance(make_codec("identity"), IdentityCodec)
+    assert make_codec("vae").latent_dim == 2
+    with pytest.raises(ValueError, match="models: vae, identity"):
+        make_codec("pca")

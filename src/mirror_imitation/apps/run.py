@@ -140,7 +140,12 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
         with np.load(out / PHASE1_FILE, allow_pickle=False) as z:
             cap_hit, seconds = z["info"]
             record = Phase1Record(
-                np.array(z["postures"]), np.array(z["values"]), np.array(z["kept"]), bool(cap_hit), float(seconds)
+                np.array(z["postures"]),
+                np.array(z["values"]),
+                np.array(z["kept"]),
+                bool(cap_hit),
+                float(seconds),
+                np.array(z["keys"]) if "keys" in z.files else None,
             )
             saved = json.loads(str(z["config"])) if "config" in z.files else None
         memory = AssociativeMemory.load(
@@ -223,9 +228,10 @@ def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers
                 len(memory),
                 config.memory.t,
             )
+        reader, calibrated = pipe.for_phase2(memory, record)
         with bars.bar(pipe.test_sets.n_shown, "phase 2: twin", "posture") as bar:
-            imitations, seconds2 = pipe.phase2(twin, learner, memory, bar.update)
-        result = pipe.score(memory, record, imitations, seconds2)
+            imitations, seconds2 = pipe.phase2(twin, learner, reader, bar.update)
+        result = pipe.score(memory, record, imitations, seconds2, calibrated)
         _figures(out, pipe, memory, record, imitations)
         fileio.write_json(out / METRICS_FILE, result.metrics())
         return result
@@ -257,10 +263,12 @@ def _figures(
 
 def summary_line(result: RunResult, config: ExperimentConfig) -> str:
     """The last line ``run`` prints."""
-    m = config.memory
+    m, head = config.memory, result.headline
+    raw = "" if head.nmae_raw_percent is None else f", raw {head.nmae_raw_percent:.2f}%"
+    d = f"{m.d} -> {result.calibrated_scale:.4g} (calibrated)" if result.calibrated_scale is not None else m.d
     return (
-        f"NMAE {result.headline.nmae_percent:.2f}% over {result.n_postures} postures "
-        f"(t={m.t}, d={m.d}, eps={m.eps}, rule={m.rule}, encoder={result.provenance.encoder})"
+        f"NMAE {head.nmae_percent:.2f}% projected{raw} over {result.n_postures} postures "
+        f"(t={m.t}, d={d}, eps={m.eps}, rule={m.rule}, encoder={result.provenance.encoder})"
     )
 
 
@@ -270,8 +278,6 @@ def detail_line(result: RunResult, out: Path) -> str:
         f"showcase {result.sets['showcase'].nmae_percent:.2f}%",
         f"8 moving DoF {result.headline.nmae_moving_percent:.2f}%",
     ]
-    if result.headline.nmae_raw_percent is not None:
-        extra.append(f"vs raw postures {result.headline.nmae_raw_percent:.2f}%")
     return f"pairs {result.pairs} from {result.frames} frames; " + ", ".join(extra) + f"; results in {out}"
 
 

@@ -12,6 +12,12 @@ kernels for other batch shapes (measured here: a (50, n) @ K^T product differs
 from the row-by-row products in the last bits).  So a batch answer equals the
 single answers bit for bit, and the same pairs and queries always give the same
 answers.
+
+Blocks (an association per arm): with ``value_blocks`` = (m1, m2, ...) the
+key splits into as many equal parts as there are blocks and value block i is
+read by attention over key part i alone (its own weights). A pair is stored
+for all blocks at once, when any block's answer is more than ``eps`` from its
+value. One block (the default) is the paper's memory.
 """
 
 from __future__ import annotations
@@ -68,6 +74,9 @@ class AssociativeMemory:
         eps: phase-1 accuracy: a pair is worth adding if ||v - A(k)|| > eps.
         capacity: t, the maximum number of pairs.
         encoder: name of the image encoder that made the keys (metadata).
+        value_blocks: sizes of the value blocks, each read from its own equal
+            part of the key (see the module docstring); None is one block.
+        d_phase1: the scale of phase 1's novelty test (:meth:`would_add`); None: ``d``.
     """
 
     def __init__(
@@ -80,6 +89,8 @@ class AssociativeMemory:
         eps: float = 0.2,
         capacity: int = 100,
         encoder: str = "",
+        value_blocks: tuple[int, ...] | None = None,
+        d_phase1: float | str | None = None,
     ) -> None:
         """Create an empty memory; every parameter is validated here."""
         for label, val in (("key_dim", key_dim), ("value_dim", value_dim), ("capacity", capacity)):
@@ -92,9 +103,25 @@ class AssociativeMemory:
         if not isinstance(encoder, str):
             raise ValueError(f"encoder must be the encoder's name (a string), got {encoder!r}")
         self.key_dim, self.value_dim, self.capacity = int(key_dim), int(value_dim), int(capacity)
-        self.scale = resolve_scale(d, self.key_dim)
+        blocks = (self.value_dim,) if value_blocks is None else tuple(int(b) for b in value_blocks)
+        if not blocks or min(blocks) < 1 or sum(blocks) != self.value_dim or self.key_dim % len(blocks):
+            raise ValueError(
+                f"value_blocks {value_blocks!r} must be sizes >= 1 that sum to value_dim {self.value_dim}, "
+                f"and key_dim {self.key_dim} must split into {len(blocks)} equal parts"
+            )
+        self.value_blocks: tuple[int, ...] | None = None if value_blocks is None else blocks
+        part = self.key_dim // len(blocks)
+        ends = np.cumsum((0, *blocks))
+        self._slices = [
+            (slice(i * part, (i + 1) * part), slice(int(ends[i]), int(ends[i + 1]))) for i in range(len(blocks))
+        ]
+        self.scale = resolve_scale(d, part)
+        self.scale_phase1 = self.scale if d_phase1 is None else resolve_scale(d_phase1, part)
         self.rule, self.eps, self.encoder = rule, float(eps), encoder
         self.d: float | str = d if isinstance(d, str) else float(d)
+        self.d_phase1: float | str | None = (
+            d_phase1 if d_phase1 is None or isinstance(d_phase1, str) else float(d_phase1)
+        )
         self._keys = np.zeros((0, self.key_dim), dtype=np.float32)
         self._values = np.zeros((0, self.value_dim), dtype=np.float64)
         self._count = 0
@@ -107,7 +134,8 @@ class AssociativeMemory:
     def __repr__(self) -> str:
         return (
             f"AssociativeMemory(key_dim={self.key_dim}, value_dim={self.value_dim}, rule={self.rule!r}, "
-            f"d={self.d!r}, eps={self.eps}, capacity={self.capacity}, encoder={self.encoder!r}, len={len(self)})"
+            f"d={self.d!r}, eps={self.eps}, capacity={self.capacity}, encoder={self.encoder!r}, "
+            f"value_blocks={self.value_blocks!r}, len={len(self)})"
         )
 
     @property
@@ -154,12 +182,15 @@ class AssociativeMemory:
         self._state = None
 
     def would_add(self, key: npt.ArrayLike, value: npt.ArrayLike) -> bool:
-        """The paper's phase-1 test: ||value - A(key)|| > eps (True for an empty memory)."""
+        """The paper's phase-1 test: ||value - A(key)|| > eps (True for an empty memory).
+
+        A(key) is read with phase 1's scale; with blocks, any block's error counts.
+        """
         v = self._vector(value, self.value_dim, "value", np.float64)
         if self._count == 0:
             return True
-        answer, _ = self.query(key)
-        return bool(np.linalg.norm(v - answer) > self.eps)
+        answer, _ = self.query(key, scale=self.scale_phase1)
+        return any(bool(np.linalg.norm(v[vs] - answer[vs]) > self.eps) for _, vs in self._slices)
 
     def offer(self, key: npt.ArrayLike, value: npt.ArrayLike) -> bool:
         """Add the pair if the memory is not full and :meth:`would_add` holds; return whether it was added."""
@@ -168,8 +199,13 @@ class AssociativeMemory:
         self.add(key, value)
         return True
 
-    def query(self, q: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """A(q): for q (n,) return (value (m,), weights (len,)); for q (B, n) return ((B, m), (B, len))."""
+    def query(self, q: npt.ArrayLike, *, scale: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """A(q): for q (n,) return (value (m,), weights (len,)); for q (B, n) return ((B, m), (B, len)).
+
+        With blocks the weights are the blocks' weights averaged. ``scale``
+        replaces the memory's resolved scale for this query (phase 1's test, calibration).
+        """
+        scale = self.scale if scale is None else float(scale)
         if self._count == 0:
             raise RuntimeError("the memory is empty: add pairs (add/offer) before querying it")
         arr = np.asarray(q, dtype=np.float64)
@@ -178,16 +214,48 @@ class AssociativeMemory:
                 f"query dimension {arr.shape[-1] if arr.ndim else 'scalar'} does not match the memory's "
                 f"key dimension {self.key_dim} (query shape {arr.shape}); use the same encoder as for the keys"
             )
+        rows = arr[None] if arr.ndim == 1 else arr
+        blocks = self.block_weights(rows, scale)
+        answers = np.zeros((rows.shape[0], self.value_dim))
+        weights = np.zeros((rows.shape[0], self._count))
+        for w, vs in blocks:
+            for i in range(rows.shape[0]):
+                answers[i, vs] = w[i] @ self.values[:, vs]
+            weights += w
+        if len(blocks) > 1:
+            weights /= len(blocks)
+        return (answers[0], weights[0]) if arr.ndim == 1 else (answers, weights)
+
+    def block_weights(self, rows: np.ndarray, scale: float) -> list[tuple[np.ndarray, slice]]:
+        """For each value block, the attention weights (B, len) of key rows (B, n) and the block's value slice."""
         rule = RULES.load(self.rule)
         if self._state is None:
-            self._state = rule.prepare(self.keys.astype(np.float64))
-        values = self.values
-        rows = arr[None] if arr.ndim == 1 else arr
-        weights = np.empty((rows.shape[0], self._count))
-        for i in range(rows.shape[0]):
-            weights[i] = softmax(rule.score(rows[i : i + 1], self._state, self.scale))[0]
-        answers = np.stack([w @ values for w in weights]) if rows.shape[0] else np.zeros((0, self.value_dim))
-        return (answers[0], weights[0]) if arr.ndim == 1 else (answers, weights)
+            keys = self.keys.astype(np.float64)
+            self._state = [rule.prepare(keys[:, ks]) for ks, _ in self._slices]
+        out = []
+        for (ks, vs), state in zip(self._slices, self._state, strict=True):
+            w = np.empty((rows.shape[0], self._count))
+            for i in range(rows.shape[0]):
+                w[i] = softmax(rule.score(rows[i : i + 1, ks], state, scale))[0]
+            out.append((w, vs))
+        return out
+
+    def rescaled(self, d: float | str) -> AssociativeMemory:
+        """A copy holding the same pairs, read with scale ``d`` (phase 1's scale stays)."""
+        copy = AssociativeMemory(
+            self.key_dim,
+            self.value_dim,
+            rule=self.rule,
+            d=d,
+            eps=self.eps,
+            capacity=self.capacity,
+            encoder=self.encoder,
+            value_blocks=self.value_blocks,
+            d_phase1=self.d if self.d_phase1 is None else self.d_phase1,
+        )
+        for key, value in zip(self.keys, self.values, strict=True):
+            copy.add(key, value)
+        return copy
 
     def metadata(self) -> dict[str, Any]:
         """Everything but the pairs: encoder, dimensions, rule, d and scale, eps, capacity, version."""
@@ -202,6 +270,8 @@ class AssociativeMemory:
             "scale": self.scale,
             "eps": self.eps,
             "capacity": self.capacity,
+            "value_blocks": None if self.value_blocks is None else list(self.value_blocks),
+            "d_phase1": self.d_phase1,
             "len": len(self),
             "version": mirror_imitation.__version__,
         }
@@ -237,6 +307,8 @@ class AssociativeMemory:
                 eps=meta["eps"],
                 capacity=meta["capacity"],
                 encoder=meta["encoder"],
+                value_blocks=None if meta.get("value_blocks") is None else tuple(meta["value_blocks"]),
+                d_phase1=meta.get("d_phase1"),
             )
         except (OSError, ValueError, KeyError, IndexError, TypeError, zipfile.BadZipFile) as err:
             raise ValueError(

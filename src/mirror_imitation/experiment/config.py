@@ -31,6 +31,7 @@ from mirror_imitation import __version__
 from mirror_imitation.core.memory import resolve_scale
 from mirror_imitation.core.rules import RULES
 from mirror_imitation.perception import check_encoder_spec
+from mirror_imitation.posture.codec import CODECS, check_latent_dim
 from mirror_imitation.sim import BODIES
 from mirror_imitation.sim.motion import check_step
 from mirror_imitation.sim.scene import parse_color
@@ -66,6 +67,9 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 SPLITS = ("test", "validation")
 PATHS = ("joint", "latent")
+GOALS = ("latent", "postures")
+CALIBRATIONS = ("none", "frames", "loo")
+TWIN_SHOWS = ("projected", "raw")
 MAX_T = 100_000
 
 
@@ -116,21 +120,37 @@ def parse_d(value: object) -> float | str:
 
 @dataclass(frozen=True)
 class MemoryConfig:
-    """The associative memory: ``t`` pairs at most, ``rule`` with scale ``d``, phase-1 accuracy ``eps``."""
+    """The associative memory: ``t`` pairs at most, ``rule`` with scale ``d``, phase-1 accuracy ``eps``.
+
+    ``d_phase1`` is the scale of phase 1's novelty test (None: ``d``; the
+    authors' code used 50 there and sqrt(384) in phase 2). ``per_arm``
+    associates each arm on its own: keys of each image half, one value block
+    per arm (needs a posture model with arm blocks). ``calibrate`` lets the
+    robot pick d for phase 2 itself after phase 1, with no outside labels:
+    ``frames`` by its error on its own mirror frames that it did not keep,
+    ``loo`` by leave-one-out on the stored pairs (``none``: use ``d``).
+    """
 
     t: int = 100
     d: float | str = "sqrt"
     eps: float = 0.2
     rule: str = "dot"
+    d_phase1: float | str | None = None
+    per_arm: bool = False
+    calibrate: str = "none"
 
     def __post_init__(self) -> None:
         t = _int("memory", "t", self.t, 1)
         if t > MAX_T:
             raise ValueError(f"memory.t (--t, the pairs to collect) must be at most {MAX_T}, got {t}")
         object.__setattr__(self, "d", parse_d(self.d))
+        if self.d_phase1 is not None:
+            object.__setattr__(self, "d_phase1", parse_d(self.d_phase1))
         object.__setattr__(self, "eps", _number("memory", "eps", self.eps))
         if not isinstance(self.rule, str) or self.rule not in RULES:
             raise ValueError(f"unknown association rule {self.rule!r}; rules: {', '.join(RULES.names())}")
+        _bool("memory", "per_arm", self.per_arm)
+        _choice("memory", "calibrate", self.calibrate, CALIBRATIONS)
 
 
 @dataclass(frozen=True)
@@ -163,7 +183,10 @@ class Phase1Config:
     ``path`` moves straight in joint space or in latent space between goals
     G(z), z uniform in [-r, r]^2 with r = ``latent_range``; ``max_frames``
     caps the frames; ``mirror`` flips the view as a real mirror does;
-    ``present_test`` shows the showcase postures first.
+    ``present_test`` shows the showcase postures first. ``goals`` says where
+    the movements go: to G(z) for z uniform in the latent box (``latent``,
+    the paper's), or to postures of the babbling dataset's train split
+    (``postures``: the robot's own motor repertoire, disjoint from the held-out postures).
     """
 
     seed: int = 0
@@ -173,9 +196,11 @@ class Phase1Config:
     max_frames: int = 5000
     mirror: bool = True
     present_test: bool = False
+    goals: str = "latent"
 
     def __post_init__(self) -> None:
         _int("phase1", "seed", self.seed)
+        _choice("phase1", "goals", self.goals, GOALS)
         object.__setattr__(self, "step_deg", check_step(self.step_deg))
         _choice("phase1", "path", self.path, PATHS)
         object.__setattr__(self, "latent_range", _number("phase1", "latent_range", self.latent_range, positive=True))
@@ -188,7 +213,9 @@ class Phase1Config:
 class Phase2Config:
     """The twin: its ``color``, ``background`` and the view of it (``camera_offset``, metres), and
     the postures it shows: ``n_test`` of the babbling test split drawn with ``test_seed`` from
-    ``split``, or the user's ``postures_file``."""
+    ``split``, or the user's ``postures_file``. ``twin_shows`` says whether the twin takes a held-out
+    posture x as it is (``raw``) or its projection G(H(x)) onto the posture model (``projected``,
+    the paper's protocol: its twin's postures came from the VAE's decoder)."""
 
     color: str = "red"
     background: str = "white"
@@ -197,8 +224,10 @@ class Phase2Config:
     n_test: int = 100
     split: str = "test"
     postures_file: str | None = None
+    twin_shows: str = "projected"
 
     def __post_init__(self) -> None:
+        _choice("phase2", "twin_shows", self.twin_shows, TWIN_SHOWS)
         for name in ("color", "background"):
             value = getattr(self, name)
             if not isinstance(value, str):
@@ -220,12 +249,23 @@ class Phase2Config:
 
 @dataclass(frozen=True)
 class PostureConfig:
-    """The posture model: a VAE folder (``None``: the packaged one) and the babbling dataset
-    (``dataset_n`` postures built with ``dataset_seed``; its last sixth is the test split)."""
+    """The posture model and the babbling dataset.
+
+    ``model`` is ``vae`` or ``identity`` (the joint angles themselves, the
+    control). A VAE is the folder ``vae_dir``, or else the one of latent
+    dimension ``latent_dim`` (k) and ``vae_per_arm`` (one latent block per
+    arm): the packaged one for k=2, the paper's, and for other settings one
+    trained with ``train-vae``'s defaults on first use and cached. The
+    dataset is ``dataset_n`` postures built with ``dataset_seed``; its last
+    sixth is the test split.
+    """
 
     vae_dir: str | None = None
     dataset_seed: int = 0
     dataset_n: int = 60_000
+    model: str = "vae"
+    latent_dim: int = 2
+    vae_per_arm: bool = False
 
     def __post_init__(self) -> None:
         if self.vae_dir is not None and (not isinstance(self.vae_dir, str) or not self.vae_dir):
@@ -234,6 +274,19 @@ class PostureConfig:
         n = _int("posture", "dataset_n", self.dataset_n, 24)
         if n % 4:
             raise ValueError(f"posture.dataset_n must be a multiple of 4 and >= 24, got {n}")
+        _choice("posture", "model", self.model, CODECS)
+        _bool("posture", "vae_per_arm", self.vae_per_arm)
+        check_latent_dim(self.latent_dim, self.vae_per_arm)
+        default_shape = self.latent_dim == 2 and not self.vae_per_arm
+        if self.model == "identity" and (self.vae_dir is not None or not default_shape):
+            raise ValueError(
+                "the identity posture model has its own latent (the 8 moving joints, one block per arm); "
+                "drop vae_dir, latent_dim and vae_per_arm, or use model 'vae'"
+            )
+        if self.vae_dir is not None and not default_shape:
+            raise ValueError(
+                "a VAE folder (vae_dir) brings its own latent dimension and arm blocks; drop latent_dim and vae_per_arm"
+            )
 
     def dataset_config(self) -> BabblingConfig:
         """The babbling dataset the held-out postures come from."""
@@ -257,6 +310,7 @@ FIELDS: dict[str, tuple[str, str]] = {
 }
 """Flat alias -> (section, field): the names presets, command-line options and version-1 files use."""
 FIELDS["body"] = FIELDS.pop("backend")
+FIELDS["posture_model"] = FIELDS.pop("model")
 
 
 @dataclass(frozen=True)
@@ -277,6 +331,16 @@ class ExperimentConfig:
         for name, cls in SECTIONS.items():
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"config section {name!r} must be a {cls.__name__}, got {getattr(self, name)!r}")
+        if (
+            self.memory.per_arm
+            and self.posture.model == "vae"
+            and self.posture.vae_dir is None
+            and not self.posture.vae_per_arm
+        ):
+            raise ValueError(
+                "an association per arm (per_arm) needs a posture model with one block per arm: "
+                "add vae_per_arm (--vae-per-arm), use posture_model identity, or a per-arm vae_dir"
+            )
         if self.phase1.max_frames < self.memory.t:
             raise ValueError(
                 f"max_frames (--max-frames, the phase-1 safety cap) must be >= t ({self.memory.t}), got {self.phase1.max_frames}"

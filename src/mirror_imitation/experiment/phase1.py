@@ -1,6 +1,6 @@
 """Phase 1 of the paper (Algorithm 1): learning at the mirror, one frame at a time.
 
-The robot babbles towards G(z) for random latent points z in [-r, r]^2 and,
+The robot babbles towards G(z) for random latent points z in [-r, r]^k and,
 at every frame of the movement, sees itself in the mirror (key k = F(image))
 and feels its posture (value v = H(posture)); the pair is stored when the
 memory's answer A(k) is more than eps from v, until the memory holds t pairs.
@@ -75,17 +75,21 @@ class Phase1Step:
 
 @dataclass
 class Phase1Record:
-    """What happened at the mirror: every frame's posture and value, and which pairs were kept."""
+    """What happened at the mirror: every frame's posture and value, which pairs were kept,
+    and (when asked for, e.g. to calibrate) every frame's key."""
 
     postures: np.ndarray
     values: np.ndarray
     kept: np.ndarray
     cap_hit: bool
     seconds: float
+    keys: np.ndarray | None = None
 
     def save(self, path: str | Path, **extra: np.ndarray) -> None:
         """Write the record (and ``extra`` arrays) to an ``.npz`` file atomically."""
         info = np.array([self.cap_hit, self.seconds])
+        if self.keys is not None:
+            extra = {**extra, "keys": self.keys}
         fileio.write_npz(path, postures=self.postures, values=self.values, kept=self.kept, info=info, **extra)
 
 
@@ -110,7 +114,8 @@ class Phase1Recorder:
         """The frames seen so far as a :class:`Phase1Record`."""
         if not self.postures:
             raise RuntimeError("phase 1 saw no frame")
-        return Phase1Record(np.stack(self.postures), np.stack(self.values), np.array(self.kept), cap_hit, seconds)
+        keys = np.stack(self.keys) if self.keep_keys else None
+        return Phase1Record(np.stack(self.postures), np.stack(self.values), np.array(self.kept), cap_hit, seconds, keys)
 
 
 def latent_path(
@@ -140,29 +145,38 @@ def babbling_postures(
     first: np.ndarray | None = None,
     path: str = "joint",
     latent_range: float = 1.0,
+    goals: np.ndarray | None = None,
 ) -> Iterator[np.ndarray]:
     """Move ``body`` as it babbles and yield each posture it takes, starting with the current one.
 
-    Each movement goes to G(z) for a fresh z uniform in [-r, r]^2 (r =
-    ``latent_range``; the paper's r is 1); ``first`` (latent points) are
-    visited before the random ones. ``path="joint"`` moves along a straight
-    line in joint space (the robot's motor control, see
-    :func:`~mirror_imitation.sim.motion.joint_path`); ``path="latent"`` along
-    a straight line in the latent space, taking G(z) at each step, so every
-    posture passed lies on the VAE's manifold (the first movement, from the
-    rest pose, is always a joint-space one). A movement that goes nowhere
-    (the goal is where the body is) still gives one frame, so the stream
-    never stalls.
+    Each movement goes to G(z) for a fresh z uniform in [-r, r]^k (r =
+    ``latent_range``; the paper's r is 1) or, when ``goals`` (postures, N x
+    10) are given, to one of them drawn at random (the robot's own motor
+    repertoire); ``first`` (latent points) are visited before the random
+    ones. ``path="joint"`` moves along a straight line in joint space (the
+    robot's motor control, see :func:`~mirror_imitation.sim.motion.joint_path`);
+    ``path="latent"`` along a straight line in the latent space, taking G(z)
+    at each step, so every posture passed lies on the codec's manifold (the
+    first movement, from the rest pose, is always a joint-space one). A
+    movement that goes nowhere (the goal is where the body is) still gives
+    one frame, so the stream never stalls.
     """
     yield body.posture
     queue = [] if first is None else list(np.atleast_2d(first))
     here: np.ndarray | None = None
     while True:
-        z = queue.pop(0) if queue else rng.uniform(-latent_range, latent_range, codec.latent_dim)
+        goal: np.ndarray | None = None
+        if queue:
+            z = queue.pop(0)
+        elif goals is not None:
+            goal = goals[int(rng.integers(len(goals)))]
+            z = codec.encode(goal)
+        else:
+            z = rng.uniform(-latent_range, latent_range, codec.latent_dim)
         if path == "latent" and here is not None:
             postures = latent_path(codec, here, z, step_deg)
         else:
-            postures = joint_path(body.posture, codec.decode(z), step_deg)
+            postures = joint_path(body.posture, codec.decode(z) if goal is None else goal, step_deg)
         for posture in postures:
             yield body.set_posture(posture)
         if len(postures) == 0:
@@ -229,6 +243,8 @@ def run_phase1(
     sinks: Sequence[Sink] = (),
     render_workers: int = 0,
     backend: str = DEFAULT_BODY,
+    keep_keys: bool = False,
+    goals: np.ndarray | None = None,
 ) -> Phase1Record:
     """Phase 1 at the mirror (Algorithm 1): fill ``memory`` with up to its capacity of pairs.
 
@@ -236,11 +252,13 @@ def run_phase1(
     ``seed``; at most ``max_frames`` frames are seen. With ``render_workers``
     > 0, that many processes render (each with its own ``backend`` body)
     while this one encodes: the same frames bit for bit, sooner (see
-    :mod:`mirror_imitation.experiment.overlap`).
+    :mod:`mirror_imitation.experiment.overlap`). ``keep_keys`` keeps every
+    frame's key in the record (self-calibration reads them); ``goals`` are
+    the postures to babble towards (see :func:`babbling_postures`).
     """
     t0 = time.perf_counter()
-    stream = babbling_postures(body, codec, np.random.default_rng(seed), step_deg, first, path, latent_range)
-    recorder = Phase1Recorder()
+    stream = babbling_postures(body, codec, np.random.default_rng(seed), step_deg, first, path, latent_range, goals)
+    recorder = Phase1Recorder(keep_keys=keep_keys)
     if render_workers:
         from mirror_imitation.experiment.overlap import observe_overlapped
 

@@ -11,29 +11,69 @@ none of them carries its own copy of the experiment.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.calibration import calibrate
 from mirror_imitation.experiment.config import ExperimentConfig
-from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, run_phase1
+from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, babbling_postures, run_phase1
 from mirror_imitation.experiment.phase2 import Imitation, TwinSource, imitate
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets, build_test_sets
 from mirror_imitation.perception import ImageEncoder, make_encoder
+from mirror_imitation.perception.halves import HalvesEncoder
 from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.posture.models import make_codec
 from mirror_imitation.sim import Body, make_body
 from mirror_imitation.sim.scene import Appearance, Camera, parse_color
 
 
 def build_encoder(config: ExperimentConfig) -> ImageEncoder:
-    """The image encoder F of a config."""
-    return make_encoder(config.perception.encoder, pooling=config.perception.pooling, batch_size=ENCODE_CHUNK)
+    """The image encoder F of a config (per image half, right arm's first, when the memory is per arm)."""
+    encoder = make_encoder(config.perception.encoder, pooling=config.perception.pooling, batch_size=ENCODE_CHUNK)
+    if config.memory.per_arm:
+        return HalvesEncoder(encoder, mirrored=config.phase1.mirror)
+    return encoder
 
 
 def load_codec(config: ExperimentConfig) -> PostureCodec:
-    """The posture codec (H, G) of a config: its VAE folder or the packaged default."""
-    return PostureCodec(config.posture.vae_dir) if config.posture.vae_dir else PostureCodec.default()
+    """The posture codec (H, G) of a config (see :func:`~mirror_imitation.posture.models.make_codec`)."""
+    p = config.posture
+    codec = make_codec(p.model, p.vae_dir, p.latent_dim, p.vae_per_arm)
+    if config.memory.per_arm and codec.arm_blocks is None:
+        raise ValueError(
+            f"the posture model {codec.name} has no arm blocks, so it cannot be associated per arm; "
+            "use a VAE trained with --per-arm, posture_model identity, or drop per_arm"
+        )
+    return codec
+
+
+def babbling_goals(config: ExperimentConfig) -> np.ndarray | None:
+    """The postures phase 1 babbles towards: the dataset's train split with ``goals = "postures"``, else None."""
+    if config.phase1.goals != "postures":
+        return None
+    from mirror_imitation.posture.babbling import load_or_build
+
+    return load_or_build(config.dataset_config()).train
+
+
+def make_memory(config: ExperimentConfig, key_dim: int, codec: PostureCodec, encoder: str) -> AssociativeMemory:
+    """An empty memory for the config's t, rule, d, d_phase1 and eps (per arm if asked), for keys of ``encoder``."""
+    m = config.memory
+    return AssociativeMemory(
+        key_dim,
+        codec.latent_dim,
+        rule=m.rule,
+        d=m.d,
+        eps=m.eps,
+        capacity=m.t,
+        encoder=encoder,
+        value_blocks=codec.arm_blocks if m.per_arm else None,
+        d_phase1=m.d_phase1,
+    )
 
 
 def load_test_sets(config: ExperimentConfig, codec: PostureCodec) -> TestSets:
@@ -52,6 +92,7 @@ def load_test_sets(config: ExperimentConfig, codec: PostureCodec) -> TestSets:
         n_test=p2.n_test,
         test_seed=p2.test_seed,
         split=p2.split,
+        twin_shows=p2.twin_shows,
     )
 
 
@@ -75,17 +116,16 @@ class Pipeline:
         return make_body(self.config.body.backend, appearance, Camera(offset=p2.camera_offset))
 
     def new_memory(self) -> AssociativeMemory:
-        """An empty memory for the config's t, rule, d and eps, keyed by this encoder."""
-        m = self.config.memory
-        return AssociativeMemory(
-            self.encoder.dim,
-            self.codec.latent_dim,
-            rule=m.rule,
-            d=m.d,
-            eps=m.eps,
-            capacity=m.t,
-            encoder=self.encoder.name,
-        )
+        """An empty memory for the config (see :func:`make_memory`), keyed by this encoder."""
+        return make_memory(self.config, self.encoder.dim, self.codec, self.encoder.name)
+
+    def babble(self, learner: Body) -> Iterator[np.ndarray]:
+        """The postures ``learner`` takes as it babbles with the config's seed, step, path and goals."""
+        p1 = self.config.phase1
+        first = self.test_sets["showcase"].latents if p1.present_test else None
+        rng = np.random.default_rng(p1.seed)
+        goals = babbling_goals(self.config)
+        return babbling_postures(learner, self.codec, rng, p1.step_deg, first, p1.path, p1.latent_range, goals)
 
     def phase1(
         self, learner: Body, memory: AssociativeMemory, sinks: Sequence[Sink] = (), render_workers: int = 0
@@ -111,7 +151,13 @@ class Pipeline:
             sinks=sinks,
             render_workers=render_workers,
             backend=self.config.body.backend,
+            keep_keys=self.config.memory.calibrate == "frames",
+            goals=babbling_goals(self.config),
         )
+
+    def for_phase2(self, memory: AssociativeMemory, record: Phase1Record) -> tuple[AssociativeMemory, float | None]:
+        """The memory phase 2 reads (see :func:`for_phase2`) and the scale calibration chose, if any."""
+        return for_phase2(self.config, memory, record, self.codec)
 
     def phase2(
         self, twin: Body, imitator: Body, memory: AssociativeMemory, progress: Callable[[int], None] | None = None
@@ -124,10 +170,29 @@ class Pipeline:
         return out, time.perf_counter() - t0
 
     def score(
-        self, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation], phase2_s: float
+        self,
+        memory: AssociativeMemory,
+        record: Phase1Record,
+        imitations: dict[str, Imitation],
+        phase2_s: float,
+        calibrated: float | None = None,
     ) -> RunResult:
-        """The typed result of a run."""
-        return make_result(self.test_sets, imitations, memory, self.codec, record, phase2_s, self.config.config_hash())
+        """The typed result of a run (``calibrated``: the scale self-calibration chose)."""
+        return make_result(
+            self.test_sets, imitations, memory, self.codec, record, phase2_s, self.config.config_hash(), calibrated
+        )
+
+
+def for_phase2(
+    config: ExperimentConfig, memory: AssociativeMemory, record: Phase1Record, codec: PostureCodec
+) -> tuple[AssociativeMemory, float | None]:
+    """The memory phase 2 reads: ``memory`` itself, or with ``memory.calibrate`` a copy at the scale
+    the robot chose from its own phase-1 frames (see :mod:`~mirror_imitation.experiment.calibration`)."""
+    method = config.memory.calibrate
+    if method == "none":
+        return memory, None
+    chosen = calibrate(memory, record, codec, method)
+    return memory.rescaled(chosen.d), chosen.d
 
 
 def build(config: ExperimentConfig) -> Pipeline:

@@ -12,7 +12,8 @@ version :data:`SCHEMA_VERSION`):
 - ``errors_<key>_percent``: each posture's 10-DoF NMAE, rounded to 4 decimals;
 - ``n_postures`` (of the main set), ``pairs``, ``frames``, ``frame_cap_hit``,
   ``seconds_phase1``, ``seconds_phase2``, ``encoder``, ``key_dim``,
-  ``package_version``, ``config_hash`` and ``schema_version``.
+  ``package_version``, ``config_hash`` and ``schema_version``;
+- ``d_calibrated``: the scale phase 2 used, when the robot calibrated it itself.
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ class RunResult:
     frame_cap_hit: bool
     timings: Timings
     provenance: Provenance
+    calibrated_scale: float | None = None
 
     @property
     def headline(self) -> TestSetResult:
@@ -110,6 +112,8 @@ class RunResult:
             config_hash=self.provenance.config_hash,
             schema_version=SCHEMA_VERSION,
         )
+        if self.calibrated_scale is not None:
+            out["d_calibrated"] = self.calibrated_scale
         return out
 
 
@@ -147,6 +151,7 @@ def make_result(
     record: Phase1Record,
     phase2_s: float,
     config_hash: str,
+    calibrated_scale: float | None = None,
 ) -> RunResult:
     """The typed result of a run from what its two phases produced (the memory names its encoder)."""
     return RunResult(
@@ -157,4 +162,5 @@ def make_result(
         frame_cap_hit=bool(record.cap_hit),
         timings=Timings(record.seconds, phase2_s),
         provenance=provenance(memory.encoder, memory.key_dim, config_hash),
+        calibrated_scale=calibrated_scale,
     )

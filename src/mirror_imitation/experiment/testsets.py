@@ -3,9 +3,12 @@
 Mirror convention: a mirror swaps left and right, so the robot that learned
 at a mirror imitates like a mirror image (it lifts its left arm when the twin
 facing it lifts its right). The correct imitation of a twin in posture x is
-therefore ``mirror_posture(x)``; held-out postures are made so that this
-target lies on the VAE's manifold (the twin shows the mirror image of G(H(x))).
-With ``mirror=False`` phase 1 sees an unflipped front view and the target is x.
+therefore ``mirror_posture(x)``. Held-out postures x have two targets: the
+projected one G(H(x)), which lies on the posture model's manifold, and the
+raw x itself. The twin shows the mirror image of G(H(x)) (``twin_shows =
+"projected"``, the paper's protocol) or of x (``"raw"``: the twin takes its
+actual posture, and the raw metric is the imitation of what it showed).
+With ``mirror=False`` phase 1 sees an unflipped front view and the targets are not mirrored.
 
 Every run has the ``showcase`` set (the 8 postures of Fig. 2) and one main
 set: ``heldout`` (postures of the babbling test split) or ``postures`` (the
@@ -117,6 +120,7 @@ def build_test_sets(
     n_test: int = 100,
     test_seed: int = 0,
     split: str = "test",
+    twin_shows: str = "projected",
 ) -> TestSets:
     """The showcase postures and the held-out (or the user's) postures of phase 2.
 
@@ -126,6 +130,7 @@ def build_test_sets(
         postures_file: the user's postures (the twin takes them as given).
         split_postures: the babbling test split, when there is no postures file.
         n_test, test_seed, split: which held-out postures (see :func:`heldout_indices`).
+        twin_shows: ``projected`` (G(H(x))) or ``raw`` (x): what the twin takes for a held-out x.
     """
     showcase = codec.showcase_latents()
     sets = {"showcase": _from_targets("showcase", codec.decode(showcase), mirror, latents=showcase)}
@@ -137,5 +142,10 @@ def build_test_sets(
         raise ValueError("held-out postures need the babbling test split (split_postures) or a postures file")
     raw = split_postures[heldout_indices(len(split_postures), n_test, test_seed)[split]]
     latents = codec.encode(raw)
-    sets["heldout"] = _from_targets(split, codec.decode(latents), mirror, raw=raw, latents=latents)
+    heldout = _from_targets(split, codec.decode(latents), mirror, raw=raw, latents=latents)
+    if twin_shows == "raw":
+        heldout = TestSet(split, mirror_posture(raw) if mirror else as_postures(raw), heldout.target, raw, latents)
+    elif twin_shows != "projected":
+        raise ValueError(f"twin_shows must be 'projected' or 'raw', got {twin_shows!r}")
+    sets["heldout"] = heldout
     return TestSets(sets, "heldout")

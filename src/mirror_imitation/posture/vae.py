@@ -2,7 +2,11 @@
 
 The architecture is the paper's: 10 -> 6 (ReLU) -> 2 means + 2 log-sigmas;
 2 -> 6 (ReLU) -> 10 (tanh); joint angles are divided by 180 so they lie in
-[-1, 1]. Training follows the authors' code (Adam, lr 0.005, latent sampling
+[-1, 1]. The latent dimension k (``latent_dim``) and the hidden width are
+knobs; ``per_arm`` trains one small VAE of one arm (5 -> hidden -> k/2),
+shared by both arms (they are mirror-symmetric in joint space), and exports
+it as a block-diagonal graph whose latent holds the right arm's block, then
+the left's. Training follows the authors' code (Adam, lr 0.005, latent sampling
 noise std 0.1) with the paper's 10 epochs and batch 32. torch is needed only
 here (``pip install 'mirror-imitation[train]'``); the exported ONNX files are
 run by :class:`mirror_imitation.posture.PostureCodec` with onnxruntime.
@@ -24,10 +28,11 @@ from mirror_imitation.posture.babbling import BabblingConfig, BabblingDataset
 from mirror_imitation.posture.codec import (
     DECODER_FILE,
     ENCODER_FILE,
-    LATENT_DIM,
     METRICS_FILE,
     SHOWCASE_FILE,
     PostureCodec,
+    VAECodec,
+    check_latent_dim,
     choose_showcase,
 )
 
@@ -46,11 +51,14 @@ class VAEConfig:
     kl_weight: float = 0.03
     cycle_weight: float = 1.0
     seed: int = 0
+    latent_dim: int = 2
+    per_arm: bool = False
     dataset: BabblingConfig = field(default_factory=BabblingConfig)
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.hidden < 1:
             raise ValueError("epochs, batch_size and hidden must be >= 1")
+        check_latent_dim(self.latent_dim, self.per_arm)
         if not self.lr > 0 or self.noise_std < 0 or self.kl_weight < 0 or self.cycle_weight < 0:
             raise ValueError("lr must be > 0; noise_std, kl_weight and cycle_weight must be >= 0")
 
@@ -65,29 +73,45 @@ def _require_torch() -> Any:
     return torch
 
 
-def build_model(hidden: int = 6) -> Any:
+def build_model(hidden: int = 6, latent_dim: int = 2, per_arm: bool = False) -> Any:
     """The VAE as a ``torch.nn.Module`` with ``encode(x) -> (mu, log_sigma)`` and ``decode(z)``.
 
-    Inputs and outputs are angles divided by 180.
+    Inputs and outputs are angles divided by 180, (N, 10). With ``per_arm``
+    one arm network (5 -> hidden -> k/2) codes each arm; the latent is the
+    right arm's block, then the left arm's.
     """
     torch = _require_torch()
     nn = torch.nn
+    arm = N_DOF // 2
+    n_in, n_latent = (arm, latent_dim // 2) if per_arm else (N_DOF, latent_dim)
 
     class PostureVAE(nn.Module):
         def __init__(self) -> None:
             super().__init__()
-            self.enc_hidden = nn.Linear(N_DOF, hidden)
-            self.enc_mu = nn.Linear(hidden, LATENT_DIM)
-            self.enc_log_sigma = nn.Linear(hidden, LATENT_DIM)
-            self.dec_hidden = nn.Linear(LATENT_DIM, hidden)
-            self.dec_out = nn.Linear(hidden, N_DOF)
+            self.per_arm = per_arm
+            self.enc_hidden = nn.Linear(n_in, hidden)
+            self.enc_mu = nn.Linear(hidden, n_latent)
+            self.enc_log_sigma = nn.Linear(hidden, n_latent)
+            self.dec_hidden = nn.Linear(n_latent, hidden)
+            self.dec_out = nn.Linear(hidden, n_in)
 
-        def encode(self, x: Any) -> tuple[Any, Any]:
+        def _encode(self, x: Any) -> tuple[Any, Any]:
             h = torch.relu(self.enc_hidden(x))
             return self.enc_mu(h), self.enc_log_sigma(h)
 
-        def decode(self, z: Any) -> Any:
+        def _decode(self, z: Any) -> Any:
             return torch.tanh(self.dec_out(torch.relu(self.dec_hidden(z))))
+
+        def encode(self, x: Any) -> tuple[Any, Any]:
+            if not self.per_arm:
+                return self._encode(x)
+            (mu_r, ls_r), (mu_l, ls_l) = self._encode(x[:, :arm]), self._encode(x[:, arm:])
+            return torch.cat([mu_r, mu_l], dim=1), torch.cat([ls_r, ls_l], dim=1)
+
+        def decode(self, z: Any) -> Any:
+            if not self.per_arm:
+                return self._decode(z)
+            return torch.cat([self._decode(z[:, :n_latent]), self._decode(z[:, n_latent:])], dim=1)
 
     return PostureVAE()
 
@@ -101,7 +125,7 @@ def train_model(
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # a 10-6-2 network runs fastest and deterministically on one thread
     try:
-        model = build_model(config.hidden)
+        model = build_model(config.hidden, config.latent_dim, config.per_arm)
         optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
         x_all = torch.tensor(train / ANGLE_SCALE, dtype=torch.float32)
         gen = torch.Generator().manual_seed(config.seed)
@@ -117,7 +141,7 @@ def train_model(
                 kl = (-0.5 * (1 + 2 * log_sigma - mu**2 - torch.exp(2 * log_sigma)).sum(dim=1)).mean()
                 loss = recon + config.kl_weight * kl
                 if config.cycle_weight > 0:
-                    zr = torch.rand((len(x), LATENT_DIM), generator=gen) * 2 - 1
+                    zr = torch.rand((len(x), config.latent_dim), generator=gen) * 2 - 1
                     loss = (
                         loss + config.cycle_weight * ((model.encode(model.decode(zr))[0] - zr) ** 2).sum(dim=1).mean()
                     )
@@ -133,11 +157,18 @@ def train_model(
         torch.set_num_threads(threads)
 
 
-def _dense(name: str, inp: str, out: str, layer: Any, nodes: list[Any], inits: list[Any]) -> None:
+def _dense(name: str, inp: str, out: str, layer: Any, nodes: list[Any], inits: list[Any], blocks: int = 1) -> None:
+    """A Gemm node of a linear layer; ``blocks`` = 2 repeats its weights block-diagonally (one per arm)."""
     from onnx import helper, numpy_helper
 
     w = layer.weight.detach().numpy().astype(np.float32)
     b = layer.bias.detach().numpy().astype(np.float32)
+    if blocks > 1:
+        rows, cols = w.shape
+        full = np.zeros((rows * blocks, cols * blocks), np.float32)
+        for i in range(blocks):
+            full[i * rows : (i + 1) * rows, i * cols : (i + 1) * cols] = w
+        w, b = full, np.tile(b, blocks)
     inits += [numpy_helper.from_array(w, f"{name}.W"), numpy_helper.from_array(b, f"{name}.b")]
     nodes.append(helper.make_node("Gemm", [inp, f"{name}.W", f"{name}.b"], [out], transB=1, name=name))
 
@@ -162,21 +193,23 @@ def export_onnx(model: Any, folder: str | Path) -> None:
     """Write the encoder (posture in degrees -> latent mean) and decoder (latent -> degrees) as ONNX files."""
     from onnx import helper, numpy_helper
 
+    blocks = 2 if model.per_arm else 1
+    k = model.enc_mu.out_features * blocks
     scale = np.array(1.0 / ANGLE_SCALE, np.float32)
     nodes: list[Any] = [helper.make_node("Mul", ["posture", "scale"], ["x"])]
     inits: list[Any] = [numpy_helper.from_array(scale, "scale")]
-    _dense("enc_hidden", "x", "h_pre", model.enc_hidden, nodes, inits)
+    _dense("enc_hidden", "x", "h_pre", model.enc_hidden, nodes, inits, blocks)
     nodes.append(helper.make_node("Relu", ["h_pre"], ["h"]))
-    _dense("enc_mu", "h", "latent", model.enc_mu, nodes, inits)
-    encoder = _graph_model("posture_encoder", ("posture", N_DOF), ("latent", LATENT_DIM), nodes, inits)
+    _dense("enc_mu", "h", "latent", model.enc_mu, nodes, inits, blocks)
+    encoder = _graph_model("posture_encoder", ("posture", N_DOF), ("latent", k), nodes, inits)
 
     nodes = []
     inits = [numpy_helper.from_array(np.array(ANGLE_SCALE, np.float32), "scale")]
-    _dense("dec_hidden", "latent", "h_pre", model.dec_hidden, nodes, inits)
+    _dense("dec_hidden", "latent", "h_pre", model.dec_hidden, nodes, inits, blocks)
     nodes.append(helper.make_node("Relu", ["h_pre"], ["h"]))
-    _dense("dec_out", "h", "y_pre", model.dec_out, nodes, inits)
+    _dense("dec_out", "h", "y_pre", model.dec_out, nodes, inits, blocks)
     nodes += [helper.make_node("Tanh", ["y_pre"], ["y"]), helper.make_node("Mul", ["y", "scale"], ["posture"])]
-    decoder = _graph_model("posture_decoder", ("latent", LATENT_DIM), ("posture", N_DOF), nodes, inits)
+    decoder = _graph_model("posture_decoder", ("latent", k), ("posture", N_DOF), nodes, inits)
 
     out = Path(folder)
     fileio.write_bytes(out / ENCODER_FILE, encoder.SerializeToString())
@@ -186,11 +219,11 @@ def export_onnx(model: Any, folder: str | Path) -> None:
 def evaluate_codec(codec: PostureCodec, test: np.ndarray, seed: int = 0, n_latent: int = 10_000) -> dict[str, float]:
     """The codec's quality: NMAE of G(H(x)) against x on ``test``, and the latent round trip.
 
-    ``latent_roundtrip`` is the mean ||H(G(z)) - z|| over z uniform in [-1, 1]^2,
+    ``latent_roundtrip`` is the mean ||H(G(z)) - z|| over z uniform in [-1, 1]^k,
     the accuracy the paper suggests also caring about.
     """
     recon = codec.project(test)
-    z = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(n_latent, LATENT_DIM))
+    z = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(n_latent, codec.latent_dim))
     roundtrip = np.linalg.norm(codec.encode(codec.decode(z)) - z, axis=1)
     return {
         "test_nmae_percent": round(nmae_percent(recon, test), 4),
@@ -220,7 +253,7 @@ def train_vae(
     seconds = time.perf_counter() - t0
     out = Path(out)
     export_onnx(model, out)
-    codec = PostureCodec(out)
+    codec = VAECodec(out)
     metrics: dict[str, Any] = {
         **evaluate_codec(codec, data.test, seed=config.seed),
         "train_seconds": round(seconds, 2),
@@ -239,5 +272,5 @@ def train_vae(
     fileio.write_json(
         out / SHOWCASE_FILE, {"latents": showcase.round(6).tolist(), "how": choose_showcase.__doc__.splitlines()[0]}
     )
-    plot_latent_plane(PostureCodec(out), out / "latent.png")
+    plot_latent_plane(VAECodec(out), out / "latent.png")
     return metrics

@@ -24,11 +24,10 @@ from mirror_imitation.apps.study.recording import (
     spec_hash,
     twin_spec,
 )
-from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.phase1 import Phase1Recorder, replay
 from mirror_imitation.experiment.phase2 import answer
-from mirror_imitation.experiment.pipeline import load_codec, load_test_sets
+from mirror_imitation.experiment.pipeline import for_phase2, load_codec, load_test_sets, make_memory
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.posture.codec import PostureCodec
@@ -46,7 +45,7 @@ class NeedsFrames:
 class CellContext:
     """What a worker reuses across the cells it replays: codecs and test sets, by the settings that make them."""
 
-    codecs: dict[str | None, PostureCodec] = field(default_factory=dict)
+    codecs: dict[str, PostureCodec] = field(default_factory=dict)
     test_sets: dict[str, TestSets] = field(default_factory=dict)
     twins: dict[str, TwinRecording] = field(default_factory=dict)
 
@@ -61,11 +60,12 @@ class CellContext:
         return self.twins[key]
 
     def codec(self, config: ExperimentConfig) -> PostureCodec:
-        """The config's posture codec (loaded once per VAE folder)."""
-        vae = config.posture.vae_dir
-        if vae not in self.codecs:
-            self.codecs[vae] = load_codec(config)
-        return self.codecs[vae]
+        """The config's posture codec (loaded once per posture model)."""
+        p = config.posture
+        key = repr((p.model, p.vae_dir, p.latent_dim, p.vae_per_arm, config.memory.per_arm))
+        if key not in self.codecs:
+            self.codecs[key] = load_codec(config)
+        return self.codecs[key]
 
     def sets(self, config: ExperimentConfig) -> TestSets:
         """The config's test sets (built once per posture and phase-2 settings)."""
@@ -81,11 +81,9 @@ def replay_cell(
 ) -> RunResult | None:
     """Replay one cell; ``None`` if the recording ended before the memory filled (and before the cap)."""
     codec = context.codec(config)
-    m, cap = config.memory, config.phase1.max_frames
-    memory = AssociativeMemory(
-        stream.keys.shape[1], codec.latent_dim, rule=m.rule, d=m.d, eps=m.eps, capacity=m.t, encoder=stream.encoder
-    )
-    recorder = Phase1Recorder()
+    cap = config.phase1.max_frames
+    memory = make_memory(config, stream.keys.shape[1], codec, stream.encoder)
+    recorder = Phase1Recorder(keep_keys=config.memory.calibrate == "frames")
     t0 = time.perf_counter()
     replay(stream.frames()[:cap], memory, [recorder])
     if not memory.full and len(stream) < cap:
@@ -93,8 +91,10 @@ def replay_cell(
     record = recorder.record(not memory.full, time.perf_counter() - t0)
     t2 = time.perf_counter()
     sets = context.sets(config)
-    imitations = {key: answer(twin.keys[key], memory, codec) for key in sets}
-    return make_result(sets, imitations, memory, codec, record, time.perf_counter() - t2, config.config_hash())
+    reader, calibrated = for_phase2(config, memory, record, codec)
+    imitations = {key: answer(twin.keys[key], reader, codec) for key in sets}
+    seconds = time.perf_counter() - t2
+    return make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated)
 
 
 def run_cells(cells: list[tuple[str, dict[str, Any]]], stream_frames: int) -> list[Any]:

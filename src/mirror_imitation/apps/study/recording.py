@@ -27,7 +27,7 @@ import numpy as np
 
 from mirror_imitation import __version__, fileio
 from mirror_imitation.experiment.config import ExperimentConfig
-from mirror_imitation.experiment.phase1 import Frame, babbling_postures, observe
+from mirror_imitation.experiment.phase1 import Frame, observe
 from mirror_imitation.experiment.phase2 import TwinSource
 from mirror_imitation.experiment.pipeline import Pipeline, build
 
@@ -41,6 +41,27 @@ def recordings_dir() -> Path:
     return fileio.cache_dir() / "recordings"
 
 
+LATER_DEFAULTS: dict[str, dict[str, Any]] = {
+    "posture": {"model": "vae", "latent_dim": 2, "vae_per_arm": False},
+    "phase1": {"goals": "latent"},
+    "phase2": {"twin_shows": "projected"},
+}
+"""Fields added after recordings were first made: left out of a spec at these values, so old recordings stay valid."""
+
+
+def _section(config: ExperimentConfig, name: str) -> dict[str, Any]:
+    data = config.to_dict()[name]
+    return {k: v for k, v in data.items() if LATER_DEFAULTS.get(name, {}).get(k, object()) != v}
+
+
+def _keys(config: ExperimentConfig) -> dict[str, Any]:
+    """How the keys are made: the encoder, its pooling, and (per arm) the image halves."""
+    out: dict[str, Any] = {"encoder": config.perception.encoder, "pooling": config.perception.pooling}
+    if config.memory.per_arm:
+        out["halves"] = True
+    return out
+
+
 def stream_spec(config: ExperimentConfig) -> dict[str, Any]:
     """Everything that decides a config's phase-1 frames (not t, d, eps, rule, max_frames)."""
     p1 = config.phase1
@@ -49,31 +70,29 @@ def stream_spec(config: ExperimentConfig) -> dict[str, Any]:
         "format": FORMAT_VERSION,
         "package": __version__,
         "body": config.body.backend,
-        "encoder": config.perception.encoder,
-        "pooling": config.perception.pooling,
-        "posture": config.to_dict()["posture"] | {"dataset_seed": None, "dataset_n": None},
+        **_keys(config),
+        "posture": _section(config, "posture") | {"dataset_seed": None, "dataset_n": None},
         "seed": p1.seed,
         "step_deg": p1.step_deg,
         "path": p1.path,
         "latent_range": p1.latent_range,
         "mirror": p1.mirror,
         "present_test": p1.present_test,
+        **{k: v for k, v in _section(config, "phase1").items() if k in LATER_DEFAULTS["phase1"]},
     }
 
 
 def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
     """Everything that decides the twin's keys of a config's test sets."""
-    data = config.to_dict()
     return {
         "kind": "twin",
         "format": FORMAT_VERSION,
         "package": __version__,
         "body": config.body.backend,
-        "encoder": config.perception.encoder,
-        "pooling": config.perception.pooling,
-        "posture": data["posture"],
+        **_keys(config),
+        "posture": _section(config, "posture"),
         "mirror": config.phase1.mirror,
-        "phase2": data["phase2"],
+        "phase2": _section(config, "phase2"),
     }
 
 
@@ -142,12 +161,9 @@ def record_stream(config: ExperimentConfig, n_frames: int, pipe: Pipeline | None
     old = _load(path)
     have = 0 if old is None else len(old["postures"])
     pipe = pipe or build(config)
-    p1 = config.phase1
     body = pipe.learner()
     try:
-        first = pipe.test_sets["showcase"].latents if p1.present_test else None
-        rng = np.random.default_rng(p1.seed)
-        stream = babbling_postures(body, pipe.codec, rng, p1.step_deg, first, p1.path, p1.latent_range)
+        stream = pipe.babble(body)
         for i in range(have):
             if not np.array_equal(next(stream), old["postures"][i]):  # type: ignore[index]
                 raise RuntimeError(f"the cached recording {path} does not match its stream; delete it")
