@@ -206,6 +206,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         choices=GOALS,
         help="babbling goes to G(z), z in the latent box (default, the paper's), or to postures of the dataset's train split",
     )
+    p.add_argument(
+        "--flip",
+        action="store_true",
+        default=None,
+        help="phase 1 also offers each frame flipped left-right with the arms swapped (the body is symmetric)",
+    )
     p.add_argument("--max-frames", type=int, default=None, help="safety cap on phase-1 frames (default 5000)")
     p.add_argument(
         "--no-mirror", action="store_false", default=None, dest="mirror", help="phase 1 sees an unflipped front view"

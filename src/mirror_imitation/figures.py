@@ -162,24 +162,35 @@ def plot_imitations(
     twin_color: str = "red",
     mirror: bool = True,
     body: str = DEFAULT_BODY,
+    title: str = "Showcase postures",
+    raw: np.ndarray | None = None,
 ) -> None:
-    """Fig. 2: the twin's postures above, the imitator's below (seen in its mirror), with each NMAE."""
+    """Fig. 2: the twin's postures above, the imitator's below (seen in its mirror), with each NMAE.
+
+    With ``raw`` (the twin's actual postures, as the imitator should take
+    them) each column also shows the raw NMAE beside the projected one.
+    """
     top = render_postures(shown, twin_color, body=body)
     bottom = render_postures(taken, "red", mirror=mirror, body=body)
     errors = nmae_per_posture(taken, target)
+    raw_errors = None if raw is None else nmae_per_posture(taken, raw)
     n = len(top)
     fig = new_figure((1.9 * n, 3.9))
     axes = fig.subplots(2, n, squeeze=False)
     for i in range(n):
         axes[0, i].imshow(top[i])
         axes[1, i].imshow(bottom[i])
-        axes[1, i].set_title(f"{errors[i]:.1f}%", fontsize=9)
+        label = f"{errors[i]:.1f}%" if raw_errors is None else f"{errors[i]:.1f}% | raw {raw_errors[i]:.1f}%"
+        axes[1, i].set_title(label, fontsize=8 if raw_errors is not None else 9)
         for ax in axes[:, i]:
             ax.set_xticks([])
             ax.set_yticks([])
     axes[0, 0].set_ylabel("twin", fontsize=9)
     axes[1, 0].set_ylabel("imitator" + (" (mirror)" if mirror else ""), fontsize=9)
-    fig.suptitle(f"Showcase postures: mean NMAE {errors.mean():.2f}%", fontsize=10)
+    summary = f"{title}: mean NMAE {errors.mean():.2f}%"
+    if raw_errors is not None:
+        summary += f" projected, {raw_errors.mean():.2f}% against the twin's actual postures (raw)"
+    fig.suptitle(summary, fontsize=10)
     save_figure_png(fig, path)
 
 

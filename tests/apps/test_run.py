@@ -37,6 +37,7 @@ def test_small_run_writes_every_output(first_run) -> None:
         "phase1.npz",
         "fig1_pairs.png",
         "fig2_showcase.png",
+        "fig2_heldout.png",
         "phase2_latents.png",
     ):
         assert (out / name).is_file(), name
@@ -134,3 +135,37 @@ def test_bad_settings_fail_before_the_folder_is_made(tmp_path) -> None:
     with pytest.raises(ValueError, match="grid:100 asks for more cells"):
         run_experiment(ExperimentConfig.from_preset("paper", pooling="grid:100", **SMALL), tmp_path / "g")
     assert not (tmp_path / "g").exists()
+
+
+def test_a_run_with_a_k3_vae_end_to_end(tmp_path) -> None:
+    pytest.importorskip("torch")
+    from mirror_imitation.posture.babbling import BabblingConfig, build_dataset
+    from mirror_imitation.posture.vae import VAEConfig, train_vae
+
+    data = build_dataset(BabblingConfig(n=400, n_test=80, seed=1, batch=2000))
+    train_vae(tmp_path / "vae3", VAEConfig(epochs=1, latent_dim=3, dataset=data.config), data=data)
+    config = ExperimentConfig.from_preset(
+        "best", **SMALL, encoder="pixels:8", vae_dir=str(tmp_path / "vae3"), twin_shows="raw", calibrate="loo", eps=0.0
+    )
+    result = run_experiment(config, tmp_path / "run", progress=False)
+    m = result.metrics()
+    assert np.asarray(AssociativeMemory.load(tmp_path / "run" / "memory.npz").values).shape == (5, 3)
+    assert m["pairs"] == 5 and 0 <= m["nmae_raw_percent"] < 60 and m["d_calibrated"] > 0
+    assert (tmp_path / "run" / "fig2_heldout.png").is_file()
+
+
+def test_a_per_arm_identity_run_end_to_end(tmp_path) -> None:
+    config = ExperimentConfig.from_preset(
+        "best",
+        **SMALL,
+        encoder="pixels:8",
+        posture_model="identity",
+        per_arm=True,
+        calibrate="frames",
+        goals="postures",
+    )
+    m = run_experiment(config, tmp_path / "run", progress=False).metrics()
+    memory = AssociativeMemory.load(tmp_path / "run" / "memory.npz")
+    assert memory.value_blocks == (4, 4) and memory.key_dim == 2 * 8 * 8 * 3
+    assert m["encoder"] == "halves(pixels:8)" and m["pairs"] == 5 and "d_calibrated" in m
+    assert m["nmae_raw_percent"] == pytest.approx(m["nmae_percent"], abs=1e-9)

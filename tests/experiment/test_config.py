@@ -41,7 +41,18 @@ def test_a_flat_version_1_config_still_loads() -> None:
     }  # fmt: skip
     c = ExperimentConfig.from_dict(old)
     assert c == ExperimentConfig.from_preset("best", seed=2, color="blue", camera_offset=(0.0, 0.05, 0.05))
-    later = {"body", "posture_model", "latent_dim", "vae_per_arm", "per_arm", "d_phase1", "calibrate", "twin_shows"}
+    later = {
+        "body",
+        "posture_model",
+        "latent_dim",
+        "vae_per_arm",
+        "per_arm",
+        "d_phase1",
+        "calibrate",
+        "twin_shows",
+        "goals",
+        "flip",
+    }
     assert set(FIELDS) == set(old) - {"preset", "package_version"} | later
 
 

@@ -257,6 +257,19 @@ def _figures(
         mirror=config.phase1.mirror,
         body=config.body.backend,
     )
+    main = sets[sets.main]
+    first = slice(0, 8)
+    plot_imitations(
+        main.shown[first],
+        imitations[sets.main].taken[first],
+        main.target[first],
+        out / "fig2_heldout.png",
+        twin_color=config.phase2.color,
+        mirror=config.phase1.mirror,
+        body=config.body.backend,
+        title=f"The first {len(main.shown[first])} {main.name} postures",
+        raw=None if main.raw is None else main.raw[first],
+    )
     target_latents = pipe.codec.encode(sets[sets.main].target)
     plot_phase2_latents(memory.values, target_latents, imitations[sets.main].answers, out / "phase2_latents.png")
 

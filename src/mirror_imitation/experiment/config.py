@@ -187,6 +187,8 @@ class Phase1Config:
     the movements go: to G(z) for z uniform in the latent box (``latent``,
     the paper's), or to postures of the babbling dataset's train split
     (``postures``: the robot's own motor repertoire, disjoint from the held-out postures).
+    ``flip`` also offers each frame's left-right flip paired with the mirror
+    posture (the body is symmetric; see :mod:`~mirror_imitation.experiment.frames`).
     """
 
     seed: int = 0
@@ -197,10 +199,12 @@ class Phase1Config:
     mirror: bool = True
     present_test: bool = False
     goals: str = "latent"
+    flip: bool = False
 
     def __post_init__(self) -> None:
         _int("phase1", "seed", self.seed)
         _choice("phase1", "goals", self.goals, GOALS)
+        _bool("phase1", "flip", self.flip)
         object.__setattr__(self, "step_deg", check_step(self.step_deg))
         _choice("phase1", "path", self.path, PATHS)
         object.__setattr__(self, "latent_range", _number("phase1", "latent_range", self.latent_range, positive=True))

@@ -1,10 +1,23 @@
-"""A phase-1 frame: what the robot saw and felt at one moment (shared by phase 1 and its render workers)."""
+"""A phase-1 frame: what the robot saw and felt at one moment (shared by phase 1 and its render workers).
+
+:func:`encode_frames` turns rendered images and their postures into frames.
+With ``flip`` every image also gives its left-right flip paired with the
+mirror posture (arms swapped): the robot's body is left-right symmetric and
+its camera looks at it from the middle, so the flipped view of posture p is
+what it would see in posture mirror(p). This doubles the views that phase 1
+can choose pairs from, with no outside data.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from mirror_imitation.core.joints import mirror_posture
+from mirror_imitation.perception import ImageEncoder
+from mirror_imitation.posture.codec import PostureCodec
 
 
 @dataclass(frozen=True)
@@ -16,3 +29,30 @@ class Frame:
     posture: np.ndarray
     value: np.ndarray
     key: np.ndarray
+
+
+def encode_frames(
+    start: int,
+    postures: Sequence[np.ndarray],
+    images: np.ndarray,
+    encoder: ImageEncoder,
+    codec: PostureCodec,
+    flip: bool = False,
+) -> list[Frame]:
+    """The frames of rendered ``images`` in ``postures``, numbered from ``start``.
+
+    With ``flip`` each frame is followed by its flipped twin (see the module docstring).
+    """
+    stack = np.stack(postures)
+    keys = encoder.encode(images)
+    values = codec.encode(stack)
+    if not flip:
+        return [Frame(start + i, p, v, k) for i, (p, k, v) in enumerate(zip(stack, keys, values, strict=True))]
+    mirrored = mirror_posture(stack)
+    flipped_keys = encoder.encode(np.ascontiguousarray(np.asarray(images)[:, :, ::-1]))
+    flipped_values = codec.encode(mirrored)
+    out = []
+    for i in range(len(stack)):
+        out.append(Frame(start + 2 * i, stack[i], values[i], keys[i]))
+        out.append(Frame(start + 2 * i + 1, mirrored[i], flipped_values[i], flipped_keys[i]))
+    return out

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.experiment.frames import Frame
+from mirror_imitation.experiment.frames import Frame, encode_frames
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body, make_body
@@ -199,6 +199,7 @@ def observe_overlapped(
     limit: int,
     chunk: int,
     workers: int = 1,
+    flip: bool = False,
 ) -> Iterator[Frame]:
     """The frames of :func:`~mirror_imitation.experiment.phase1.observe`, rendered by ``workers`` processes.
 
@@ -224,10 +225,10 @@ def observe_overlapped(
                 if ahead is not None:
                     sent.append(ahead)
                     pool.submit(ahead)
-                keys = encoder.encode(images)
-                values = codec.encode(np.stack(current))
-                for posture, key, value in zip(current, keys, values, strict=True):
-                    yield Frame(index, posture, value, key)
+                for frame in encode_frames(index, current, images, encoder, codec, flip):
+                    if frame.index >= limit:
+                        return
+                    yield frame
                     index += 1
         finally:
             if current is not None and sent:

@@ -26,7 +26,7 @@ import numpy as np
 from mirror_imitation import fileio
 from mirror_imitation.core.joints import as_postures
 from mirror_imitation.core.memory import AssociativeMemory
-from mirror_imitation.experiment.frames import Frame
+from mirror_imitation.experiment.frames import Frame, encode_frames
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import DEFAULT_BODY, Body
@@ -192,28 +192,33 @@ def observe(
     *,
     limit: int,
     chunk: int = ENCODE_CHUNK,
+    flip: bool = False,
 ) -> Iterator[Frame]:
     """Frames of a posture stream that moves ``body``: render each posture, encode images in chunks.
 
     At most ``limit`` frames. Rendering ``chunk`` frames before encoding them
     together gives the same keys as encoding each alone (the encoders are
-    batch-independent), so the frames do not depend on ``chunk``.
+    batch-independent), so the frames do not depend on ``chunk``. With
+    ``flip`` every rendered frame is followed by its flipped twin (see
+    :func:`~mirror_imitation.experiment.frames.encode_frames`).
     """
     stream = iter(postures)
     index = 0
+    per_image = 2 if flip else 1
     while index < limit:
         batch, images = [], []
+        want = min(chunk, -(-(limit - index) // per_image))
         for posture in stream:
             batch.append(posture)
             images.append(body.render())
-            if len(batch) == min(chunk, limit - index):
+            if len(batch) == want:
                 break
         if not batch:
             return
-        keys = encoder.encode(np.stack(images))
-        values = codec.encode(np.stack(batch))
-        for posture, key, value in zip(batch, keys, values, strict=True):
-            yield Frame(index, posture, value, key)
+        for frame in encode_frames(index, batch, np.stack(images), encoder, codec, flip):
+            if frame.index >= limit:
+                return
+            yield frame
             index += 1
 
 
@@ -245,6 +250,7 @@ def run_phase1(
     backend: str = DEFAULT_BODY,
     keep_keys: bool = False,
     goals: np.ndarray | None = None,
+    flip: bool = False,
 ) -> Phase1Record:
     """Phase 1 at the mirror (Algorithm 1): fill ``memory`` with up to its capacity of pairs.
 
@@ -254,7 +260,8 @@ def run_phase1(
     while this one encodes: the same frames bit for bit, sooner (see
     :mod:`mirror_imitation.experiment.overlap`). ``keep_keys`` keeps every
     frame's key in the record (self-calibration reads them); ``goals`` are
-    the postures to babble towards (see :func:`babbling_postures`).
+    the postures to babble towards (see :func:`babbling_postures`); ``flip``
+    adds each frame's flipped twin (see :func:`observe`).
     """
     t0 = time.perf_counter()
     stream = babbling_postures(body, codec, np.random.default_rng(seed), step_deg, first, path, latent_range, goals)
@@ -263,10 +270,18 @@ def run_phase1(
         from mirror_imitation.experiment.overlap import observe_overlapped
 
         frames = observe_overlapped(
-            body, backend, encoder, codec, stream, limit=max_frames, chunk=ENCODE_CHUNK, workers=render_workers
+            body,
+            backend,
+            encoder,
+            codec,
+            stream,
+            limit=max_frames,
+            chunk=ENCODE_CHUNK,
+            workers=render_workers,
+            flip=flip,
         )
     else:
-        frames = observe(body, encoder, codec, stream, limit=max_frames)
+        frames = observe(body, encoder, codec, stream, limit=max_frames, flip=flip)
     with closing(frames):
         replay(frames, memory, [recorder, *sinks])
     return recorder.record(not memory.full, time.perf_counter() - t0)

@@ -153,6 +153,7 @@ class Pipeline:
             backend=self.config.body.backend,
             keep_keys=self.config.memory.calibrate == "frames",
             goals=babbling_goals(self.config),
+            flip=p1.flip,
         )
 
     def for_phase2(self, memory: AssociativeMemory, record: Phase1Record) -> tuple[AssociativeMemory, float | None]:

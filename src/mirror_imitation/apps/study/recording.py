@@ -43,7 +43,7 @@ def recordings_dir() -> Path:
 
 LATER_DEFAULTS: dict[str, dict[str, Any]] = {
     "posture": {"model": "vae", "latent_dim": 2, "vae_per_arm": False},
-    "phase1": {"goals": "latent"},
+    "phase1": {"goals": "latent", "flip": False},
     "phase2": {"twin_shows": "projected"},
 }
 """Fields added after recordings were first made: left out of a spec at these values, so old recordings stay valid."""
@@ -164,10 +164,12 @@ def record_stream(config: ExperimentConfig, n_frames: int, pipe: Pipeline | None
     body = pipe.learner()
     try:
         stream = pipe.babble(body)
-        for i in range(have):
+        flip = config.phase1.flip
+        for i in range(0, have, 2 if flip else 1):
             if not np.array_equal(next(stream), old["postures"][i]):  # type: ignore[index]
                 raise RuntimeError(f"the cached recording {path} does not match its stream; delete it")
-        frames = list(observe(body, pipe.encoder, pipe.codec, stream, limit=n_frames - have))
+        more = n_frames - have + (flip and (n_frames - have) % 2)  # a flipped stream stays in whole pairs
+        frames = list(observe(body, pipe.encoder, pipe.codec, stream, limit=more, flip=flip))
     finally:
         body.close()
     new = (
