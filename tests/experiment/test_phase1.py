@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mirror_imitation.core.joints import as_postures
+from mirror_imitation.core.joints import as_postures, mirror_posture
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.phase1 import (
     Frame,
@@ -93,3 +93,24 @@ def test_babbling_never_stalls_when_goals_go_nowhere(codec: PostureCodec) -> Non
         stream = babbling_postures(robot, codec, np.random.default_rng(0), 5.0, latent_range=1e-300)
         postures = np.stack([next(stream) for _ in range(200)])
     assert len(postures) == 200 and np.abs(np.diff(postures[-50:], axis=0)).max() == 0.0
+
+
+def test_flip_follows_each_frame_by_its_mirror_twin(codec: PostureCodec) -> None:
+    encoder = PixelEncoder(4)
+    with PyBulletICub(camera=Camera(mirror=True)) as body:
+        stream = babbling_postures(body, codec, np.random.default_rng(0), 5.0)
+        frames = list(observe(body, encoder, codec, stream, limit=7, chunk=3, flip=True))
+        assert [f.index for f in frames] == list(range(7))
+        for real, twin in zip(frames[0::2], frames[1::2], strict=False):
+            np.testing.assert_array_equal(twin.posture, mirror_posture(real.posture))
+            np.testing.assert_array_equal(twin.value, codec.encode(mirror_posture(real.posture)))
+            body.set_posture(real.posture)
+            np.testing.assert_array_equal(twin.key, encoder.encode(body.render()[:, ::-1].copy())[0])
+
+
+def test_babbling_towards_given_goal_postures_reaches_them(codec: PostureCodec) -> None:
+    goals = np.array([[-60.0, 90.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 45.0, 0.0]])
+    with PyBulletICub() as body:
+        stream = babbling_postures(body, codec, np.random.default_rng(0), 10.0, goals=goals)
+        postures = [next(stream) for _ in range(30)]
+    assert any(np.array_equal(p, goals[0]) for p in postures)
