@@ -11,6 +11,7 @@ Gymnasium's ``check_env`` does for environments. Smooth movement lives in
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
@@ -19,6 +20,7 @@ import numpy as np
 from mirror_imitation.core.joints import N_DOF, PAPER_RANGES_DEG, REST_POSTURE
 from mirror_imitation.registry import Registry
 from mirror_imitation.sim.scene import Appearance, Camera
+from mirror_imitation.sim.scenes import Scene
 
 DEFAULT_BODY = "pybullet-icub"
 
@@ -48,8 +50,8 @@ class Body(Protocol):
         ...
 
 
-BodyFactory = Callable[[Appearance, Camera], Body]
-"""``factory(appearance, camera) -> Body``."""
+BodyFactory = Callable[..., Body]
+"""``factory(appearance, camera) -> Body``; a backend that renders scenes also takes ``scene=``."""
 
 BODIES: Registry[BodyFactory] = Registry("body backend", "mirror_imitation.bodies")
 """Body backends by name."""
@@ -62,9 +64,31 @@ BODIES.register(
 )
 
 
-def make_body(name: str = DEFAULT_BODY, appearance: Appearance = Appearance(), camera: Camera = Camera()) -> Body:
-    """Build the body backend ``name`` with this appearance and camera."""
-    return BODIES.load(name)(appearance, camera)
+def make_body(
+    name: str = DEFAULT_BODY, appearance: Appearance = Appearance(), camera: Camera = Camera(), scene: Scene | None = None
+) -> Body:
+    """Build the body backend ``name`` with this appearance, camera and scene.
+
+    A scene the appearance alone shows (:attr:`Scene.plain`: a colour
+    background, no lighting, noise, jitter or occlusion) is not passed on,
+    so such bodies are built exactly as before scenes existed.
+
+    Raises:
+        ValueError: the scene needs a backend that renders scenes and ``name`` does not.
+    """
+    factory = BODIES.load(name)
+    if scene is None or scene.plain:
+        return factory(appearance, camera)
+    try:
+        takes_scene = "scene" in inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        takes_scene = False
+    if not takes_scene:
+        raise ValueError(
+            f"body backend {name!r} does not render scenes (photo backgrounds, lighting, noise, jitter, occlusion); "
+            "use --body pybullet-icub or the clean scene"
+        )
+    return factory(appearance, camera, scene=scene)
 
 
 def background_fraction(image: np.ndarray, appearance: Appearance) -> float:

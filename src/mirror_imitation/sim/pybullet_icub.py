@@ -7,7 +7,9 @@ Only the paper's 10 arm joints move; every other joint stays at 0. Its
 :class:`~mirror_imitation.sim.scene.Camera` renders RGB uint8 images with
 PyBullet's software renderer, deterministically (the same posture gives the
 same pixels); ``mirror=True`` flips the image left-right, which is what a
-real mirror shows. Registered in :data:`mirror_imitation.sim.BODIES` as
+real mirror shows. A :class:`~mirror_imitation.sim.scenes.Scene` adds a
+photo background (composited off the robot with PyBullet's segmentation
+mask), lighting, camera jitter, occlusion and sensor noise. Registered in :data:`mirror_imitation.sim.BODIES` as
 ``pybullet-icub``.
 """
 
@@ -27,6 +29,7 @@ from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
 from mirror_imitation.sim.base import ClosesItself
 from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
+from mirror_imitation.sim.scenes import Scene, ScenePainter
 
 log = logging.getLogger(__name__)
 
@@ -95,12 +98,16 @@ class PyBulletICub(ClosesItself):
         robot.named_posture()["r_shoulder_roll"]   # 90.0
     """
 
-    def __init__(self, appearance: Appearance = Appearance(), camera: Camera = Camera()) -> None:
+    def __init__(
+        self, appearance: Appearance = Appearance(), camera: Camera = Camera(), scene: Scene | None = None
+    ) -> None:
         import pybullet as pb
 
         self._pb = pb
         self.appearance = appearance
         self.camera = camera
+        self.scene = scene
+        self._painter = None if scene is None or scene.plain else ScenePainter(scene, camera, appearance.background)
         self._client: int | None = pb.connect(pb.DIRECT)
         original = urdf_path()
         pb.setAdditionalSearchPath(str(original.parents[3]), physicsClientId=self._client)
@@ -183,6 +190,8 @@ class PyBulletICub(ClosesItself):
 
     def render(self) -> np.ndarray:
         """The camera's image of the robot: (size, size, 3) uint8 RGB, mirrored if the camera is."""
+        if self._painter is not None:
+            return self._render_scene(self._painter)
         pb, size = self._pb, self.camera.size
         _, _, rgba, _, seg = pb.getCameraImage(
             size, size, self._view, self._projection, renderer=pb.ER_TINY_RENDERER, physicsClientId=self._client
@@ -193,6 +202,27 @@ class PyBulletICub(ClosesItself):
         if self.camera.mirror:
             image = np.ascontiguousarray(image[:, ::-1])
         return image
+
+    def _render_scene(self, painter: ScenePainter) -> np.ndarray:
+        """The image in the body's scene: this frame's jittered view and light, then the painter's finish."""
+        pb, size, cid = self._pb, self.camera.size, self._client
+        rng = painter.frame_rng(self._posture)
+        view, projection = self._view, self._projection
+        if painter.jitters:
+            eye, target, up, fov = painter.view(rng)
+            view = pb.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist(), physicsClientId=cid)
+            projection = pb.computeProjectionMatrixFOV(fov, 1.0, 0.05, 10.0, physicsClientId=cid)
+        _, _, rgba, _, seg = pb.getCameraImage(
+            size,
+            size,
+            view,
+            projection,
+            renderer=pb.ER_TINY_RENDERER,
+            physicsClientId=cid,
+            **painter.light_arguments(),
+        )
+        image = np.asarray(rgba, dtype=np.uint8).reshape(size, size, 4)[:, :, :3]
+        return painter.finish(image, np.asarray(seg).reshape(size, size) < 0, rng)
 
     def close(self) -> None:
         """Disconnect the simulator client (idempotent)."""
