@@ -57,15 +57,19 @@ def _cmd_render(args: argparse.Namespace) -> None:
     from mirror_imitation.figures import IMAGE_FORMATS, save_image
     from mirror_imitation.sim import make_body
     from mirror_imitation.sim.scene import Appearance, Camera, parse_color
+    from mirror_imitation.sim.scenes import look, parse_scene
 
+    scene = parse_scene(args.scene)
+    look(scene, color=args.color, background=args.background)[1].check_files()
     out = Path(args.out)
     if out.is_dir():
         raise ValueError(f"--out {out} is a folder; name an image file such as {out / 'robot.png'}")
     if out.suffix.lower() not in IMAGE_FORMATS:
         raise ValueError(f"--out {out}: name the image file with one of {', '.join(sorted(IMAGE_FORMATS))}")
     posture = parse_posture(args.posture)
-    appearance = Appearance(color=parse_color(args.color), background=parse_color(args.background))
-    robot = make_body(args.body, appearance, Camera(offset=args.camera_offset, mirror=args.mirror))
+    base = Appearance(background=parse_color("white"))
+    appearance, scene = look(scene, base, color=args.color, background=args.background)
+    robot = make_body(args.body, appearance, Camera(offset=args.camera_offset, mirror=args.mirror), scene)
     try:
         taken = robot.set_posture(posture)
         image = robot.render()
@@ -171,7 +175,16 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "--split", default=None, choices=SPLITS, help="draw held-out postures from test (default) or validation"
     )
     p.add_argument("--color", default=None, help="the twin's cover colour: red, blue, ..., '#rrggbb'")
-    p.add_argument("--background", default=None, help="the twin's background colour")
+    p.add_argument("--background", default=None, help="the twin's background colour (wins over --twin-scene's)")
+    p.add_argument(
+        "--scene", default=None, help="phase 1's scene: clean (default), room, outdoor, ... [:key=value,...]"
+    )
+    p.add_argument(
+        "--twin-scene",
+        default=None,
+        dest="twin_scene",
+        help="the twin's scene, e.g. room:background=brick,light=0.6,noise=0.02 (default clean)",
+    )
     p.add_argument("--camera-offset", type=_floats3, default=None, help="shift of the view of the twin, x,y,z metres")
     p.add_argument(
         "--present-test", action="store_true", default=None, help="present the showcase postures in phase 1 first"
@@ -409,8 +422,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("render", parents=[common], help="render the iCub in a posture to an image file")
     p.add_argument("--posture", required=True, help="10 angles in degrees, right arm then left arm: a1,...,a10")
-    p.add_argument("--color", default="red", help="cover colour: red, blue, green, ..., '#rrggbb' or 'r,g,b'")
-    p.add_argument("--background", default="white", help="background colour (same forms as --color)")
+    p.add_argument("--color", default=None, help="cover colour: red (default), blue, green, ..., '#rrggbb' or 'r,g,b'")
+    p.add_argument(
+        "--background", default=None, help="background: a colour (white), a photo (brick, grass, ...) or an image file"
+    )
+    p.add_argument("--scene", default="clean", help="scene: clean (default), room, outdoor, ... [:key=value,...]")
     p.add_argument("--camera-offset", type=_floats3, default=(0.0, 0.0, 0.0), help="camera shift x,y,z in metres")
     p.add_argument("--mirror", action="store_true", help="the left-right flipped view of a real mirror")
     p.add_argument("--body", default="pybullet-icub", help="body backend")

@@ -34,6 +34,7 @@ from mirror_imitation.perception import check_encoder_spec
 from mirror_imitation.sim import BODIES
 from mirror_imitation.sim.motion import check_step
 from mirror_imitation.sim.scene import parse_color
+from mirror_imitation.sim.scenes import Scene, background_kind, check_scene_spec, parse_scene
 
 if TYPE_CHECKING:
     from mirror_imitation.posture.babbling import BabblingConfig
@@ -163,7 +164,8 @@ class Phase1Config:
     ``path`` moves straight in joint space or in latent space between goals
     G(z), z uniform in [-r, r]^2 with r = ``latent_range``; ``max_frames``
     caps the frames; ``mirror`` flips the view as a real mirror does;
-    ``present_test`` shows the showcase postures first.
+    ``present_test`` shows the showcase postures first; ``scene`` is the
+    scene at the mirror (a spec of :func:`~mirror_imitation.sim.scenes.parse_scene`).
     """
 
     seed: int = 0
@@ -173,8 +175,10 @@ class Phase1Config:
     max_frames: int = 5000
     mirror: bool = True
     present_test: bool = False
+    scene: str = "clean"
 
     def __post_init__(self) -> None:
+        check_scene_spec(self.scene, "phase1.scene (--scene)")
         _int("phase1", "seed", self.seed)
         object.__setattr__(self, "step_deg", check_step(self.step_deg))
         _choice("phase1", "path", self.path, PATHS)
@@ -188,7 +192,9 @@ class Phase1Config:
 class Phase2Config:
     """The twin: its ``color``, ``background`` and the view of it (``camera_offset``, metres), and
     the postures it shows: ``n_test`` of the babbling test split drawn with ``test_seed`` from
-    ``split``, or the user's ``postures_file``."""
+    ``split``, or the user's ``postures_file``; ``scene`` is the twin's scene (a spec of
+    :func:`~mirror_imitation.sim.scenes.parse_scene`). A ``color`` or ``background`` other than
+    the default (red, white) wins over the scene's; ``camera_offset`` adds to the scene's jitter."""
 
     color: str = "red"
     background: str = "white"
@@ -197,13 +203,18 @@ class Phase2Config:
     n_test: int = 100
     split: str = "test"
     postures_file: str | None = None
+    scene: str = "clean"
 
     def __post_init__(self) -> None:
-        for name in ("color", "background"):
-            value = getattr(self, name)
-            if not isinstance(value, str):
-                raise ValueError(f"phase2.{name} must be a colour name, '#rrggbb' or 'r,g,b', got {value!r}")
-            parse_color(value)
+        check_scene_spec(self.scene, "phase2.scene (--twin-scene)")
+        if not isinstance(self.color, str):
+            raise ValueError(f"phase2.color must be a colour name, '#rrggbb' or 'r,g,b', got {self.color!r}")
+        parse_color(self.color)
+        if not isinstance(self.background, str):
+            raise ValueError(
+                f"phase2.background must be a colour, a photo name or an image file, got {self.background!r}"
+            )
+        background_kind(self.background)
         offset = self.camera_offset
         if isinstance(offset, (str, bytes)) or not hasattr(offset, "__len__") or len(offset) != 3:
             raise ValueError(f"phase2.camera_offset must be 3 numbers x,y,z in metres, got {offset!r}")
@@ -257,6 +268,8 @@ FIELDS: dict[str, tuple[str, str]] = {
 }
 """Flat alias -> (section, field): the names presets, command-line options and version-1 files use."""
 FIELDS["body"] = FIELDS.pop("backend")
+FIELDS["scene"] = ("phase1", "scene")
+FIELDS["twin_scene"] = ("phase2", "scene")
 
 
 @dataclass(frozen=True)
@@ -373,24 +386,41 @@ class ExperimentConfig:
             from mirror_imitation.experiment.testsets import load_postures_file
 
             load_postures_file(self.phase2.postures_file)
+        parse_scene(self.phase1.scene).check_files()
+        parse_scene(self.phase2.scene).check_files()
+        Scene(background=self.phase2.background).check_files()
         if self.posture.vae_dir is not None and not Path(self.posture.vae_dir).is_dir():
             raise FileNotFoundError(
                 f"VAE folder not found: {self.posture.vae_dir} (make one with mirror-imitation train-vae --out DIR)"
             )
 
     def phase1_dict(self) -> dict[str, Any]:
-        """The sections that decide phase 1 (its memory and frames); phase 2 may change without them."""
-        data = self.to_dict()
+        """The sections that decide phase 1 (its memory and frames); phase 2 may change without them.
+
+        A clean scene is left out, as in :meth:`config_hash`.
+        """
+        data = _without_clean_scenes(self.to_dict())
         return {name: data[name] for name in ("memory", "perception", "body", "phase1", "posture")}
 
     def config_hash(self) -> str:
-        """A short hash of every setting (not the package version): names the run in tables."""
-        data = {k: v for k, v in self.to_dict().items() if k != "package_version"}
+        """A short hash of every setting (not the package version): names the run in tables.
+
+        A clean scene is left out, so configs from before scenes keep their hash.
+        """
+        data = _without_clean_scenes({k: v for k, v in self.to_dict().items() if k != "package_version"})
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
 
     def dataset_config(self) -> BabblingConfig:
         """The babbling dataset the held-out postures come from."""
         return self.posture.dataset_config()
+
+
+def _without_clean_scenes(data: dict[str, Any]) -> dict[str, Any]:
+    """``to_dict`` data without the scene fields that are clean (the data of configs from before scenes)."""
+    for section in ("phase1", "phase2"):
+        if parse_scene(data[section]["scene"]).is_clean:
+            del data[section]["scene"]
+    return data
 
 
 def migrate_v1(flat: Mapping[str, Any]) -> dict[str, Any]:

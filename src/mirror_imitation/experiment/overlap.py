@@ -4,9 +4,9 @@
 :func:`~mirror_imitation.experiment.phase1.observe` (the same postures, keys
 and values, in the same order), but the images are rendered by
 :class:`RenderWorkers`: processes that each build their own body from
-(backend, appearance, camera) and render the chunks of postures they are
+(backend, appearance, camera, scene) and render the chunks of postures they are
 sent, while the main process encodes the chunk before. A rendered image is a
-pure function of (backend, appearance, camera, posture) (the same posture
+pure function of (backend, appearance, camera, scene, posture) (the same posture
 gives the same pixels in any process), so the keys do not change.
 
 The main process's body still takes every posture (babbling moves it) but
@@ -34,6 +34,7 @@ from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body, make_body
 from mirror_imitation.sim.scene import Appearance, Camera
+from mirror_imitation.sim.scenes import Scene
 
 JOIN_SECONDS = 5.0
 """How long closing waits for a worker to exit before it is terminated."""
@@ -44,11 +45,15 @@ class RenderWorkerError(RuntimeError):
 
 
 def _render_loop(
-    conn: multiprocessing.connection.Connection, backend: str, appearance: Appearance, camera: Camera
+    conn: multiprocessing.connection.Connection,
+    backend: str,
+    appearance: Appearance,
+    camera: Camera,
+    scene: Scene | None = None,
 ) -> None:
     """A worker's life: build the body, then render each chunk of postures it receives until ``None``."""
     try:
-        body = make_body(backend, appearance, camera)
+        body = make_body(backend, appearance, camera, scene)
     except Exception as err:
         conn.send(("error", f"could not build body {backend!r}: {err}"))
         return
@@ -80,7 +85,9 @@ class RenderWorkers:
     next worker and :meth:`collect` takes the images of the oldest chunk sent.
     """
 
-    def __init__(self, n: int, backend: str, appearance: Appearance, camera: Camera) -> None:
+    def __init__(
+        self, n: int, backend: str, appearance: Appearance, camera: Camera, scene: Scene | None = None
+    ) -> None:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ValueError(f"render workers must be a positive integer, got {n!r}")
         ctx = multiprocessing.get_context("spawn")
@@ -94,7 +101,7 @@ class RenderWorkers:
                 parent, child = ctx.Pipe()
                 proc = ctx.Process(
                     target=_render_loop,
-                    args=(child, backend, appearance, camera),
+                    args=(child, backend, appearance, camera, scene),
                     name=f"mirror-imitation-render-{i}",
                     daemon=True,
                 )
@@ -203,14 +210,14 @@ def observe_overlapped(
     """The frames of :func:`~mirror_imitation.experiment.phase1.observe`, rendered by ``workers`` processes.
 
     ``body`` is the main process's body (the posture stream moves it); each
-    worker builds a ``backend`` body with ``body``'s appearance and camera.
+    worker builds a ``backend`` body with ``body``'s appearance, camera and scene.
     Up to ``workers`` chunks are rendered ahead of the one being encoded.
     """
     chunks = _chunks(iter(postures), limit, chunk)
     sent: deque[list[np.ndarray]] = deque()
     index = 0
     current: list[np.ndarray] | None = None
-    with RenderWorkers(workers, backend, body.appearance, body.camera) as pool:
+    with RenderWorkers(workers, backend, body.appearance, body.camera, getattr(body, "scene", None)) as pool:
         try:
             for batch in chunks:
                 sent.append(batch)

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from mirror_imitation.core.memory import AssociativeMemory
-from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.config import ExperimentConfig, Phase2Config
 from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, run_phase1
 from mirror_imitation.experiment.phase2 import Imitation, TwinSource, imitate
 from mirror_imitation.experiment.results import RunResult, make_result
@@ -24,6 +24,7 @@ from mirror_imitation.perception import ImageEncoder, make_encoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body, make_body
 from mirror_imitation.sim.scene import Appearance, Camera, parse_color
+from mirror_imitation.sim.scenes import background_kind, look, parse_scene
 
 
 def build_encoder(config: ExperimentConfig) -> ImageEncoder:
@@ -65,14 +66,26 @@ class Pipeline:
     test_sets: TestSets
 
     def learner(self) -> Body:
-        """The learner at the mirror: default appearance; sees itself flipped when ``phase1.mirror``."""
-        return make_body(self.config.body.backend, Appearance(), Camera(mirror=self.config.phase1.mirror))
+        """The learner at the mirror in ``phase1.scene``; sees itself flipped when ``phase1.mirror``."""
+        appearance, scene = look(parse_scene(self.config.phase1.scene))
+        return make_body(self.config.body.backend, appearance, Camera(mirror=self.config.phase1.mirror), scene)
 
     def twin(self) -> Body:
-        """The twin: the config's appearance, seen through the imitator's camera (with the view offset)."""
+        """The twin in ``phase2.scene``, seen through the imitator's camera (with the view offset).
+
+        ``phase2.color`` and ``phase2.background`` win over the scene's when they are not the defaults.
+        """
         p2 = self.config.phase2
-        appearance = Appearance(color=parse_color(p2.color), background=parse_color(p2.background))
-        return make_body(self.config.body.backend, appearance, Camera(offset=p2.camera_offset))
+        default = Phase2Config()
+        back = p2.background if background_kind(p2.background) == "color" else default.background
+        base = Appearance(color=parse_color(p2.color), background=parse_color(back))
+        appearance, scene = look(
+            parse_scene(p2.scene),
+            base,
+            color=p2.color if p2.color != default.color else None,
+            background=p2.background if p2.background != default.background else None,
+        )
+        return make_body(self.config.body.backend, appearance, Camera(offset=p2.camera_offset), scene)
 
     def new_memory(self) -> AssociativeMemory:
         """An empty memory for the config's t, rule, d and eps, keyed by this encoder."""

@@ -65,7 +65,10 @@ BODIES.register(
 
 
 def make_body(
-    name: str = DEFAULT_BODY, appearance: Appearance = Appearance(), camera: Camera = Camera(), scene: Scene | None = None
+    name: str = DEFAULT_BODY,
+    appearance: Appearance = Appearance(),
+    camera: Camera = Camera(),
+    scene: Scene | None = None,
 ) -> Body:
     """Build the body backend ``name`` with this appearance, camera and scene.
 

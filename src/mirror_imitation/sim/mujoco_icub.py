@@ -16,7 +16,10 @@ cover parts (the geoms of the URDF's red material) take
 far plane) is painted ``appearance.background``, as the PyBullet backend
 paints the pixels its segmentation marks empty. Colour and depth come from
 one render pass. Silhouettes match PyBullet's (IoU about 0.94 over random
-postures); shading differs (MuJoCo's head light, no shadows).
+postures); shading differs (MuJoCo's head light, no shadows). Of a
+:class:`~mirror_imitation.sim.scenes.Scene` it renders the background,
+noise and occlusion (post-processing with that mask); lighting and camera
+jitter raise a ``ValueError``.
 
 OpenGL: ``MUJOCO_GL`` picks the backend before MuJoCo is first imported;
 this module sets it to ``egl`` (Mesa's software EGL works without a GPU or a
@@ -36,6 +39,7 @@ from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
 from mirror_imitation.sim.base import ClosesItself
 from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
+from mirror_imitation.sim.scenes import Scene, ScenePainter
 
 MUJOCO_EXTRA = 'pip install -e ".[mujoco]"'
 """How to install the optional extra this backend needs."""
@@ -95,11 +99,20 @@ class MujocoICub(ClosesItself):
         ModuleNotFoundError: MuJoCo is not installed (the message names the extra).
     """
 
-    def __init__(self, appearance: Appearance = Appearance(), camera: Camera = Camera()) -> None:
+    def __init__(
+        self, appearance: Appearance = Appearance(), camera: Camera = Camera(), scene: Scene | None = None
+    ) -> None:
+        if scene is not None and not (scene.lit_by_default and scene.shift == scene.roll == scene.zoom == 0.0):
+            raise ValueError(
+                "mujoco-icub renders a scene's background, colour, noise and occlusion only; "
+                "drop light, ambient, light_az, light_el, shadow, shift, roll and zoom or use --body pybullet-icub"
+            )
         mujoco = import_mujoco()
         self._mj = mujoco
         self.appearance = appearance
         self.camera = camera
+        self.scene = scene
+        self._painter = None if scene is None or scene.plain else ScenePainter(scene, camera, appearance.background)
         try:
             model = mujoco.MjModel.from_xml_string(mujoco_urdf_text())
         except ValueError as err:
@@ -170,6 +183,8 @@ class MujocoICub(ClosesItself):
         mujoco.mjr_readPixels(self._rgb, self._depth, self._viewport, self._context)
         image = np.flipud(self._rgb).copy()
         empty = np.flipud(self._depth) >= 1.0
+        if self._painter is not None:
+            return self._painter.finish(image, empty, self._painter.frame_rng(self._posture))
         image[empty] = np.round(np.array(self.appearance.background) * 255).astype(np.uint8)
         if self.camera.mirror:
             image = np.ascontiguousarray(image[:, ::-1])

@@ -98,7 +98,9 @@ def _read_image_file(path: str) -> np.ndarray:
 
     p = Path(path).expanduser()
     if not p.is_file():
-        raise FileNotFoundError(f"background image file not found: {path!r} (give an existing image file or a photo name)")
+        raise FileNotFoundError(
+            f"background image file not found: {path!r} (give an existing image file or a photo name)"
+        )
     try:
         with Image.open(p) as im:
             return np.asarray(im.convert("RGB"), dtype=np.uint8)
@@ -328,7 +330,9 @@ def parse_scene(spec: str) -> Scene:
 def check_scene_spec(spec: object, where: str = "scene") -> str:
     """``spec`` if it is a valid scene spec (see :func:`parse_scene`); a one-line error naming ``where`` otherwise."""
     if not isinstance(spec, str):
-        raise ValueError(f"{where} must be a scene spec NAME[:key=value,...] (scenes: {', '.join(SCENES)}), got {spec!r}")
+        raise ValueError(
+            f"{where} must be a scene spec NAME[:key=value,...] (scenes: {', '.join(SCENES)}), got {spec!r}"
+        )
     try:
         parse_scene(spec)
     except ValueError as err:
@@ -407,7 +411,11 @@ class ScenePainter:
         up = np.array([0.0, 0.0, 1.0])
         angle = math.radians(draws[3] * s.roll)
         # Rodrigues: rotate up about the viewing axis.
-        up = up * math.cos(angle) + np.cross(forward, up) * math.sin(angle) + forward * forward.dot(up) * (1 - math.cos(angle))
+        up = (
+            up * math.cos(angle)
+            + np.cross(forward, up) * math.sin(angle)
+            + forward * forward.dot(up) * (1 - math.cos(angle))
+        )
         fov = float(np.clip(cam.fov_deg * (1.0 + draws[4] * s.zoom), 1.0, 170.0))
         return eye, target, up, fov
 

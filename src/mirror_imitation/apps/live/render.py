@@ -22,15 +22,16 @@ import numpy as np
 
 from mirror_imitation.sim import make_body
 from mirror_imitation.sim.scene import Appearance, Camera
+from mirror_imitation.sim.scenes import Scene
 
 log = logging.getLogger(__name__)
 
 START_TIMEOUT_S = 60.0
 
 
-def _serve(conn: Connection, backend: str, appearance: Appearance, camera: Camera) -> None:
+def _serve(conn: Connection, backend: str, appearance: Appearance, camera: Camera, scene: Scene | None = None) -> None:
     try:
-        body = make_body(backend, appearance, camera)
+        body = make_body(backend, appearance, camera, scene)
     except Exception as err:  # noqa: BLE001 - the parent reports it
         conn.send(("error", f"{type(err).__name__}: {err}"))
         return
@@ -52,12 +53,12 @@ def _serve(conn: Connection, backend: str, appearance: Appearance, camera: Camer
 
 
 class RenderProcess:
-    """A body of ``backend`` with this appearance and camera, rendered in a child process."""
+    """A body of ``backend`` with this appearance, camera and scene, rendered in a child process."""
 
-    def __init__(self, backend: str, appearance: Appearance, camera: Camera) -> None:
+    def __init__(self, backend: str, appearance: Appearance, camera: Camera, scene: Scene | None = None) -> None:
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(child, backend, appearance, camera), daemon=True)
+        self._proc = ctx.Process(target=_serve, args=(child, backend, appearance, camera, scene), daemon=True)
         self._proc.start()
         child.close()
         self._lock = threading.Lock()

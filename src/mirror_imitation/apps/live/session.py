@@ -204,7 +204,9 @@ class LiveSession:
             return view.render
         from mirror_imitation.apps.live.render import RenderProcess
 
-        process = RenderProcess(self.pipe.config.body.backend, view.body.appearance, view.body.camera)
+        process = RenderProcess(
+            self.pipe.config.body.backend, view.body.appearance, view.body.camera, getattr(view.body, "scene", None)
+        )
         self._processes.append(process)
         return process.render
 

@@ -30,6 +30,7 @@ from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.phase1 import Frame, babbling_postures, observe
 from mirror_imitation.experiment.phase2 import TwinSource
 from mirror_imitation.experiment.pipeline import Pipeline, build
+from mirror_imitation.sim.scenes import parse_scene
 
 log = logging.getLogger(__name__)
 
@@ -41,10 +42,19 @@ def recordings_dir() -> Path:
     return fileio.cache_dir() / "recordings"
 
 
+def _scene(spec: str) -> dict[str, Any] | None:
+    """What decides a scene's pixels, or ``None`` for the clean scene (so older recordings keep their names)."""
+    scene = parse_scene(spec)
+    return None if scene.is_clean else scene.fingerprint()
+
+
 def stream_spec(config: ExperimentConfig) -> dict[str, Any]:
-    """Everything that decides a config's phase-1 frames (not t, d, eps, rule, max_frames)."""
+    """Everything that decides a config's phase-1 frames (not t, d, eps, rule, max_frames).
+
+    A scene other than the clean one is part of it.
+    """
     p1 = config.phase1
-    return {
+    spec = {
         "kind": "stream",
         "format": FORMAT_VERSION,
         "package": __version__,
@@ -59,11 +69,18 @@ def stream_spec(config: ExperimentConfig) -> dict[str, Any]:
         "mirror": p1.mirror,
         "present_test": p1.present_test,
     }
+    scene = _scene(p1.scene)
+    if scene is not None:
+        spec["scene"] = scene
+    return spec
 
 
 def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
-    """Everything that decides the twin's keys of a config's test sets."""
+    """Everything that decides the twin's keys of a config's test sets (a clean twin scene adds nothing)."""
     data = config.to_dict()
+    scene = _scene(data["phase2"].pop("scene"))
+    if scene is not None:
+        data["phase2"]["scene"] = scene
     return {
         "kind": "twin",
         "format": FORMAT_VERSION,

@@ -103,7 +103,9 @@ def prepare(spec: StudySpec, out: Path, resume: bool) -> list[Cell]:
     checked: set[str] = set()
     for cell in cells:
         key = json.dumps(
-            {k: v for k, v in cell.config.to_dict().items() if k in ("perception", "phase2", "posture")}, sort_keys=True
+            {k: v for k, v in cell.config.to_dict().items() if k in ("perception", "phase2", "posture")}
+            | {"scene": cell.config.phase1.scene},
+            sort_keys=True,
         )
         if key not in checked:
             cell.config.check_files()
