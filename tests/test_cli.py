@@ -102,3 +102,31 @@ def test_run_then_repeat_from_its_config(tmp_path, capsys) -> None:
     assert a == b
     assert main(["run", "--resume", str(first)]) == 2
     assert "finished run" in capsys.readouterr().err
+
+
+def test_a_run_in_scenes_saves_them_and_repeats_bit_for_bit(tmp_path, capsys) -> None:
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps([[-60, 90, 0, 50, 0, -30, 30, 0, 45, 0], [-20, 40, 10, 80, 0, -70, 120, 20, 30, 0]]))
+    first, again = tmp_path / "a", tmp_path / "b"
+    scenes = ["--scene", "dim", "--twin-scene", "room:background=brick,light=0.6,noise=0.02,occlusion=0.05"]
+    fast = ["--no-progress", "--encoder", "pixels:8", "--rule", "cosine", "--d", "0.05", "--t", "4", "--step-deg", "8"]
+    assert main(["run", "--postures", str(path), "--out", str(first), *fast, *scenes]) == 0
+    config = json.loads((first / "config.json").read_text())
+    assert config["phase1"]["scene"] == "dim"
+    assert config["phase2"]["scene"] == "room:background=brick,light=0.6,noise=0.02,occlusion=0.05"
+    assert main(["run", "--config", str(first / "config.json"), "--out", str(again), "--no-progress"]) == 0
+    a, b = (json.loads((p / "metrics.json").read_text()) for p in (first, again))
+    for timing in ("seconds_phase1", "seconds_phase2"):
+        a.pop(timing), b.pop(timing)
+    assert a == b
+
+
+def test_render_shows_a_scene(tmp_path, capsys) -> None:
+    plain, scene = tmp_path / "plain.png", tmp_path / "scene.png"
+    assert main(["render", f"--posture={POSE}", "--out", str(plain)]) == 0
+    assert (
+        main(["render", f"--posture={POSE}", "--scene", "outdoor", "--background", "brick", "--out", str(scene)]) == 0
+    )
+    with Image.open(plain) as a, Image.open(scene) as b:
+        assert np.asarray(a)[0, 0].tolist() == [230, 230, 230]  # the render command's white, as before scenes
+        assert np.asarray(a).shape == np.asarray(b).shape and not np.array_equal(np.asarray(a), np.asarray(b))

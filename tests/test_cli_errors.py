@@ -81,6 +81,12 @@ def test_an_infinite_step_fails_at_once_instead_of_hanging(tmp_path: Path, capsy
         (["--t", "6000"], r"--max-frames"),
         (["--t", "1000000"], r"--t.*at most"),
         (["--body", "nope"], "unknown body backend"),
+        (["--twin-scene", "kitchen"], r"unknown scene 'kitchen'; scenes: clean, room, outdoor"),
+        (["--scene", "room:light=9"], r"phase1\.scene \(--scene\): scene light must be in \[0, 2\]"),
+        (["--twin-scene", "room:background=lava"], r"unknown background 'lava'.*brick"),
+        (["--twin-scene", "room:glow=1"], r"unknown scene key 'glow'.*; keys: background"),
+        (["--twin-scene", "room:background=/no/such/wall.png"], "background image file not found"),
+        (["--background", "lava"], r"unknown background 'lava'"),
     ],
 )
 def test_late_checks_run_before_the_folder_is_made(
@@ -151,3 +157,16 @@ def test_resume_takes_no_other_options_and_locks_its_folder(
     monkeypatch.undo()
     assert main(["run", "--resume", str(out), "--no-progress"]) == 0
     assert capsys.readouterr().out.strip().splitlines()[-1].startswith("NMAE ")
+
+
+def test_a_background_file_that_is_no_image_fails_before_the_folder_is_made(
+    tmp_path: Path, capsys, postures: Path
+) -> None:
+    wall = tmp_path / "wall.png"
+    wall.write_text("not a picture")
+    out = tmp_path / "o"
+    argv = ["run", "--postures", str(postures), "--out", str(out), *FAST, "--twin-scene", f"room:background={wall}"]
+    _fails(argv, capsys, r"wall\.png' is not an image")
+    assert not out.exists()
+    _fails(["render", f"--posture={NEG}", "--scene", "nope", "--out", str(tmp_path / "r.png")], capsys, "unknown scene")
+    assert not (tmp_path / "r.png").exists()

@@ -41,7 +41,8 @@ def test_a_flat_version_1_config_still_loads() -> None:
     }  # fmt: skip
     c = ExperimentConfig.from_dict(old)
     assert c == ExperimentConfig.from_preset("best", seed=2, color="blue", camera_offset=(0.0, 0.05, 0.05))
-    assert set(FIELDS) == set(old) - {"preset", "package_version"} | {"body"}
+    assert set(FIELDS) == set(old) - {"preset", "package_version"} | {"body", "scene", "twin_scene"}
+    assert c.phase1.scene == c.phase2.scene == "clean"  # version 1 knew no scenes
 
 
 @pytest.mark.parametrize(
@@ -58,6 +59,9 @@ def test_a_flat_version_1_config_still_loads() -> None:
         ({"color": "purplish"}, "unknown colour"),
         ({"split": "train"}, r"phase2\.split must be one of"),
         ({"pooling": "max"}, "unknown pooling"),
+        ({"twin_scene": "kitchen"}, r"phase2\.scene \(--twin-scene\): unknown scene 'kitchen'"),
+        ({"scene": "room:noise=2"}, r"phase1\.scene \(--scene\): scene noise must be in"),
+        ({"twin_scene": 3}, r"phase2\.scene \(--twin-scene\) must be a scene spec"),
         ({"pooling": 3}, "pooling must be a name"),
         ({"pooling": "grid:0"}, "grid:G"),
         ({"pooling": "mean", "encoder": "pixels"}, "no token pooling"),
@@ -116,3 +120,14 @@ def test_parse_d() -> None:
     assert parse_d("sqrt") == "sqrt" and parse_d("1/n") == "1/n" and parse_d("0.05") == 0.05
     with pytest.raises(ValueError, match="d must be"):
         parse_d("big")
+
+
+def test_scenes_are_saved_and_a_clean_one_keeps_the_hash() -> None:
+    base = ExperimentConfig.from_preset("paper")
+    room = base.override({"twin_scene": "room:light=0.6", "scene": "outdoor"})
+    data = room.to_dict()
+    assert (data["phase1"]["scene"], data["phase2"]["scene"]) == ("outdoor", "room:light=0.6")
+    assert ExperimentConfig.from_dict(data) == room and room.config_hash() != base.config_hash()
+    assert base.to_dict()["phase2"]["scene"] == "clean"
+    assert base.override({"twin_scene": "clean:noise=0"}).config_hash() == base.config_hash()
+    assert "scene" not in base.phase1_dict()["phase1"]

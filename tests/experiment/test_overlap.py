@@ -16,6 +16,7 @@ from mirror_imitation.perception import make_encoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import make_body
 from mirror_imitation.sim.scene import Appearance, Camera
+from mirror_imitation.sim.scenes import parse_scene
 
 
 @pytest.fixture(scope="module")
@@ -65,11 +66,14 @@ def test_overlap_keeps_vit_keys_bit_for_bit(codec: PostureCodec) -> None:
     assert sequential["keys"].tobytes() == overlapped["keys"].tobytes()
 
 
-def test_workers_render_what_the_main_body_renders() -> None:
+@pytest.mark.parametrize("scene", [None, "room:background=brick,noise=0.05,shift=0.02,occlusion=0.05"])
+def test_workers_render_what_the_main_body_renders(scene: str | None) -> None:
     camera = Camera(mirror=True, size=96)
     postures = [np.array([-50.0, 80, 10, 60, 0, -20, 40, 0, 30, 0]), np.zeros(10)]
-    body = make_body(appearance=Appearance(color=(0.1, 0.2, 0.7)), camera=camera)
-    with RenderWorkers(1, "pybullet-icub", body.appearance, body.camera) as pool:
+    body = make_body(
+        appearance=Appearance(color=(0.1, 0.2, 0.7)), camera=camera, scene=parse_scene(scene) if scene else None
+    )
+    with RenderWorkers(1, "pybullet-icub", body.appearance, body.camera, getattr(body, "scene", None)) as pool:
         pool.submit(postures)
         images = pool.collect()
     expected = []

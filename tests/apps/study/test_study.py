@@ -43,7 +43,13 @@ def _toy(name: str = "toy", **extra) -> StudySpec:
 
 
 @pytest.mark.parametrize(
-    "preset, extra", [("best", {}), ("paper", {"present_test": True, "t": 9}), ("best-vit", {"color": "blue"})]
+    "preset, extra",
+    [
+        ("best", {}),
+        ("paper", {"present_test": True, "t": 9}),
+        ("best-vit", {"color": "blue"}),
+        ("best", {"scene": "shaky", "twin_scene": "room:background=brick,noise=0.02,occlusion=0.05"}),
+    ],
 )
 def test_a_replayed_cell_is_its_run_bit_for_bit(preset: str, extra: dict, tmp_path: Path) -> None:
     config = ExperimentConfig.from_preset(preset, **{"t": 5, **SMALL, **extra})
@@ -193,3 +199,36 @@ def test_ray_gives_the_same_table_as_local(tmp_path: Path) -> None:
     finally:
         backend.close()
     assert {k: _strip(v) for k, v in remote.results.items()} == {k: _strip(v) for k, v in local.results.items()}
+
+
+def test_a_clean_scene_keeps_the_recording_names_and_another_scene_changes_them() -> None:
+    from mirror_imitation.apps.study.recording import spec_hash, stream_spec, twin_spec
+
+    base = ExperimentConfig.from_preset("best")
+    clean = base.override({"scene": "clean", "twin_scene": "clean:noise=0"})
+    assert spec_hash(stream_spec(clean)) == spec_hash(stream_spec(base)) and clean.config_hash() == base.config_hash()
+    assert spec_hash(twin_spec(clean)) == spec_hash(twin_spec(base))
+    assert "scene" not in stream_spec(base) and "scene" not in twin_spec(base)["phase2"]
+    room = base.override({"twin_scene": "room"})
+    assert spec_hash(twin_spec(room)) != spec_hash(twin_spec(base))
+    assert spec_hash(stream_spec(room)) == spec_hash(stream_spec(base))  # the twin's scene leaves phase 1 alone
+    assert spec_hash(stream_spec(base.override({"scene": "room"}))) != spec_hash(stream_spec(base))
+    same = base.override(
+        {
+            "twin_scene": "clean:"
+            + ",".join(
+                f"{k}={v}"
+                for k, v in {
+                    "background": "#d9cdb8",
+                    "light": 0.8,
+                    "ambient": 0.5,
+                    "light_az": 50,
+                    "light_el": 35,
+                    "noise": 0.01,
+                    "shift": 0.01,
+                    "roll": 1,
+                }.items()
+            )
+        }
+    )
+    assert spec_hash(twin_spec(same)) == spec_hash(twin_spec(room))  # the same scene, spelt otherwise
