@@ -204,3 +204,22 @@ def test_look_precedence_options_over_scene_over_base() -> None:
     _, scene = look(parse_scene("outdoor"), base, background="black")
     assert scene.plain is False and not scene.image_background
     assert replace(scene, noise=0.0, light=1.0, ambient=0.6, light_az=None, light_el=None).plain
+
+
+def test_mujoco_shows_backgrounds_noise_and_occlusion_and_refuses_light_and_jitter() -> None:
+    pytest.importorskip("mujoco")
+    from mirror_imitation.sim.mujoco_icub import MujocoICub
+
+    camera = Camera(size=SIZE)
+    with pytest.raises(ValueError, match="mujoco-icub renders a scene's background"):
+        MujocoICub(Appearance(), camera, parse_scene("clean:light=0.5"))
+    with (
+        MujocoICub(Appearance(), camera) as plain,
+        MujocoICub(
+            Appearance(), camera, parse_scene("outdoor:light=1,ambient=0.6,light_az=none,light_el=none")
+        ) as scene,
+    ):
+        plain.set_posture(POSE)
+        scene.set_posture(POSE)
+        a, b = plain.render(), scene.render()
+        assert not np.array_equal(a, b) and np.array_equal(b, scene.render())

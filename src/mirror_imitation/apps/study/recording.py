@@ -30,7 +30,7 @@ from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.phase1 import Frame, babbling_postures, observe
 from mirror_imitation.experiment.phase2 import TwinSource
 from mirror_imitation.experiment.pipeline import Pipeline, build
-from mirror_imitation.sim.scenes import parse_scene
+from mirror_imitation.sim.scenes import Scene, background_kind, parse_scene
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +81,8 @@ def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
     scene = _scene(data["phase2"].pop("scene"))
     if scene is not None:
         data["phase2"]["scene"] = scene
+    if background_kind(config.phase2.background) == "file":
+        data["phase2"]["background"] = Scene(background=config.phase2.background).fingerprint()
     return {
         "kind": "twin",
         "format": FORMAT_VERSION,
