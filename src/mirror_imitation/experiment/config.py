@@ -35,6 +35,7 @@ from mirror_imitation.posture.codec import CODECS, check_latent_dim
 from mirror_imitation.sim import BODIES
 from mirror_imitation.sim.motion import check_step
 from mirror_imitation.sim.scene import parse_color
+from mirror_imitation.sim.scenes import Scene, background_kind, check_scene_spec, parse_scene
 
 if TYPE_CHECKING:
     from mirror_imitation.posture.babbling import BabblingConfig
@@ -183,12 +184,14 @@ class Phase1Config:
     ``path`` moves straight in joint space or in latent space between goals
     G(z), z uniform in [-r, r]^2 with r = ``latent_range``; ``max_frames``
     caps the frames; ``mirror`` flips the view as a real mirror does;
-    ``present_test`` shows the showcase postures first. ``goals`` says where
-    the movements go: to G(z) for z uniform in the latent box (``latent``,
-    the paper's), or to postures of the babbling dataset's train split
-    (``postures``: the robot's own motor repertoire, disjoint from the held-out postures).
-    ``flip`` also offers each frame's left-right flip paired with the mirror
-    posture (the body is symmetric; see :mod:`~mirror_imitation.experiment.frames`).
+    ``present_test`` shows the showcase postures first; ``scene`` is the
+    scene at the mirror (a spec of :func:`~mirror_imitation.sim.scenes.parse_scene`).
+    ``goals`` says where the movements go: to G(z) for z uniform in the
+    latent box (``latent``, the paper's), or to postures of the babbling
+    dataset's train split (``postures``: the robot's own motor repertoire,
+    disjoint from the held-out postures). ``flip`` also offers each frame's
+    left-right flip paired with the mirror posture (the body is symmetric;
+    see :mod:`~mirror_imitation.experiment.frames`).
     """
 
     seed: int = 0
@@ -198,10 +201,12 @@ class Phase1Config:
     max_frames: int = 5000
     mirror: bool = True
     present_test: bool = False
+    scene: str = "clean"
     goals: str = "latent"
     flip: bool = False
 
     def __post_init__(self) -> None:
+        check_scene_spec(self.scene, "phase1.scene (--scene)")
         _int("phase1", "seed", self.seed)
         _choice("phase1", "goals", self.goals, GOALS)
         _bool("phase1", "flip", self.flip)
@@ -217,9 +222,12 @@ class Phase1Config:
 class Phase2Config:
     """The twin: its ``color``, ``background`` and the view of it (``camera_offset``, metres), and
     the postures it shows: ``n_test`` of the babbling test split drawn with ``test_seed`` from
-    ``split``, or the user's ``postures_file``. ``twin_shows`` says whether the twin takes a held-out
-    posture x as it is (``raw``) or its projection G(H(x)) onto the posture model (``projected``,
-    the paper's protocol: its twin's postures came from the VAE's decoder)."""
+    ``split``, or the user's ``postures_file``; ``scene`` is the twin's scene (a spec of
+    :func:`~mirror_imitation.sim.scenes.parse_scene`). A ``color`` or ``background`` other than
+    the default (red, white) wins over the scene's; ``camera_offset`` adds to the scene's jitter.
+    ``twin_shows`` says whether the twin takes a held-out posture x as it is (``raw``) or its
+    projection G(H(x)) onto the posture model (``projected``, the paper's protocol: its twin's
+    postures came from the VAE's decoder)."""
 
     color: str = "red"
     background: str = "white"
@@ -228,15 +236,20 @@ class Phase2Config:
     n_test: int = 100
     split: str = "test"
     postures_file: str | None = None
+    scene: str = "clean"
     twin_shows: str = "projected"
 
     def __post_init__(self) -> None:
         _choice("phase2", "twin_shows", self.twin_shows, TWIN_SHOWS)
-        for name in ("color", "background"):
-            value = getattr(self, name)
-            if not isinstance(value, str):
-                raise ValueError(f"phase2.{name} must be a colour name, '#rrggbb' or 'r,g,b', got {value!r}")
-            parse_color(value)
+        check_scene_spec(self.scene, "phase2.scene (--twin-scene)")
+        if not isinstance(self.color, str):
+            raise ValueError(f"phase2.color must be a colour name, '#rrggbb' or 'r,g,b', got {self.color!r}")
+        parse_color(self.color)
+        if not isinstance(self.background, str):
+            raise ValueError(
+                f"phase2.background must be a colour, a photo name or an image file, got {self.background!r}"
+            )
+        background_kind(self.background)
         offset = self.camera_offset
         if isinstance(offset, (str, bytes)) or not hasattr(offset, "__len__") or len(offset) != 3:
             raise ValueError(f"phase2.camera_offset must be 3 numbers x,y,z in metres, got {offset!r}")
@@ -315,6 +328,8 @@ FIELDS: dict[str, tuple[str, str]] = {
 """Flat alias -> (section, field): the names presets, command-line options and version-1 files use."""
 FIELDS["body"] = FIELDS.pop("backend")
 FIELDS["posture_model"] = FIELDS.pop("model")
+FIELDS["scene"] = ("phase1", "scene")
+FIELDS["twin_scene"] = ("phase2", "scene")
 
 
 @dataclass(frozen=True)
@@ -441,24 +456,57 @@ class ExperimentConfig:
             from mirror_imitation.experiment.testsets import load_postures_file
 
             load_postures_file(self.phase2.postures_file)
+        parse_scene(self.phase1.scene).check_files()
+        parse_scene(self.phase2.scene).check_files()
+        Scene(background=self.phase2.background).check_files()
         if self.posture.vae_dir is not None and not Path(self.posture.vae_dir).is_dir():
             raise FileNotFoundError(
                 f"VAE folder not found: {self.posture.vae_dir} (make one with mirror-imitation train-vae --out DIR)"
             )
 
     def phase1_dict(self) -> dict[str, Any]:
-        """The sections that decide phase 1 (its memory and frames); phase 2 may change without them."""
-        data = self.to_dict()
+        """The sections that decide phase 1 (its memory and frames); phase 2 may change without them.
+
+        Later knobs at their defaults and a clean scene are left out, as in :meth:`config_hash`.
+        """
+        data = without_later_defaults(self.to_dict())
         return {name: data[name] for name in ("memory", "perception", "body", "phase1", "posture")}
 
     def config_hash(self) -> str:
-        """A short hash of every setting (not the package version): names the run in tables."""
-        data = {k: v for k, v in self.to_dict().items() if k != "package_version"}
+        """A short hash of every setting (not the package version): names the run in tables.
+
+        Later knobs at their defaults and a clean scene are left out, so older configs keep their hash.
+        """
+        data = without_later_defaults({k: v for k, v in self.to_dict().items() if k != "package_version"})
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
 
     def dataset_config(self) -> BabblingConfig:
         """The babbling dataset the held-out postures come from."""
         return self.posture.dataset_config()
+
+
+LATER_DEFAULTS: dict[str, dict[str, Any]] = {
+    "memory": {"d_phase1": None, "per_arm": False, "calibrate": "none"},
+    "phase1": {"goals": "latent", "flip": False},
+    "phase2": {"twin_shows": "projected"},
+    "posture": {"model": "vae", "latent_dim": 2, "vae_per_arm": False},
+}
+"""Fields added after configs were first hashed, at their defaults (a clean scene is one too)."""
+
+
+def without_later_defaults(data: dict[str, Any]) -> dict[str, Any]:
+    """``to_dict`` data without the fields added later that keep their defaults, and without clean scenes.
+
+    So a config that uses none of the later knobs keeps the hash (and the
+    study recordings keep the names) it had before those knobs existed.
+    """
+    for section, defaults in LATER_DEFAULTS.items():
+        if section in data:
+            data[section] = {k: v for k, v in data[section].items() if defaults.get(k, object()) != v}
+    for section in ("phase1", "phase2"):
+        if section in data and "scene" in data[section] and parse_scene(data[section]["scene"]).is_clean:
+            del data[section]["scene"]
+    return data
 
 
 def migrate_v1(flat: Mapping[str, Any]) -> dict[str, Any]:

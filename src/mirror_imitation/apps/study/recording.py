@@ -26,10 +26,11 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import __version__, fileio
-from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig, without_later_defaults
 from mirror_imitation.experiment.phase1 import Frame, observe
 from mirror_imitation.experiment.phase2 import TwinSource
 from mirror_imitation.experiment.pipeline import Pipeline, build
+from mirror_imitation.sim.scenes import Scene, background_kind, parse_scene
 
 log = logging.getLogger(__name__)
 
@@ -41,17 +42,9 @@ def recordings_dir() -> Path:
     return fileio.cache_dir() / "recordings"
 
 
-LATER_DEFAULTS: dict[str, dict[str, Any]] = {
-    "posture": {"model": "vae", "latent_dim": 2, "vae_per_arm": False},
-    "phase1": {"goals": "latent", "flip": False},
-    "phase2": {"twin_shows": "projected"},
-}
-"""Fields added after recordings were first made: left out of a spec at these values, so old recordings stay valid."""
-
-
 def _section(config: ExperimentConfig, name: str) -> dict[str, Any]:
-    data = config.to_dict()[name]
-    return {k: v for k, v in data.items() if LATER_DEFAULTS.get(name, {}).get(k, object()) != v}
+    """A config section without the later knobs at their defaults (see ``without_later_defaults``)."""
+    return without_later_defaults({name: config.to_dict()[name]})[name]
 
 
 def _keys(config: ExperimentConfig) -> dict[str, Any]:
@@ -62,10 +55,19 @@ def _keys(config: ExperimentConfig) -> dict[str, Any]:
     return out
 
 
+def _scene(spec: str) -> dict[str, Any] | None:
+    """What decides a scene's pixels, or ``None`` for the clean scene (so older recordings keep their names)."""
+    scene = parse_scene(spec)
+    return None if scene.is_clean else scene.fingerprint()
+
+
 def stream_spec(config: ExperimentConfig) -> dict[str, Any]:
-    """Everything that decides a config's phase-1 frames (not t, d, eps, rule, max_frames)."""
+    """Everything that decides a config's phase-1 frames (not t, d, eps, rule, max_frames).
+
+    A scene other than the clean one is part of it.
+    """
     p1 = config.phase1
-    return {
+    spec = {
         "kind": "stream",
         "format": FORMAT_VERSION,
         "package": __version__,
@@ -80,10 +82,20 @@ def stream_spec(config: ExperimentConfig) -> dict[str, Any]:
         "present_test": p1.present_test,
         **{k: v for k, v in _section(config, "phase1").items() if k in LATER_DEFAULTS["phase1"]},
     }
+    scene = _scene(p1.scene)
+    if scene is not None:
+        spec["scene"] = scene
+    return spec
 
 
 def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
-    """Everything that decides the twin's keys of a config's test sets."""
+    """Everything that decides the twin's keys of a config's test sets (a clean twin scene adds nothing)."""
+    phase2 = _section(config, "phase2")
+    scene = _scene(phase2.pop("scene", "clean"))
+    if scene is not None:
+        phase2["scene"] = scene
+    if background_kind(config.phase2.background) == "file":
+        phase2["background"] = Scene(background=config.phase2.background).fingerprint()
     return {
         "kind": "twin",
         "format": FORMAT_VERSION,
@@ -92,7 +104,7 @@ def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
         **_keys(config),
         "posture": _section(config, "posture"),
         "mirror": config.phase1.mirror,
-        "phase2": _section(config, "phase2"),
+        "phase2": phase2,
     }
 
 
