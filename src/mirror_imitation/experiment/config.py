@@ -14,7 +14,13 @@ format version 1. Presets name tested settings in flat field names (the
 aliases of :data:`FIELDS`): ``paper`` is the paper's; ``best`` and
 ``best-vit`` are the best settings found on the validation postures;
 ``best-vit-int8`` is ``best-vit`` with the int8 ViT (its NMAE cost against
-fp32, +0.16 points over 3 seeds, is in ``benchmarks/results/int8_accuracy.json``).
+fp32, +0.16 points over 3 seeds, is in ``benchmarks/results/int8_accuracy.json``);
+``imitate`` imitates the twin's actual posture (the twin takes raw held-out
+postures): the joint angles themselves as values, one association per arm,
+babbling towards the robot's own motor repertoire in 20-degree steps, and d
+chosen by the robot itself from its mirror frames (chosen on the validation
+split by ``studies/tune-imitate.toml``); ``imitate-vit`` is the same with
+the DINOv2 grid:4 features.
 """
 
 from __future__ import annotations
@@ -65,6 +71,24 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
 }
 """Named settings (flat field names); explicit options override them."""
+
+_IMITATE: dict[str, Any] = {
+    "t": 200,
+    "d": 0.02,
+    "eps": 0.4,
+    "rule": "cosine",
+    "encoder": "pixels:32",
+    "pooling": "cls",
+    "path": "joint",
+    "step_deg": 20.0,
+    "goals": "postures",
+    "posture_model": "identity",
+    "per_arm": True,
+    "calibrate": "frames",
+    "twin_shows": "raw",
+}
+PRESETS["imitate"] = _IMITATE
+PRESETS["imitate-vit"] = {**_IMITATE, "encoder": "dinov2-vits14", "pooling": "grid:4"}
 
 SPLITS = ("test", "validation")
 PATHS = ("joint", "latent")
