@@ -49,6 +49,7 @@ def _toy(name: str = "toy", **extra) -> StudySpec:
         ("paper", {"present_test": True, "t": 9}),
         ("best-vit", {"color": "blue"}),
         ("best", {"scene": "shaky", "twin_scene": "room:background=brick,noise=0.02,occlusion=0.05"}),
+        ("imitate", {"encoder": "pixels:8", "step_deg": 20.0, "flip": True}),
     ],
 )
 def test_a_replayed_cell_is_its_run_bit_for_bit(preset: str, extra: dict, tmp_path: Path) -> None:
