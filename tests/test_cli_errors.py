@@ -87,6 +87,10 @@ def test_an_infinite_step_fails_at_once_instead_of_hanging(tmp_path: Path, capsy
         (["--twin-scene", "room:glow=1"], r"unknown scene key 'glow'.*; keys: background"),
         (["--twin-scene", "room:background=/no/such/wall.png"], "background image file not found"),
         (["--background", "lava"], r"unknown background 'lava'"),
+        (["--latent-dim", "0"], r"latent dimension k \(--latent-dim\) must be a whole number from 1 to 10, got 0"),
+        (["--latent-dim", "11"], "from 1 to 10, got 11"),
+        (["--per-arm"], "needs a posture model with one block per arm"),
+        (["--posture-model", "identity", "--latent-dim", "3"], "the identity posture model has its own latent"),
     ],
 )
 def test_late_checks_run_before_the_folder_is_made(
