@@ -217,7 +217,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "--goals",
         default=None,
         choices=GOALS,
-        help="babbling goes to G(z), z in the latent box (default, the paper's), or to postures of the dataset's train split",
+        help="babbling goes to G(z), z in the latent box (default, the paper's), to postures of the dataset's train "
+        "split, or (cover) to the one of --cover-candidates such postures farthest from the goals visited so far",
+    )
+    p.add_argument(
+        "--cover-candidates", type=int, default=None, help="with --goals cover: candidates per goal (default 16)"
     )
     p.add_argument(
         "--flip",

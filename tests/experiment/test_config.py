@@ -52,6 +52,7 @@ def test_a_flat_version_1_config_still_loads() -> None:
         "twin_shows",
         "goals",
         "flip",
+        "cover_candidates",
         "scene",
         "twin_scene",
     }

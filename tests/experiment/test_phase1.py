@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mirror_imitation.core.joints import as_postures, mirror_posture
+from mirror_imitation.core.joints import REST_POSTURE, as_postures, mirror_posture
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.phase1 import (
     Frame,
@@ -114,3 +114,19 @@ def test_babbling_towards_given_goal_postures_reaches_them(codec: PostureCodec) 
         stream = babbling_postures(body, codec, np.random.default_rng(0), 10.0, goals=goals)
         postures = [next(stream) for _ in range(30)]
     assert any(np.array_equal(p, goals[0]) for p in postures)
+
+
+def test_cover_babbling_spreads_its_goals_and_depends_only_on_the_seed(codec: PostureCodec) -> None:
+    rng = np.random.default_rng(4)
+    goals = np.tile(REST_POSTURE, (200, 1))
+    goals[:, :4] += rng.uniform(0, 20, (200, 4))  # many postures near rest ...
+    goals[:5, :4] = [[-90.0, 150.0, 70.0, 100.0]] * 5  # ... and a few far away
+
+    def visited(cover: int, seed: int = 0) -> list[np.ndarray]:
+        with PyBulletICub() as body:
+            stream = babbling_postures(body, codec, np.random.default_rng(seed), 40.0, goals=goals, cover=cover)
+            return [next(stream) for _ in range(40)]
+
+    far = [p for p in visited(cover=32) if np.array_equal(p, as_postures(goals[0])[0])]
+    assert far, "the farthest candidate (an arm stretched out) is visited early"
+    assert all(np.array_equal(a, b) for a, b in zip(visited(32), visited(32), strict=True))

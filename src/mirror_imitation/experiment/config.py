@@ -92,7 +92,7 @@ PRESETS["imitate-vit"] = {**_IMITATE, "encoder": "dinov2-vits14", "pooling": "gr
 
 SPLITS = ("test", "validation")
 PATHS = ("joint", "latent")
-GOALS = ("latent", "postures")
+GOALS = ("latent", "postures", "cover")
 CALIBRATIONS = ("none", "frames", "loo")
 TWIN_SHOWS = ("projected", "raw")
 MAX_T = 100_000
@@ -213,7 +213,9 @@ class Phase1Config:
     ``goals`` says where the movements go: to G(z) for z uniform in the
     latent box (``latent``, the paper's), or to postures of the babbling
     dataset's train split (``postures``: the robot's own motor repertoire,
-    disjoint from the held-out postures). ``flip`` also offers each frame's
+    disjoint from the held-out postures), or to the one of ``cover_candidates``
+    such postures farthest from the goals visited so far (``cover``: the
+    babbling spreads over the repertoire). ``flip`` also offers each frame's
     left-right flip paired with the mirror posture (the body is symmetric;
     see :mod:`~mirror_imitation.experiment.frames`).
     """
@@ -228,12 +230,14 @@ class Phase1Config:
     scene: str = "clean"
     goals: str = "latent"
     flip: bool = False
+    cover_candidates: int = 16
 
     def __post_init__(self) -> None:
         check_scene_spec(self.scene, "phase1.scene (--scene)")
         _int("phase1", "seed", self.seed)
         _choice("phase1", "goals", self.goals, GOALS)
         _bool("phase1", "flip", self.flip)
+        _int("phase1", "cover_candidates", self.cover_candidates, 2)
         object.__setattr__(self, "step_deg", check_step(self.step_deg))
         _choice("phase1", "path", self.path, PATHS)
         object.__setattr__(self, "latent_range", _number("phase1", "latent_range", self.latent_range, positive=True))
@@ -511,7 +515,7 @@ class ExperimentConfig:
 
 LATER_DEFAULTS: dict[str, dict[str, Any]] = {
     "memory": {"d_phase1": None, "per_arm": False, "calibrate": "none"},
-    "phase1": {"goals": "latent", "flip": False},
+    "phase1": {"goals": "latent", "flip": False, "cover_candidates": 16},
     "phase2": {"twin_shows": "projected"},
     "posture": {"model": "vae", "latent_dim": 2, "vae_per_arm": False},
 }

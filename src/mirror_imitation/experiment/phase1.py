@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.core.joints import as_postures
+from mirror_imitation.core.joints import RANGE_SPAN_DEG, as_postures
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.frames import Frame, encode_frames
 from mirror_imitation.perception import ImageEncoder
@@ -146,6 +146,7 @@ def babbling_postures(
     path: str = "joint",
     latent_range: float = 1.0,
     goals: np.ndarray | None = None,
+    cover: int = 0,
 ) -> Iterator[np.ndarray]:
     """Move ``body`` as it babbles and yield each posture it takes, starting with the current one.
 
@@ -159,17 +160,27 @@ def babbling_postures(
     at each step, so every posture passed lies on the codec's manifold (the
     first movement, from the rest pose, is always a joint-space one). A
     movement that goes nowhere (the goal is where the body is) still gives
-    one frame, so the stream never stalls.
+    one frame, so the stream never stalls. With ``cover`` > 1 each goal
+    posture is the one of ``cover`` random candidates farthest (per arm,
+    range-normalised L1) from the goals visited so far: the babbling spreads
+    over the repertoire, and the stream still depends only on the seed.
     """
     yield body.posture
     queue = [] if first is None else list(np.atleast_2d(first))
     here: np.ndarray | None = None
+    visited = [body.posture / RANGE_SPAN_DEG]
     while True:
         goal: np.ndarray | None = None
         if queue:
             z = queue.pop(0)
         elif goals is not None:
-            goal = goals[int(rng.integers(len(goals)))]
+            if cover > 1:
+                picks = goals[rng.integers(len(goals), size=cover)]
+                seen = np.stack(visited)
+                goal = picks[int(np.argmax([_arm_gap(c / RANGE_SPAN_DEG, seen) for c in picks]))]
+                visited.append(goal / RANGE_SPAN_DEG)
+            else:
+                goal = goals[int(rng.integers(len(goals)))]
             z = codec.encode(goal)
         else:
             z = rng.uniform(-latent_range, latent_range, codec.latent_dim)
@@ -182,6 +193,13 @@ def babbling_postures(
         if len(postures) == 0:
             yield body.posture
         here = z
+
+
+def _arm_gap(candidate: np.ndarray, seen: np.ndarray) -> float:
+    """The two arms' distances (L1, range-normalised) to their nearest seen arm posture, summed."""
+    right = np.abs(seen[:, :5] - candidate[:5]).sum(axis=1).min()
+    left = np.abs(seen[:, 5:] - candidate[5:]).sum(axis=1).min()
+    return float(right + left)
 
 
 def observe(
@@ -251,6 +269,7 @@ def run_phase1(
     keep_keys: bool = False,
     goals: np.ndarray | None = None,
     flip: bool = False,
+    cover: int = 0,
 ) -> Phase1Record:
     """Phase 1 at the mirror (Algorithm 1): fill ``memory`` with up to its capacity of pairs.
 
@@ -260,11 +279,13 @@ def run_phase1(
     while this one encodes: the same frames bit for bit, sooner (see
     :mod:`mirror_imitation.experiment.overlap`). ``keep_keys`` keeps every
     frame's key in the record (self-calibration reads them); ``goals`` are
-    the postures to babble towards (see :func:`babbling_postures`); ``flip``
+    the postures to babble towards, ``cover`` how many candidates each goal
+    is chosen from (see :func:`babbling_postures`); ``flip``
     adds each frame's flipped twin (see :func:`observe`).
     """
     t0 = time.perf_counter()
-    stream = babbling_postures(body, codec, np.random.default_rng(seed), step_deg, first, path, latent_range, goals)
+    rng = np.random.default_rng(seed)
+    stream = babbling_postures(body, codec, rng, step_deg, first, path, latent_range, goals, cover)
     recorder = Phase1Recorder(keep_keys=keep_keys)
     if render_workers:
         from mirror_imitation.experiment.overlap import observe_overlapped

@@ -53,12 +53,17 @@ def load_codec(config: ExperimentConfig) -> PostureCodec:
 
 
 def babbling_goals(config: ExperimentConfig) -> np.ndarray | None:
-    """The postures phase 1 babbles towards: the dataset's train split with ``goals = "postures"``, else None."""
-    if config.phase1.goals != "postures":
+    """The postures phase 1 babbles towards: the dataset's train split with ``goals`` postures or cover, else None."""
+    if config.phase1.goals == "latent":
         return None
     from mirror_imitation.posture.babbling import load_or_build
 
     return load_or_build(config.dataset_config()).train
+
+
+def babbling_cover(config: ExperimentConfig) -> int:
+    """How many candidates each babbling goal is chosen from (0: one random goal)."""
+    return config.phase1.cover_candidates if config.phase1.goals == "cover" else 0
 
 
 def make_memory(config: ExperimentConfig, key_dim: int, codec: PostureCodec, encoder: str) -> AssociativeMemory:
@@ -138,7 +143,9 @@ class Pipeline:
         first = self.test_sets["showcase"].latents if p1.present_test else None
         rng = np.random.default_rng(p1.seed)
         goals = babbling_goals(self.config)
-        return babbling_postures(learner, self.codec, rng, p1.step_deg, first, p1.path, p1.latent_range, goals)
+        return babbling_postures(
+            learner, self.codec, rng, p1.step_deg, first, p1.path, p1.latent_range, goals, babbling_cover(self.config)
+        )
 
     def phase1(
         self, learner: Body, memory: AssociativeMemory, sinks: Sequence[Sink] = (), render_workers: int = 0
@@ -167,6 +174,7 @@ class Pipeline:
             keep_keys=self.config.memory.calibrate == "frames",
             goals=babbling_goals(self.config),
             flip=p1.flip,
+            cover=babbling_cover(self.config),
         )
 
     def for_phase2(self, memory: AssociativeMemory, record: Phase1Record) -> tuple[AssociativeMemory, float | None]:
