@@ -17,7 +17,8 @@ aliases of :data:`FIELDS`): ``paper`` is the paper's; ``best`` and
 fp32, +0.16 points over 3 seeds, is in ``benchmarks/results/int8_accuracy.json``);
 ``imitate`` imitates the twin's actual posture (the twin takes raw held-out
 postures): the joint angles themselves as values, one association per arm,
-babbling towards the robot's own motor repertoire in 20-degree steps, and d
+babbling in 20-degree steps towards postures of the robot's own motor
+repertoire, each the farthest of 8 candidates from the goals so far, and d
 chosen by the robot itself from its mirror frames (chosen on the validation
 split by ``studies/tune-imitate.toml``); ``imitate-vit`` is the same with
 the DINOv2 grid:4 features.
@@ -81,7 +82,8 @@ _IMITATE: dict[str, Any] = {
     "pooling": "cls",
     "path": "joint",
     "step_deg": 20.0,
-    "goals": "postures",
+    "goals": "cover",
+    "cover_candidates": 8,
     "posture_model": "identity",
     "per_arm": True,
     "calibrate": "frames",
