@@ -18,9 +18,9 @@ fp32, +0.16 points over 3 seeds, is in ``benchmarks/results/int8_accuracy.json``
 ``imitate`` imitates the twin's actual posture (the twin takes raw held-out
 postures): the joint angles themselves as values, one association per arm,
 babbling in 20-degree steps towards postures of the robot's own motor
-repertoire, each the farthest of 8 candidates from the goals so far, and d
-chosen by the robot itself from its mirror frames (chosen on the validation
-split by ``studies/tune-imitate.toml``); ``imitate-vit`` is the same with
+repertoire, each the farthest of 8 candidates from the goals so far (chosen
+on the validation split by ``studies/tune-imitate.toml``; there the tuned
+d = 0.02 beat the robot's own choice of d, ``calibrate = "frames"``); ``imitate-vit`` is the same with
 the DINOv2 grid:4 features.
 """
 
@@ -86,7 +86,6 @@ _IMITATE: dict[str, Any] = {
     "cover_candidates": 8,
     "posture_model": "identity",
     "per_arm": True,
-    "calibrate": "frames",
     "twin_shows": "raw",
 }
 PRESETS["imitate"] = _IMITATE
