@@ -203,6 +203,16 @@ def test_dinov2_cls_and_grid(images: np.ndarray) -> None:
     np.testing.assert_array_equal(encoder.encode(resized), cls)  # 64x64 input is resized to 224x224
 
 
+def test_dinov2_cut_after_an_earlier_block(images: np.ndarray) -> None:
+    early = make_encoder("dinov2-vits14:6")
+    assert early.dim == 384 and early.name == "dinov2-vits14:6[cls]"
+    feats = check_features(early, images)
+    assert not np.allclose(feats, make_encoder("dinov2-vits14").encode(images), rtol=0.1)
+    for bad in ("dinov2-vits14:13", "dinov2-vits14:0", "dinov2-vits14:last"):
+        with pytest.raises(ValueError, match="cuts after block N, a whole number from 1 to 12"):
+            make_encoder(bad)
+
+
 def test_random_vit_differs_from_dinov2(images: np.ndarray) -> None:
     encoder = make_encoder("random-vit", seed=0)
     assert encoder.dim == 384 and encoder.name == "random-vit[cls,seed=0]"
