@@ -90,6 +90,7 @@ _IMITATE: dict[str, Any] = {
 }
 PRESETS["imitate"] = _IMITATE
 PRESETS["imitate-vit"] = {**_IMITATE, "encoder": "dinov2-vits14", "pooling": "grid:4"}
+PRESETS["best-vit-block6"] = {**PRESETS["best-vit"], "encoder": "dinov2-vits14:6"}
 
 SPLITS = ("test", "validation")
 PATHS = ("joint", "latent")
