@@ -174,3 +174,18 @@ def test_a_background_file_that_is_no_image_fails_before_the_folder_is_made(
     assert not out.exists()
     _fails(["render", f"--posture={NEG}", "--scene", "nope", "--out", str(tmp_path / "r.png")], capsys, "unknown scene")
     assert not (tmp_path / "r.png").exists()
+
+
+@pytest.mark.parametrize(
+    "focus, says",
+    [
+        ("blur", r"unknown focus 'blur'.*known: align, motion, none, oracle, saliency"),
+        ("motion:speed=3", "has no parameter 'speed=3'; its parameters: warmup=, threshold=, open=, crop="),
+        ("motion:threshold=300", r"threshold must be a whole number in \[1, 254\]"),
+        ("motion:warmup=400", r"warm-up of 400 frames is longer than the phase-1 stream \(max_frames 300\)"),
+    ],
+)
+def test_a_bad_focus_is_one_error_line_before_anything_is_written(focus: str, says: str, tmp_path, capsys) -> None:
+    out = tmp_path / "f"
+    _fails(["run", *FAST, "--max-frames", "300", "--focus", focus, "--out", str(out)], capsys, says)
+    assert not out.exists()

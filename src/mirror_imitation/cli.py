@@ -177,6 +177,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eps", type=float, default=None, help="phase-1 accuracy in latent units")
     p.add_argument("--encoder", default=None, help="image encoder: dinov2-vits14, pixels[:S], random-vit, onnx:PATH")
     p.add_argument("--pooling", default=None, help="ViT pooling: cls, mean, grid:G, cls+mean")
+    p.add_argument(
+        "--focus",
+        default=None,
+        help="find the body before encoding: none (default), motion, align, saliency, oracle [:key=value,...]",
+    )
     p.add_argument("--rule", default=None, help="association rule: dot (paper), cosine, rbf, zcosine")
     p.add_argument("--body", default=None, help="body backend (default pybullet-icub)")
     p.add_argument("--postures", default=None, dest="postures_file", help="JSON list of 10-angle postures for the twin")

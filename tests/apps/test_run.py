@@ -169,3 +169,21 @@ def test_a_per_arm_identity_run_end_to_end(tmp_path) -> None:
     assert memory.value_blocks == (4, 4) and memory.key_dim == 2 * 8 * 8 * 3
     assert m["encoder"] == "halves(pixels:8)" and m["pairs"] == 5 and "d_calibrated" in m
     assert m["nmae_raw_percent"] == pytest.approx(m["nmae_percent"], abs=1e-9)
+
+
+def test_a_motion_focus_run_before_a_photo_end_to_end(tmp_path, capsys) -> None:
+    from mirror_imitation.cli import main
+
+    out = tmp_path / "focus"
+    argv = ["run", "--preset", "imitate", "--encoder", "pixels:8", "--focus", "motion:warmup=8", "--t", "6"]
+    argv += ["--n-test", "3", "--twin-scene", "background=brick", "--split", "validation"]
+    assert main([*argv, "--no-progress", "--out", str(out)]) == 0
+    assert "focus=motion:crop=0,open=3,threshold=25,warmup=8" in capsys.readouterr().out
+    m = json.loads((out / "metrics.json").read_text())
+    config = json.loads((out / "config.json").read_text())
+    assert config["perception"]["focus"] == "motion:crop=0,open=3,threshold=25,warmup=8"
+    for phase in ("phase1", "phase2"):
+        stats = m["focus"][phase]
+        assert stats["empty"] == 0 and stats["full"] == 0 and 0.005 < stats["mean_keep"] < 0.2, stats
+    assert m["focus"]["phase2"]["frames"] == 3 + 8  # the held-out and the showcase postures
+    assert np.isfinite(m["nmae_raw_percent"])

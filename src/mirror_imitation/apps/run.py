@@ -146,10 +146,11 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
                 bool(cap_hit),
                 float(seconds),
                 np.array(z["keys"]) if "keys" in z.files else None,
+                np.array(z["focus_keep"]) if "focus_keep" in z.files else None,
             )
             saved = json.loads(str(z["config"])) if "config" in z.files else None
         memory = AssociativeMemory.load(
-            out / MEMORY_FILE, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.encoder.name
+            out / MEMORY_FILE, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.key_name
         )
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
         log.warning("the saved phase 1 in %s is damaged (%s); running phase 1 again", out, err)

@@ -38,6 +38,7 @@ from mirror_imitation import __version__
 from mirror_imitation.core.memory import resolve_scale
 from mirror_imitation.core.rules import RULES
 from mirror_imitation.perception import check_encoder_spec
+from mirror_imitation.perception.focus import canonical_focus, parse_focus
 from mirror_imitation.posture.codec import CODECS, check_latent_dim
 from mirror_imitation.sim import BODIES
 from mirror_imitation.sim.motion import check_step
@@ -182,13 +183,17 @@ class MemoryConfig:
 
 @dataclass(frozen=True)
 class PerceptionConfig:
-    """The image encoder F: a registered ``encoder`` spec and its ``pooling``."""
+    """The image encoder F: a registered ``encoder`` spec and its ``pooling``, and the ``focus``
+    between the camera and the encoder (a spec of :func:`~mirror_imitation.perception.focus.parse_focus`,
+    stored in its canonical form with every parameter; ``none``: the image as it is)."""
 
     encoder: str = "dinov2-vits14"
     pooling: str = "cls"
+    focus: str = "none"
 
     def __post_init__(self) -> None:
         check_encoder_spec(self.encoder, self.pooling)
+        object.__setattr__(self, "focus", canonical_focus(self.focus))
 
 
 @dataclass(frozen=True)
@@ -390,6 +395,12 @@ class ExperimentConfig:
                 "an association per arm (per_arm) needs a posture model with one block per arm: "
                 "add vae_per_arm (--vae-per-arm), use posture_model identity, or a per-arm vae_dir"
             )
+        warmup = parse_focus(self.perception.focus).warmup
+        if warmup > self.phase1.max_frames:
+            raise ValueError(
+                f"the focus's warm-up of {warmup} frames is longer than the phase-1 stream (max_frames "
+                f"{self.phase1.max_frames}); give the focus a shorter warmup= or raise max_frames"
+            )
         if self.phase1.max_frames < self.memory.t:
             raise ValueError(
                 f"max_frames (--max-frames, the phase-1 safety cap) must be >= t ({self.memory.t}), got {self.phase1.max_frames}"
@@ -517,6 +528,7 @@ class ExperimentConfig:
 
 LATER_DEFAULTS: dict[str, dict[str, Any]] = {
     "memory": {"d_phase1": None, "per_arm": False, "calibrate": "none"},
+    "perception": {"focus": "none"},
     "phase1": {"goals": "latent", "flip": False, "cover_candidates": 16},
     "phase2": {"twin_shows": "projected"},
     "posture": {"model": "vae", "latent_dim": 2, "vae_per_arm": False},

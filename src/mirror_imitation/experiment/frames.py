@@ -17,18 +17,21 @@ import numpy as np
 
 from mirror_imitation.core.joints import mirror_posture
 from mirror_imitation.perception import ImageEncoder
+from mirror_imitation.perception.focused import encode_kept, flipped_encoder
 from mirror_imitation.posture.codec import PostureCodec
 
 
 @dataclass(frozen=True)
 class Frame:
     """One phase-1 observation: the ``posture`` at the frame's time, its ``value`` H(posture),
-    and the ``key`` F(image) of what the robot saw."""
+    and the ``key`` F(image) of what the robot saw; behind a focus, ``keep`` is the share of
+    the image's pixels the focus kept (``None`` without one)."""
 
     index: int
     posture: np.ndarray
     value: np.ndarray
     key: np.ndarray
+    keep: float | None = None
 
 
 def encode_frames(
@@ -42,17 +45,25 @@ def encode_frames(
     """The frames of rendered ``images`` in ``postures``, numbered from ``start``.
 
     With ``flip`` each frame is followed by its flipped twin (see the module docstring).
+    Behind a focus (see :mod:`~mirror_imitation.perception.focused`) every
+    frame also carries its keep fraction; a flipped frame is focused with the
+    stream's focus mirrored.
     """
     stack = np.stack(postures)
-    keys = encoder.encode(images)
+    keys, keep = encode_kept(encoder, images)
     values = codec.encode(stack)
     if not flip:
-        return [Frame(start + i, p, v, k) for i, (p, k, v) in enumerate(zip(stack, keys, values, strict=True))]
+        return [Frame(start + i, stack[i], values[i], keys[i], _at(keep, i)) for i in range(len(stack))]
     mirrored = mirror_posture(stack)
-    flipped_keys = encoder.encode(np.ascontiguousarray(np.asarray(images)[:, :, ::-1]))
+    flipped = np.ascontiguousarray(np.asarray(images)[:, :, ::-1])
+    flipped_keys, flipped_keep = encode_kept(flipped_encoder(encoder), flipped)
     flipped_values = codec.encode(mirrored)
     out = []
     for i in range(len(stack)):
-        out.append(Frame(start + 2 * i, stack[i], values[i], keys[i]))
-        out.append(Frame(start + 2 * i + 1, mirrored[i], flipped_values[i], flipped_keys[i]))
+        out.append(Frame(start + 2 * i, stack[i], values[i], keys[i], _at(keep, i)))
+        out.append(Frame(start + 2 * i + 1, mirrored[i], flipped_values[i], flipped_keys[i], _at(flipped_keep, i)))
     return out
+
+
+def _at(keep: np.ndarray | None, i: int) -> float | None:
+    return None if keep is None else float(keep[i])

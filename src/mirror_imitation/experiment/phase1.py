@@ -76,7 +76,8 @@ class Phase1Step:
 @dataclass
 class Phase1Record:
     """What happened at the mirror: every frame's posture and value, which pairs were kept,
-    and (when asked for, e.g. to calibrate) every frame's key."""
+    (when asked for, e.g. to calibrate) every frame's key, and behind a focus every frame's
+    keep fraction (``focus_keep``)."""
 
     postures: np.ndarray
     values: np.ndarray
@@ -84,12 +85,15 @@ class Phase1Record:
     cap_hit: bool
     seconds: float
     keys: np.ndarray | None = None
+    focus_keep: np.ndarray | None = None
 
     def save(self, path: str | Path, **extra: np.ndarray) -> None:
         """Write the record (and ``extra`` arrays) to an ``.npz`` file atomically."""
         info = np.array([self.cap_hit, self.seconds])
         if self.keys is not None:
             extra = {**extra, "keys": self.keys}
+        if self.focus_keep is not None:
+            extra = {**extra, "focus_keep": self.focus_keep}
         fileio.write_npz(path, postures=self.postures, values=self.values, kept=self.kept, info=info, **extra)
 
 
@@ -102,6 +106,7 @@ class Phase1Recorder:
     values: list[np.ndarray] = field(default_factory=list)
     kept: list[bool] = field(default_factory=list)
     keys: list[np.ndarray] = field(default_factory=list)
+    focus_keep: list[float] = field(default_factory=list)
 
     def __call__(self, event: Phase1Event) -> None:
         self.postures.append(event.frame.posture)
@@ -109,13 +114,18 @@ class Phase1Recorder:
         self.kept.append(event.kept)
         if self.keep_keys:
             self.keys.append(event.frame.key)
+        if event.frame.keep is not None:
+            self.focus_keep.append(event.frame.keep)
 
     def record(self, cap_hit: bool, seconds: float) -> Phase1Record:
         """The frames seen so far as a :class:`Phase1Record`."""
         if not self.postures:
             raise RuntimeError("phase 1 saw no frame")
         keys = np.stack(self.keys) if self.keep_keys else None
-        return Phase1Record(np.stack(self.postures), np.stack(self.values), np.array(self.kept), cap_hit, seconds, keys)
+        keep = np.array(self.focus_keep) if self.focus_keep else None
+        return Phase1Record(
+            np.stack(self.postures), np.stack(self.values), np.array(self.kept), cap_hit, seconds, keys, keep
+        )
 
 
 def latent_path(

@@ -18,6 +18,7 @@ import numpy as np
 from mirror_imitation.core.joints import as_postures
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.perception import ImageEncoder
+from mirror_imitation.perception.focused import encode_kept
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body, background_fraction
 
@@ -63,16 +64,23 @@ class TwinSource:
 
 @dataclass(frozen=True)
 class Imitation:
-    """What the imitator did for each image: the memory's ``answers`` (latent) and the postures ``taken``."""
+    """What the imitator did for each image: the memory's ``answers`` (latent) and the postures ``taken``;
+    behind a focus, ``keep`` is the share of each image's pixels the focus kept."""
 
     answers: np.ndarray
     taken: np.ndarray
+    keep: np.ndarray | None = None
 
 
-def answer(keys: np.ndarray, memory: AssociativeMemory, codec: PostureCodec) -> Imitation:
-    """What the memory answers for keys (N, n): the latents A(q) and the postures G(A(q)), clamped into range."""
+def answer(
+    keys: np.ndarray, memory: AssociativeMemory, codec: PostureCodec, keep: np.ndarray | None = None
+) -> Imitation:
+    """What the memory answers for keys (N, n): the latents A(q) and the postures G(A(q)), clamped into range.
+
+    ``keep``: the focus's keep fraction of each key's image, carried along for the metrics.
+    """
     answers, _ = memory.query(keys)
-    return Imitation(answers, as_postures(codec.decode(answers)))
+    return Imitation(answers, as_postures(codec.decode(answers)), keep)
 
 
 def imitate(
@@ -89,7 +97,8 @@ def imitate(
         images.append(image)
         if progress:
             progress(1)
-    result = answer(encoder.encode(np.stack(images)), memory, codec)
+    keys, keep = encode_kept(encoder, np.stack(images))
+    result = answer(keys, memory, codec, keep)
     for posture in result.taken:
         imitator.set_posture(posture)
     return result

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -24,6 +24,8 @@ from mirror_imitation.experiment.phase2 import Imitation, TwinSource, imitate
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets, build_test_sets
 from mirror_imitation.perception import ImageEncoder, make_encoder
+from mirror_imitation.perception.focus import FittedFocus, FocusSpec, fit_focus, parse_focus
+from mirror_imitation.perception.focused import FocusedEncoder, focused_name
 from mirror_imitation.perception.halves import HalvesEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.posture.models import make_codec
@@ -104,12 +106,62 @@ def load_test_sets(config: ExperimentConfig, codec: PostureCodec) -> TestSets:
 
 @dataclass
 class Pipeline:
-    """The parts of one experiment and the steps that use them."""
+    """The parts of one experiment and the steps that use them.
+
+    ``encoder`` is the bare encoder; each stream (phase 1's, the twin's) is
+    encoded behind the config's focus fitted to that stream
+    (:meth:`learner_encoder`, :meth:`twin_encoder`; the bare encoder for ``none``).
+    """
 
     config: ExperimentConfig
     encoder: ImageEncoder
     codec: PostureCodec
     test_sets: TestSets
+    _fitted: dict[str, FittedFocus] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def focus(self) -> FocusSpec:
+        """The config's focus, parsed."""
+        return parse_focus(self.config.perception.focus)
+
+    @property
+    def key_name(self) -> str:
+        """The name of this pipeline's keys: the encoder's, with the focus when there is one."""
+        return focused_name(self.encoder.name, self.focus.canonical)
+
+    def learner_focus(self, learner: Body) -> FittedFocus:
+        """The focus fitted to phase 1's stream from the learner's own babbling warm-up (fitted once)."""
+        if "learner" not in self._fitted:
+            from mirror_imitation.experiment.warmup import learner_warmup_postures, render_warmup
+
+            spec = self.focus
+            images = masks = None
+            if spec.warmup:
+                postures = learner_warmup_postures(self.config, self.codec, spec.warmup)
+                images, masks = render_warmup(learner, postures, spec.needs_masks)
+            self._fitted["learner"] = fit_focus(spec, images, masks)
+        return self._fitted["learner"]
+
+    def twin_focus(self, twin: Body, learner: Body | None = None) -> FittedFocus:
+        """The focus fitted to the twin's stream from its warm-up (aligned to phase 1's when asked)."""
+        from mirror_imitation.experiment.warmup import render_warmup, twin_warmup_postures
+
+        spec = self.focus
+        images = masks = reference = None
+        if spec.warmup:
+            postures = twin_warmup_postures(self.config, self.codec, spec.warmup)
+            images, masks = render_warmup(twin, postures, spec.needs_masks)
+        if spec.name == "align":
+            if learner is None:
+                raise ValueError("the align focus needs phase 1's learner to align the twin's view to")
+            reference = self.learner_focus(learner).occupancy
+        return fit_focus(spec, images, masks, reference)
+
+    def stream_encoder(self, fitted: FittedFocus) -> ImageEncoder:
+        """The encoder of one stream: the bare encoder for ``none``, else behind ``fitted``."""
+        if self.focus.name == "none":
+            return self.encoder
+        return FocusedEncoder(self.encoder, fitted)
 
     def learner(self) -> Body:
         """The learner at the mirror in ``phase1.scene``; sees itself flipped when ``phase1.mirror``."""
@@ -135,7 +187,7 @@ class Pipeline:
 
     def new_memory(self) -> AssociativeMemory:
         """An empty memory for the config (see :func:`make_memory`), keyed by this encoder."""
-        return make_memory(self.config, self.encoder.dim, self.codec, self.encoder.name)
+        return make_memory(self.config, self.encoder.dim, self.codec, self.key_name)
 
     def babble(self, learner: Body) -> Iterator[np.ndarray]:
         """The postures ``learner`` takes as it babbles with the config's seed, step, path and goals."""
@@ -159,7 +211,7 @@ class Pipeline:
         first = self.test_sets["showcase"].latents if p1.present_test else None
         return run_phase1(
             learner,
-            self.encoder,
+            self.stream_encoder(self.learner_focus(learner)),
             self.codec,
             memory,
             seed=p1.seed,
@@ -184,11 +236,15 @@ class Pipeline:
     def phase2(
         self, twin: Body, imitator: Body, memory: AssociativeMemory, progress: Callable[[int], None] | None = None
     ) -> tuple[dict[str, Imitation], float]:
-        """The twin shows every test set; the imitations by set key, and the seconds taken."""
+        """The twin shows every test set; the imitations by set key, and the seconds taken.
+
+        The twin's stream is focused by the focus fitted to its warm-up (the imitator is the learner of phase 1).
+        """
         t0 = time.perf_counter()
         out = {}
+        encoder = self.stream_encoder(self.twin_focus(twin, imitator))
         for key, ts in self.test_sets.items():
-            out[key] = imitate(TwinSource(twin, ts.shown), imitator, self.encoder, self.codec, memory, progress)
+            out[key] = imitate(TwinSource(twin, ts.shown), imitator, encoder, self.codec, memory, progress)
         return out, time.perf_counter() - t0
 
     def score(

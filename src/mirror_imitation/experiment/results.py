@@ -13,7 +13,13 @@ version :data:`SCHEMA_VERSION`):
 - ``n_postures`` (of the main set), ``pairs``, ``frames``, ``frame_cap_hit``,
   ``seconds_phase1``, ``seconds_phase2``, ``encoder``, ``key_dim``,
   ``package_version``, ``config_hash`` and ``schema_version``;
-- ``d_calibrated``: the scale phase 2 used, when the robot calibrated it itself.
+- ``d_calibrated``: the scale phase 2 used, when the robot calibrated it itself;
+- ``focus`` (only with a focus other than ``none``): per stream, ``phase1`` (the
+  frames phase 1 saw) and ``phase2`` (every image the twin showed), the
+  ``frames`` focused, how many kept no pixel (``empty``) or every pixel
+  (``full``: also every frame of a stream whose warm-up saw nothing move, which
+  falls back to the unfocused image), and ``mean_keep``, the mean share of the
+  pixels kept.
 """
 
 from __future__ import annotations
@@ -77,6 +83,7 @@ class RunResult:
     timings: Timings
     provenance: Provenance
     calibrated_scale: float | None = None
+    focus: dict[str, dict[str, float]] | None = None
 
     @property
     def headline(self) -> TestSetResult:
@@ -114,7 +121,33 @@ class RunResult:
         )
         if self.calibrated_scale is not None:
             out["d_calibrated"] = self.calibrated_scale
+        if self.focus is not None:
+            out["focus"] = self.focus
         return out
+
+
+def keep_stats(keep: np.ndarray) -> dict[str, float]:
+    """How a focus did on one stream: frames, frames it emptied or kept whole, the mean share kept."""
+    keep = np.asarray(keep, dtype=np.float64)
+    return {
+        "frames": int(len(keep)),
+        "empty": int((keep == 0).sum()),
+        "full": int((keep == 1).sum()),
+        "mean_keep": round(float(keep.mean()), 6) if len(keep) else float("nan"),
+    }
+
+
+def focus_stats(record: Phase1Record, imitations: dict[str, Imitation]) -> dict[str, dict[str, float]] | None:
+    """The ``focus`` metrics of a run (``None`` when no stream was focused)."""
+    twin = [i.keep for i in imitations.values() if i.keep is not None]
+    if record.focus_keep is None and not twin:
+        return None
+    out = {}
+    if record.focus_keep is not None:
+        out["phase1"] = keep_stats(record.focus_keep)
+    if twin:
+        out["phase2"] = keep_stats(np.concatenate(twin))
+    return out
 
 
 def score_test_sets(
@@ -163,4 +196,5 @@ def make_result(
         timings=Timings(record.seconds, phase2_s),
         provenance=provenance(memory.encoder, memory.key_dim, config_hash),
         calibrated_scale=calibrated_scale,
+        focus=focus_stats(record, imitations),
     )

@@ -39,18 +39,40 @@ class HalvesEncoder:
         self.dim: int = 2 * int(inner.dim)  # type: ignore[attr-defined]
         self.name: str = f"halves({inner.name})"  # type: ignore[attr-defined]
 
-    def halves(self, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The right arm's and the left arm's image halves, each resized to the image's size."""
+    def halves(self, images: np.ndarray, split: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The right arm's and the left arm's image halves, each resized to the image's size.
+
+        ``split`` (N,) is each image's column between the arms (the body's, found
+        by a focus); ``None`` cuts at the image's middle.
+        """
         batch = as_image_batch(images)
         height, width = batch.shape[1:3]
-        cut = int(round(width * (0.5 + self.overlap)))
-        left, right = batch[:, :, :cut], batch[:, :, width - cut :]
-        left, right = (resize_images(np.ascontiguousarray(h), (height, width)) for h in (left, right))
+        if split is None:
+            cut = int(round(width * (0.5 + self.overlap)))
+            left, right = batch[:, :, :cut], batch[:, :, width - cut :]
+            left, right = (resize_images(np.ascontiguousarray(h), (height, width)) for h in (left, right))
+        else:
+            left, right = self._split(batch, np.asarray(split, dtype=np.float64))
         return (right, left) if self.mirrored else (left, right)
 
-    def encode(self, images: np.ndarray) -> np.ndarray:
-        """Encode uint8 (N, H, W, 3) images into (N, 2 * inner.dim) float32: right arm's half, then left's."""
-        right_arm, left_arm = self.halves(images)
+    def _split(self, batch: np.ndarray, split: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each image cut at its own column (widened by the overlap), both sides resized to the image's size."""
+        height, width = batch.shape[1:3]
+        reach = self.overlap * width
+        lefts, rights = [], []
+        for image, column in zip(batch, split, strict=True):
+            end = int(np.clip(round(column + reach), 1, width - 1))
+            start = int(np.clip(round(column - reach), 1, width - 1))
+            lefts.append(resize_images(np.ascontiguousarray(image[:, :end]), (height, width))[0])
+            rights.append(resize_images(np.ascontiguousarray(image[:, start:]), (height, width))[0])
+        return np.stack(lefts), np.stack(rights)
+
+    def encode(self, images: np.ndarray, split: np.ndarray | None = None) -> np.ndarray:
+        """Encode uint8 (N, H, W, 3) images into (N, 2 * inner.dim) float32: right arm's half, then left's.
+
+        ``split``: each image's column between the arms (default: the middle).
+        """
+        right_arm, left_arm = self.halves(images, split)
         inner = self.inner
         return np.hstack([inner.encode(right_arm), inner.encode(left_arm)]).astype(np.float32)  # type: ignore[attr-defined]
 

@@ -50,6 +50,8 @@ def _toy(name: str = "toy", **extra) -> StudySpec:
         ("best-vit", {"color": "blue"}),
         ("best", {"scene": "shaky", "twin_scene": "room:background=brick,noise=0.02,occlusion=0.05"}),
         ("imitate", {"encoder": "pixels:8", "step_deg": 20.0, "flip": True}),
+        ("imitate", {"encoder": "pixels:8", "step_deg": 20.0, "flip": True, "focus": "motion:warmup=8"}),
+        ("best", {"focus": "align:warmup=6,crop=1", "twin_scene": "background=brick", "camera_offset": (0, 0.05, 0)}),
     ],
 )
 def test_a_replayed_cell_is_its_run_bit_for_bit(preset: str, extra: dict, tmp_path: Path) -> None:
@@ -61,6 +63,8 @@ def test_a_replayed_cell_is_its_run_bit_for_bit(preset: str, extra: dict, tmp_pa
         replayed = replay_cell(config, stream, twin, CellContext())
         stream = record_stream(config, 2 * len(stream)) if replayed is None else stream
     assert _strip(replayed.metrics()) == _strip(ran)
+    if config.perception.focus != "none":
+        assert ran["focus"]["phase1"]["frames"] == ran["frames"] and ran["focus"]["phase2"]["mean_keep"] < 0.5
 
 
 def test_a_recording_is_extended_not_made_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -233,3 +237,19 @@ def test_a_clean_scene_keeps_the_recording_names_and_another_scene_changes_them(
         }
     )
     assert spec_hash(twin_spec(same)) == spec_hash(twin_spec(room))  # the same scene, spelt otherwise
+
+
+def test_a_focus_names_its_recordings_and_none_keeps_the_old_names() -> None:
+    from mirror_imitation.apps.study.recording import spec_hash, stream_spec, twin_spec
+
+    base = ExperimentConfig.from_preset("imitate")
+    none = base.override({"focus": "none"})
+    assert spec_hash(stream_spec(none)) == spec_hash(stream_spec(base)) and none.config_hash() == base.config_hash()
+    motion = base.override({"focus": "motion"})
+    spelt = base.override({"focus": "motion:threshold=25,warmup=20"})
+    assert spec_hash(stream_spec(motion)) == spec_hash(stream_spec(spelt)) != spec_hash(stream_spec(base))
+    assert spec_hash(twin_spec(motion)) != spec_hash(twin_spec(base))
+    assert spec_hash(twin_spec(motion)) != spec_hash(twin_spec(base.override({"focus": "motion:warmup=10"})))
+    align = base.override({"focus": "align"})
+    assert twin_spec(align)["aligned_to"] == spec_hash(stream_spec(align))
+    assert spec_hash(twin_spec(align)) != spec_hash(twin_spec(align.override({"seed": 1})))

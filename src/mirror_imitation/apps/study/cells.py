@@ -92,7 +92,8 @@ def replay_cell(
     t2 = time.perf_counter()
     sets = context.sets(config)
     reader, calibrated = for_phase2(config, memory, record, codec)
-    imitations = {key: answer(twin.keys[key], reader, codec) for key in sets}
+    keep = twin.keep or {}
+    imitations = {key: answer(twin.keys[key], reader, codec, keep.get(key)) for key in sets}
     seconds = time.perf_counter() - t2
     return make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated)
 

@@ -30,6 +30,8 @@ from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig,
 from mirror_imitation.experiment.phase1 import Frame, observe
 from mirror_imitation.experiment.phase2 import TwinSource
 from mirror_imitation.experiment.pipeline import Pipeline, build
+from mirror_imitation.perception.focus import parse_focus
+from mirror_imitation.perception.focused import encode_kept
 from mirror_imitation.sim.scenes import Scene, background_kind, parse_scene
 
 log = logging.getLogger(__name__)
@@ -48,10 +50,13 @@ def _section(config: ExperimentConfig, name: str) -> dict[str, Any]:
 
 
 def _keys(config: ExperimentConfig) -> dict[str, Any]:
-    """How the keys are made: the encoder, its pooling, and (per arm) the image halves."""
+    """How the keys are made: the encoder, its pooling, (per arm) the image halves, and the focus (unless
+    ``none``: its canonical spec, which also fixes its warm-up's length)."""
     out: dict[str, Any] = {"encoder": config.perception.encoder, "pooling": config.perception.pooling}
     if config.memory.per_arm:
         out["halves"] = True
+    if config.perception.focus != "none":
+        out["focus"] = config.perception.focus
     return out
 
 
@@ -96,7 +101,7 @@ def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
         phase2["scene"] = scene
     if background_kind(config.phase2.background) == "file":
         phase2["background"] = Scene(background=config.phase2.background).fingerprint()
-    return {
+    spec = {
         "kind": "twin",
         "format": FORMAT_VERSION,
         "package": __version__,
@@ -106,6 +111,11 @@ def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
         "mirror": config.phase1.mirror,
         "phase2": phase2,
     }
+    if config.perception.focus != "none":
+        spec["dataset"] = {"dataset_seed": config.posture.dataset_seed, "dataset_n": config.posture.dataset_n}
+    if parse_focus(config.perception.focus).name == "align":
+        spec["aligned_to"] = spec_hash(stream_spec(config))
+    return spec
 
 
 def spec_hash(spec: dict[str, Any]) -> str:
@@ -115,27 +125,36 @@ def spec_hash(spec: dict[str, Any]) -> str:
 
 @dataclass(frozen=True)
 class StreamRecording:
-    """The first frames of one babbling stream: postures (N, 10), values (N, k), keys (N, n), and the
-    ``encoder`` name that made the keys."""
+    """The first frames of one babbling stream: postures (N, 10), values (N, k), keys (N, n), the
+    ``encoder`` name that made the keys and, behind a focus, each frame's keep fraction (N,)."""
 
     postures: np.ndarray
     values: np.ndarray
     keys: np.ndarray
     encoder: str
+    keep: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.postures)
 
+    def head(self, n: int) -> StreamRecording:
+        """The first ``n`` frames."""
+        keep = None if self.keep is None else self.keep[:n]
+        return StreamRecording(self.postures[:n], self.values[:n], self.keys[:n], self.encoder, keep)
+
     def frames(self) -> list[Frame]:
         """The recorded frames, in order, as :class:`Frame` objects for the phase-1 step."""
-        return [Frame(i, self.postures[i], self.values[i], self.keys[i]) for i in range(len(self))]
+        keep = [None] * len(self) if self.keep is None else [float(k) for k in self.keep]
+        return [Frame(i, self.postures[i], self.values[i], self.keys[i], keep[i]) for i in range(len(self))]
 
 
 @dataclass(frozen=True)
 class TwinRecording:
-    """The twin's keys for each test set, by set key (showcase first)."""
+    """The twin's keys for each test set, by set key (showcase first), and behind a focus each
+    image's keep fraction."""
 
     keys: dict[str, np.ndarray]
+    keep: dict[str, np.ndarray] | None = None
 
 
 def _load(path: Path) -> dict[str, np.ndarray] | None:
@@ -154,7 +173,7 @@ def load_stream(config: ExperimentConfig, at_least: int) -> StreamRecording | No
     data = _load(recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz")
     if data is None or len(data["postures"]) < at_least:
         return None
-    return StreamRecording(data["postures"], data["values"], data["keys"], str(data["encoder"]))
+    return StreamRecording(data["postures"], data["values"], data["keys"], str(data["encoder"]), data.get("keep"))
 
 
 def record_stream(config: ExperimentConfig, n_frames: int, pipe: Pipeline | None = None) -> StreamRecording:
@@ -167,36 +186,36 @@ def record_stream(config: ExperimentConfig, n_frames: int, pipe: Pipeline | None
     """
     cached = load_stream(config, n_frames)
     if cached is not None:
-        n = n_frames
-        return StreamRecording(cached.postures[:n], cached.values[:n], cached.keys[:n], cached.encoder)
+        return cached.head(n_frames)
     path = recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz"
     old = _load(path)
     have = 0 if old is None else len(old["postures"])
     pipe = pipe or build(config)
     body = pipe.learner()
     try:
+        encoder = pipe.stream_encoder(pipe.learner_focus(body))
         stream = pipe.babble(body)
         flip = config.phase1.flip
         for i in range(0, have, 2 if flip else 1):
             if not np.array_equal(next(stream), old["postures"][i]):  # type: ignore[index]
                 raise RuntimeError(f"the cached recording {path} does not match its stream; delete it")
         more = n_frames - have + (flip and (n_frames - have) % 2)  # a flipped stream stays in whole pairs
-        frames = list(observe(body, pipe.encoder, pipe.codec, stream, limit=more, flip=flip))
+        frames = list(observe(body, encoder, pipe.codec, stream, limit=more, flip=flip))
     finally:
         body.close()
-    new = (
-        np.stack([f.posture for f in frames]),
-        np.stack([f.value for f in frames]),
-        np.stack([f.key for f in frames]),
-    )
+    new = {
+        "postures": np.stack([f.posture for f in frames]),
+        "values": np.stack([f.value for f in frames]),
+        "keys": np.stack([f.key for f in frames]),
+    }
+    if frames[0].keep is not None:
+        new["keep"] = np.array([f.keep for f in frames])
     if old is not None:
-        new = tuple(np.concatenate([old[k], part]) for k, part in zip(("postures", "values", "keys"), new, strict=True))
-    rec = StreamRecording(*new, pipe.encoder.name)
+        new = {k: np.concatenate([old[k], part]) for k, part in new.items()}
+    rec = StreamRecording(new["postures"], new["values"], new["keys"], pipe.key_name, new.get("keep"))
     fileio.write_npz(
         path,
-        postures=rec.postures,
-        values=rec.values,
-        keys=rec.keys,
+        **new,
         encoder=np.array(rec.encoder),
         spec=np.array(json.dumps(stream_spec(config), sort_keys=True)),
     )
@@ -208,7 +227,8 @@ def load_twin(config: ExperimentConfig) -> TwinRecording | None:
     data = _load(recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz")
     if data is None:
         return None
-    return TwinRecording({k.removeprefix("keys/"): v for k, v in data.items() if k.startswith("keys/")})
+    keep = {k.removeprefix("keep/"): v for k, v in data.items() if k.startswith("keep/")}
+    return TwinRecording({k.removeprefix("keys/"): v for k, v in data.items() if k.startswith("keys/")}, keep or None)
 
 
 def record_twin(config: ExperimentConfig, pipe: Pipeline | None = None) -> TwinRecording:
@@ -219,15 +239,21 @@ def record_twin(config: ExperimentConfig, pipe: Pipeline | None = None) -> TwinR
     path = recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz"
     pipe = pipe or build(config)
     twin = pipe.twin()
+    learner = pipe.learner() if pipe.focus.name == "align" else None
     try:
-        keys = {
-            key: pipe.encoder.encode(np.stack(list(TwinSource(twin, ts.shown)))) for key, ts in pipe.test_sets.items()
+        encoder = pipe.stream_encoder(pipe.twin_focus(twin, learner))
+        encoded = {
+            key: encode_kept(encoder, np.stack(list(TwinSource(twin, ts.shown)))) for key, ts in pipe.test_sets.items()
         }
     finally:
         twin.close()
-    arrays = {f"keys/{k}": v for k, v in keys.items()}
+        if learner is not None:
+            learner.close()
+    keys = {k: v[0] for k, v in encoded.items()}
+    keep = {k: v[1] for k, v in encoded.items() if v[1] is not None}
+    arrays = {f"keys/{k}": v for k, v in keys.items()} | {f"keep/{k}": v for k, v in keep.items()}
     fileio.write_npz(path, spec=np.array(json.dumps(twin_spec(config), sort_keys=True)), **arrays)
-    return TwinRecording(keys)
+    return TwinRecording(keys, keep or None)
 
 
 def cache_report() -> dict[str, float]:
