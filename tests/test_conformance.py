@@ -65,3 +65,23 @@ def test_the_checks_say_what_to_fix() -> None:
         check_rule(Rule(lambda k: k, lambda q, k, s: q @ k.T, "ignores scale"))
     with pytest.raises(TypeError, match="needs a 'posture' attribute"):
         check_body(object())
+
+
+def test_check_body_catches_a_wrong_robot_mask() -> None:
+    from mirror_imitation.sim.pybullet_icub import PyBulletICub
+    from mirror_imitation.sim.scene import Camera
+
+    class EverythingIsRobot(PyBulletICub):
+        def render_with_mask(self) -> tuple[np.ndarray, np.ndarray]:
+            image, mask = super().render_with_mask()
+            return image, np.ones_like(mask)
+
+    class OtherImage(PyBulletICub):
+        def render_with_mask(self) -> tuple[np.ndarray, np.ndarray]:
+            image, mask = super().render_with_mask()
+            return image[::-1], mask
+
+    with pytest.raises(ValueError, match="True on the robot's pixels only; it covers 100.0%"):
+        check_body(EverythingIsRobot(camera=Camera(size=64)))
+    with pytest.raises(ValueError, match="render\\(\\)'s image bit for bit"):
+        check_body(OtherImage(camera=Camera(size=64)))

@@ -1,7 +1,7 @@
 """Body backends: something that takes a posture and shows what a camera sees of it.
 
 A body follows the :class:`Body` protocol (``posture``, ``set_posture``,
-``render``, ``close``) and is built by name from :data:`BODIES` with
+``render``, ``render_with_mask``, ``close``) and is built by name from :data:`BODIES` with
 :func:`make_body`; ``pybullet-icub`` (the iCub in headless PyBullet) is the
 first backend, ``mujoco-icub`` (the same URDF in MuJoCo; optional extra
 ``mujoco``) the second. :func:`check_body` checks a backend against the contract, as
@@ -43,6 +43,14 @@ class Body(Protocol):
 
     def render(self) -> np.ndarray:
         """The camera's image: (size, size, 3) uint8 RGB, flipped left-right if the camera mirrors."""
+        ...
+
+    def render_with_mask(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`render`'s image (bit for bit) and a (size, size) bool mask, True on the robot's own pixels.
+
+        The mask excludes the background, a backdrop and an occluder, and is
+        flipped left-right with the image when the camera mirrors.
+        """
         ...
 
     def close(self) -> None:
@@ -105,15 +113,18 @@ def check_body(body: object) -> None:
 
     It starts at the rest pose, takes a posture and reports it back, clamps
     out-of-range angles, renders (size, size, 3) uint8 images in which the
-    robot is visible, renders the same posture to the same pixels, and
-    closes twice without error.
+    robot is visible, renders the same posture to the same pixels, gives
+    with :meth:`Body.render_with_mask` the same image and a robot mask that
+    covers part of the image and follows the posture, and closes twice
+    without error.
     """
-    for name in ("posture", "set_posture", "render", "close", "camera", "appearance"):
+    for name in ("posture", "set_posture", "render", "render_with_mask", "close", "camera", "appearance"):
         if not hasattr(body, name):
             raise TypeError(
                 f"a body needs a {name!r} attribute (see mirror_imitation.sim.Body); {type(body).__name__} has none"
             )
-    assert isinstance(body, Body)
+    if not isinstance(body, Body):
+        raise TypeError(f"{type(body).__name__} does not follow mirror_imitation.sim.Body; add the missing members")
     if not np.array_equal(body.posture, REST_POSTURE):
         raise ValueError(f"a new body must start at the rest pose {REST_POSTURE.tolist()}, got {body.posture.tolist()}")
     pose = np.array([-60.0, 90.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 45.0, 0.0])
@@ -135,8 +146,30 @@ def check_body(body: object) -> None:
         raise ValueError("render() shows no robot with the default camera; check the camera and the backend's scene")
     if not np.array_equal(body.render(), image):
         raise ValueError("render() must be deterministic: the same posture must give the same pixels")
+    mask = _check_mask(body, image, size)
     body.set_posture(REST_POSTURE)
     if np.array_equal(body.render(), image):
         raise ValueError("render() must show the posture: two postures gave the same image")
+    if np.array_equal(body.render_with_mask()[1], mask):
+        raise ValueError("render_with_mask() must follow the posture: two postures gave the same robot mask")
     body.close()
     body.close()
+
+
+def _check_mask(body: Body, image: np.ndarray, size: int) -> np.ndarray:
+    """Check ``body.render_with_mask()`` at the current posture against ``render()``'s ``image``; its mask."""
+    pair = body.render_with_mask()
+    if not isinstance(pair, tuple) or len(pair) != 2:
+        raise ValueError(f"render_with_mask() must give a tuple (image, mask), got {type(pair).__name__}")
+    again, mask = pair
+    if not isinstance(again, np.ndarray) or not np.array_equal(again, image) or again.dtype != image.dtype:
+        raise ValueError("render_with_mask() must give render()'s image bit for bit (the same frame draw)")
+    if not isinstance(mask, np.ndarray) or mask.shape != (size, size) or mask.dtype != np.bool_:
+        got = getattr(mask, "shape", None), getattr(mask, "dtype", None)
+        raise ValueError(f"render_with_mask() must give a ({size}, {size}) bool mask, got {got}")
+    share = float(mask.mean())
+    if not 0.005 < share < 0.995:
+        raise ValueError(
+            f"render_with_mask()'s mask must be True on the robot's pixels only; it covers {share:.1%} of the image"
+        )
+    return mask

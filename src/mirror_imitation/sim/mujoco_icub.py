@@ -172,6 +172,21 @@ class MujocoICub(ClosesItself):
 
     def render(self) -> np.ndarray:
         """The camera's image of the robot: (size, size, 3) uint8 RGB, mirrored if the camera is."""
+        return self._render()[0]
+
+    def render_with_mask(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`render`'s image and a (size, size) bool mask, True on the robot's own pixels.
+
+        The mask is where the render pass drew something (depth before the far
+        plane), excluding the occluder, and is mirrored with the image.
+        """
+        image, empty = self._render()
+        if self._painter is not None:
+            return image, self._painter.finish_mask(~empty)
+        return image, np.ascontiguousarray(~empty[:, ::-1]) if self.camera.mirror else ~empty
+
+    def _render(self) -> tuple[np.ndarray, np.ndarray]:
+        """The final image and the raw (unmirrored) mask of the pixels where nothing was drawn."""
         if self._gl is None:
             raise RuntimeError("this MuJoCo body is closed")
         mujoco = self._mj
@@ -184,11 +199,11 @@ class MujocoICub(ClosesItself):
         image = np.flipud(self._rgb).copy()
         empty = np.flipud(self._depth) >= 1.0
         if self._painter is not None:
-            return self._painter.finish(image, empty, self._painter.frame_rng(self._posture))
+            return self._painter.finish(image, empty, self._painter.frame_rng(self._posture)), empty
         image[empty] = np.round(np.array(self.appearance.background) * 255).astype(np.uint8)
         if self.camera.mirror:
             image = np.ascontiguousarray(image[:, ::-1])
-        return image
+        return image, empty
 
     def close(self) -> None:
         """Free the OpenGL context (idempotent)."""

@@ -191,20 +191,39 @@ class PyBulletICub(ClosesItself):
     def render(self) -> np.ndarray:
         """The camera's image of the robot: (size, size, 3) uint8 RGB, mirrored if the camera is."""
         if self._painter is not None:
-            return self._render_scene(self._painter)
+            return self._render_scene(self._painter)[0]
+        return self._render_plain()[0]
+
+    def render_with_mask(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`render`'s image and a (size, size) bool mask, True on the robot's own pixels.
+
+        The mask comes from the same ``getCameraImage`` call's segmentation buffer
+        (so the image is bit for bit :meth:`render`'s), excludes the background,
+        backdrop and occluder, and is mirrored with the image.
+        """
+        if self._painter is not None:
+            image, seg = self._render_scene(self._painter)
+            return image, self._painter.finish_mask(seg == self._body)
+        image, seg = self._render_plain()
+        mask = seg == self._body
+        return image, np.ascontiguousarray(mask[:, ::-1]) if self.camera.mirror else mask
+
+    def _render_plain(self) -> tuple[np.ndarray, np.ndarray]:
+        """The image without a scene and the raw (unmirrored) segmentation buffer."""
         pb, size = self._pb, self.camera.size
         _, _, rgba, _, seg = pb.getCameraImage(
             size, size, self._view, self._projection, renderer=pb.ER_TINY_RENDERER, physicsClientId=self._client
         )
         image = np.asarray(rgba, dtype=np.uint8).reshape(size, size, 4)[:, :, :3].copy()
-        background = np.asarray(seg).reshape(size, size) < 0
-        image[background] = np.round(np.array(self.appearance.background) * 255).astype(np.uint8)
+        segmentation = np.asarray(seg).reshape(size, size)
+        image[segmentation < 0] = np.round(np.array(self.appearance.background) * 255).astype(np.uint8)
         if self.camera.mirror:
             image = np.ascontiguousarray(image[:, ::-1])
-        return image
+        return image, segmentation
 
-    def _render_scene(self, painter: ScenePainter) -> np.ndarray:
-        """The image in the body's scene: this frame's jittered view and light, then the painter's finish."""
+    def _render_scene(self, painter: ScenePainter) -> tuple[np.ndarray, np.ndarray]:
+        """The image in the body's scene (this frame's jittered view and light, then the painter's finish) and the
+        raw (unmirrored) segmentation buffer."""
         pb, size, cid = self._pb, self.camera.size, self._client
         rng = painter.frame_rng(self._posture)
         view, projection = self._view, self._projection
@@ -222,7 +241,8 @@ class PyBulletICub(ClosesItself):
             **painter.light_arguments(),
         )
         image = np.asarray(rgba, dtype=np.uint8).reshape(size, size, 4)[:, :, :3]
-        return painter.finish(image, np.asarray(seg).reshape(size, size) < 0, rng)
+        segmentation = np.asarray(seg).reshape(size, size)
+        return painter.finish(image, segmentation < 0, rng), segmentation
 
     def close(self) -> None:
         """Disconnect the simulator client (idempotent)."""

@@ -455,3 +455,11 @@ class ScenePainter:
             noisy = out.astype(np.float64) + rng.standard_normal(out.shape) * (self.scene.noise * 255.0)
             out = np.clip(np.round(noisy), 0, 255).astype(np.uint8)
         return np.ascontiguousarray(out)
+
+    def finish_mask(self, robot: np.ndarray) -> np.ndarray:
+        """The robot mask of a frame from its raw-render mask: mirrored like the image, False under the occluder."""
+        out = robot[:, ::-1] if self.camera.mirror else robot.copy()
+        if self._occluder is not None:
+            top, bottom, left, right = self._occluder
+            out[top:bottom, left:right] = False
+        return np.ascontiguousarray(out)
