@@ -316,7 +316,8 @@ def _given_run_options(args: argparse.Namespace) -> list[str]:
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
-    from mirror_imitation.apps.run import detail_line, new_run_dir, resume_config, run_experiment, summary_line
+    from mirror_imitation.apps.run import detail_line, resume_config, run_experiment, summary_line
+    from mirror_imitation.apps.runfolder import new_run_dir
 
     if args.resume is not None:
         others = _given_run_options(args)
@@ -391,7 +392,7 @@ def _cmd_live(args: argparse.Namespace) -> None:
     from mirror_imitation.apps.live.app import ServeOptions, run_live, summary_line
     from mirror_imitation.apps.live.session import LiveConfig
     from mirror_imitation.apps.live.sources import parse_source
-    from mirror_imitation.apps.run import new_run_dir
+    from mirror_imitation.apps.runfolder import new_run_dir
 
     if args.resume is not None:
         raise ValueError("live runs cannot be resumed; start phase 2 from a saved memory with --memory DIR/memory.npz")

@@ -14,21 +14,25 @@ skipped if its memory was saved for the same phase-1 settings, and refused if
 
 from __future__ import annotations
 
-import errno
 import json
 import logging
-import os
 import sys
 import zipfile
-from collections.abc import Iterator
-from contextlib import contextmanager
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from mirror_imitation import fileio
+from mirror_imitation.apps.runfolder import (
+    CONFIG_FILE,
+    MEMORY_FILE,
+    METRICS_FILE,
+    PHASE1_FILE,
+    check_new_out,
+    locked,
+    resume_command,
+)
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Record
@@ -38,68 +42,13 @@ from mirror_imitation.experiment.results import RunResult
 
 log = logging.getLogger(__name__)
 
-CONFIG_FILE = "config.json"
-METRICS_FILE = "metrics.json"
-MEMORY_FILE = "memory.npz"
-PHASE1_FILE = "phase1.npz"
-LOCK_FILE = ".lock"
-
 
 class RunInterrupted(Exception):
     """A run was stopped (Ctrl-C) before it finished; ``out`` can be resumed."""
 
     def __init__(self, out: Path) -> None:
-        super().__init__(f"interrupted; finish the run with: mirror-imitation run --resume {out}")
+        super().__init__(f"interrupted; finish the run with: {resume_command('run', out)}")
         self.out = out
-
-
-def new_run_dir(root: str | Path = "runs", preset: str = "paper") -> Path:
-    """A fresh timestamped folder name under ``root`` (not created)."""
-    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    path = Path(root) / f"{stamp}-{preset}"
-    n = 1
-    while path.exists():
-        n += 1
-        path = Path(root) / f"{stamp}-{preset}-{n}"
-    return path
-
-
-def check_new_out(out: str | Path) -> Path:
-    """``out`` as a results folder a new run may use: absent or an empty folder."""
-    if str(out).strip() == "":
-        raise ValueError("--out is empty; give a folder name (or leave --out out for a new folder under runs/)")
-    path = Path(out)
-    if path.exists() and not path.is_dir():
-        raise FileExistsError(f"{path} is a file, not a folder; choose another --out")
-    if path.is_dir() and any(path.iterdir()):
-        raise FileExistsError(
-            f"{path} exists and is not empty; results are never overwritten: choose another --out (or --resume {path})"
-        )
-    if not writable(path):
-        raise PermissionError(
-            f"cannot write into {path}: the folder (or its parent) is not writable; choose another --out"
-        )
-    return path
-
-
-@contextmanager
-def locked(out: Path) -> Iterator[None]:
-    """Hold an exclusive lock on folder ``out`` (a second run into it fails at once)."""
-    import fcntl
-
-    with open(out / LOCK_FILE, "a+") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as err:
-            if err.errno in (errno.EAGAIN, errno.EACCES):
-                raise FileExistsError(
-                    f"another run is writing into {out} right now; wait for it or choose another folder"
-                ) from err
-            raise
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 class _Bars:
@@ -191,7 +140,7 @@ def run_experiment(
     Raises:
         RunInterrupted: Ctrl-C; the folder can be resumed.
     """
-    out = Path(out) if resume else check_new_out(out)
+    out = Path(out) if resume else check_new_out(out, "run")
     pipe = build(config)
     out.mkdir(parents=True, exist_ok=True)
     with locked(out):
@@ -306,11 +255,3 @@ def resume_config(out: str | Path) -> ExperimentConfig:
             f"{path} is a finished run ({METRICS_FILE} exists); repeat it with --config {path / CONFIG_FILE} --out NEW"
         )
     return ExperimentConfig.from_dict(fileio.read_json(path / CONFIG_FILE))
-
-
-def writable(path: Path) -> bool:
-    """Whether a file can be created in folder ``path`` (or its nearest existing parent)."""
-    probe = path
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    return os.access(probe, os.W_OK)

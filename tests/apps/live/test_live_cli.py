@@ -64,7 +64,9 @@ def test_an_existing_folder_is_never_overwritten(tmp_path, capsys) -> None:
     out.mkdir()
     (out / "keep.txt").write_text("mine")
     assert main(["live", *SMALL, "--out", str(out)]) == 2
-    assert "never overwritten" in _error(capsys)
+    line = _error(capsys)
+    assert "never overwritten" in line and "cannot be resumed" in line
+    assert "--resume" not in line, "a live run cannot be resumed: its error must not suggest it"
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
 
 

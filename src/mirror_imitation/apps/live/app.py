@@ -31,7 +31,7 @@ from mirror_imitation.apps.live.clock import PHASE
 from mirror_imitation.apps.live.outcome import LiveOutcome, score
 from mirror_imitation.apps.live.session import LiveConfig, LiveSession, load_memory
 from mirror_imitation.apps.live.sources import SourceSpec
-from mirror_imitation.apps.run import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
+from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline, build
@@ -92,7 +92,7 @@ def run_live(
     tell = announce or (lambda text: print(text, file=sys.stderr))
     if live.game and (source is None or source.kind == "twin"):
         raise ValueError("--game needs a person to watch: give --source webcam[:N] or --source video FILE")
-    out = check_new_out(out)
+    out = check_new_out(out, "live")
     if serve is not None:
         from mirror_imitation.apps.live.server import require_server
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.run import check_new_out, locked
+from mirror_imitation.apps.runfolder import check_new_out, locked
 from mirror_imitation.apps.study.backends import Backend
 from mirror_imitation.apps.study.cells import NeedsFrames, run_cells
 from mirror_imitation.apps.study.plots import plot_against, plot_heatmap
@@ -119,7 +119,7 @@ def prepare(spec: StudySpec, out: Path, resume: bool) -> list[Cell]:
                 f"{out} holds another study ({saved['spec']['name']}); resume it with its own spec or choose another --out"
             )
     else:
-        check_new_out(out)
+        check_new_out(out, "study")
         out.mkdir(parents=True, exist_ok=True)
         fileio.write_json(
             out / STUDY_FILE, {"spec": spec.to_dict(), "cells": {c.id: c.config.to_dict() for c in cells}}
