@@ -7,6 +7,7 @@ from mirror_imitation.apps.live.agents import BodyAgent, PerceptionAgent
 from mirror_imitation.apps.live.blackboard import Blackboard
 from mirror_imitation.apps.live.clock import SimClock
 from mirror_imitation.apps.live.messages import CameraFrame, Goal
+from mirror_imitation.apps.live.topics import LEARNER
 from mirror_imitation.core.joints import REST_POSTURE
 
 
@@ -22,19 +23,19 @@ def test_the_body_moves_at_its_joint_speed_and_says_when_it_arrived() -> None:
     board = Blackboard(clock)
     body = BodyAgent("learner", REST_POSTURE, speed=30.0, period=0.1, phases=frozenset({1}))
     first = body.step(board, 0.0, None)
-    assert first["learner.arrived"] == 0 and not first["learner.posture"].moving
+    assert first[LEARNER.arrived] == 0 and not first[LEARNER.posture].moving
     goal_posture = REST_POSTURE.copy()
     goal_posture[1] += 30.0  # a 30 degree move of one joint: one second at 30 deg/s
-    goal = board.write("learner.goal", Goal.to(goal_posture))
+    goal = board.write(LEARNER.goal, Goal.to(goal_posture))
     postures, arrived_at = [], None
     for tick in range(1, 20):
         out = body.step(board, tick * 0.1, None)
         if out is None:
             break
-        postures.append(out["learner.posture"].posture)
-        if "learner.arrived" in out:
+        postures.append(out[LEARNER.posture].posture)
+        if LEARNER.arrived in out:
             arrived_at = tick * 0.1
-            assert out["learner.arrived"] == goal.seq
+            assert out[LEARNER.arrived] == goal.seq
     steps = np.diff(np.stack([REST_POSTURE, *postures]), axis=0)
     assert np.abs(steps).max() <= 3.0 + 1e-9  # 30 deg/s for 0.1 s
     assert arrived_at == pytest.approx(1.0)

@@ -4,20 +4,14 @@ import time
 
 import pytest
 
-from mirror_imitation.apps.live.blackboard import Blackboard
-from mirror_imitation.apps.live.clock import (
-    ERRORS,
-    PHASE,
-    Agent,
-    SimClock,
-    SimClockRunner,
-    WallClock,
-    WallClockRunner,
-)
+from mirror_imitation.apps.live.blackboard import Blackboard, UndeclaredTopic
+from mirror_imitation.apps.live.clock import Agent, SimClock, SimClockRunner, WallClock, WallClockRunner
+from mirror_imitation.apps.live.topics import ERRORS, MIRROR_FRAME, PERCEPT, PHASE
 
 
 class Camera(Agent):
     name = "camera"
+    writes = frozenset({MIRROR_FRAME})
 
     def __init__(self, period: float) -> None:
         self.period = self.cost = period
@@ -25,11 +19,13 @@ class Camera(Agent):
 
     def step(self, board, now, trigger):
         self.index += 1
-        return {"frame": (self.index, now)}
+        return {MIRROR_FRAME: (self.index, now)}
 
 
 class Slow(Agent):
     name = "slow"
+    reads = frozenset({MIRROR_FRAME})
+    writes = frozenset({PERCEPT})
 
     def __init__(self, cost: float, work_s: float = 0.0) -> None:
         self.cost = cost
@@ -37,12 +33,12 @@ class Slow(Agent):
         self.seen: list[int] = []
 
     def trigger_for(self, phase):
-        return "frame"
+        return MIRROR_FRAME
 
     def step(self, board, now, trigger):
         time.sleep(self.work_s)
         self.seen.append(trigger.value[0])
-        return {"percept": trigger.value[0]}
+        return {PERCEPT: trigger.value[0]}
 
 
 class Late(Agent):
@@ -60,6 +56,7 @@ class Late(Agent):
 
 class Switch(Agent):
     name = "switch"
+    writes = frozenset({PHASE})
     period = cost = 0.5
     phases = frozenset({1})
 
@@ -77,10 +74,10 @@ class Boom(Agent):
         return None
 
 
-def _sim(agents, until=1.0):
+def _sim(agents, until=1.0, given=frozenset()):
     clock = SimClock()
     board = Blackboard(clock)
-    return SimClockRunner(board, agents, lambda: False, clock, until), board
+    return SimClockRunner(board, agents, lambda: False, clock, until, given), board
 
 
 def test_simulated_clock_drops_the_frames_a_slow_agent_has_no_time_for() -> None:
@@ -147,3 +144,47 @@ def test_a_failing_agent_stops_the_wall_clock_run_without_deadlock() -> None:
 def test_agent_names_must_be_unique() -> None:
     with pytest.raises(ValueError, match="unique"):
         _sim([Camera(0.01), Camera(0.02)])
+
+
+class Reads(Agent):
+    """Reads what it is told to, declaring ``declared``."""
+
+    name = "reads"
+    period = cost = 0.1
+
+    def __init__(self, declared: frozenset[str], reads: str, writes: dict | None = None) -> None:
+        self.reads, self.what, self.out = declared, reads, writes
+
+    def step(self, board, now, trigger):
+        board.value(self.what)
+        return self.out
+
+
+def test_a_read_topic_without_a_writer_is_refused_when_the_runner_is_built() -> None:
+    with pytest.raises(ValueError, match=r"agent slow reads 'mirror.frame', which no agent of this run writes"):
+        _sim([Slow(0.1)])
+    with pytest.raises(ValueError, match=r"agent reads declares the unknown topic 'framez'"):
+        _sim([Reads(frozenset({"framez"}), "framez")])
+    _sim([Reads(frozenset({PHASE}), PHASE)], given=frozenset({PHASE}))  # written by the session
+
+
+def test_a_trigger_must_be_declared() -> None:
+    class Sneaky(Slow):
+        reads = frozenset()
+
+    with pytest.raises(ValueError, match=r"agent slow is triggered by 'mirror.frame' but does not declare it"):
+        _sim([Camera(0.01), Sneaky(0.1)])
+
+
+@pytest.mark.parametrize(
+    ("declared", "reads", "writes", "message"),
+    [
+        (frozenset({MIRROR_FRAME}), PERCEPT, None, "agent reads reads 'percept', which it does not declare"),
+        (frozenset({MIRROR_FRAME}), MIRROR_FRAME, {PERCEPT: 1}, "agent reads writes 'percept', which it does not"),
+    ],
+)
+def test_undeclared_reads_and_writes_stop_the_run_and_name_the_agent(declared, reads, writes, message) -> None:
+    runner, board = _sim([Camera(0.01), Reads(declared, reads, writes)], until=1.0)
+    runner.run()
+    assert [f.agent for f in runner.failures] == ["reads"]
+    assert message in runner.failures[0].error and UndeclaredTopic.__name__ in runner.failures[0].error

@@ -1,6 +1,7 @@
 """The live mode: agents on a blackboard, run by a wall or a simulated clock, and a browser dashboard.
 
 Modules, one concept each: :mod:`.blackboard` (named, timestamped values),
+:mod:`.topics` (the table of names and the wiring check),
 :mod:`.clock` (agents and the two runners), :mod:`.messages` (what agents
 write), :mod:`.agents` (body, camera, perception, association, babbling,
 twin driver), :mod:`.render` (rendering in a child process),

@@ -25,21 +25,23 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.apps.live.blackboard import Blackboard, Entry
-from mirror_imitation.apps.live.clock import PHASE, Agent
-from mirror_imitation.apps.live.messages import (
+from mirror_imitation.apps.live.blackboard import Entry, Reader
+from mirror_imitation.apps.live.clock import Agent
+from mirror_imitation.apps.live.messages import BodyState, CameraFrame, Goal, Percept
+from mirror_imitation.apps.live.topics import (
     ANSWER,
+    BABBLING_MOVEMENTS,
+    LEARNER,
     MIRROR_FRAME,
     PAIRS,
     PERCEPT,
+    PHASE,
     PHASE1_EVENT,
     PHASE2_ERROR,
     PHASE2_RESULT,
+    TWIN,
     TWIN_DONE,
-    BodyState,
-    CameraFrame,
-    Goal,
-    Percept,
+    BodyTopics,
 )
 from mirror_imitation.core.joints import REST_POSTURE, as_posture, mirror_posture, nmae_per_posture
 from mirror_imitation.experiment.phase1 import Frame, Phase1Step, latent_path
@@ -53,7 +55,9 @@ class BodyAgent(Agent):
 
     def __init__(self, body: str, start: np.ndarray, speed: float, period: float, phases: frozenset[int]) -> None:
         self.name = f"{body}-body"
-        self.prefix = body
+        self.topics = BodyTopics(body)
+        self.reads = frozenset({self.topics.goal})
+        self.writes = frozenset({self.topics.posture, self.topics.arrived})
         self.period = period
         self.cost = 0.0
         self.phases = phases
@@ -63,31 +67,29 @@ class BodyAgent(Agent):
         self.waypoints: list[np.ndarray] = []
         self.last: float | None = None
 
-    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Move for the time since the last tick; write the posture while moving and once on arrival."""
         dt = self.period if self.last is None else max(now - self.last, 1e-6)
         first = self.last is None
         self.last = now
-        goal = board.read(f"{self.prefix}.goal")
+        topics = self.topics
+        goal = board.read(topics.goal)
         if goal is not None and goal.seq != self.goal_seq:
             self.goal_seq = goal.seq
             self.waypoints = [np.asarray(w) for w in goal.value.waypoints]
         if not self.waypoints:
             if first:
-                return {
-                    f"{self.prefix}.posture": BodyState(self.posture.copy(), 0, False),
-                    f"{self.prefix}.arrived": 0,
-                }
+                return {topics.posture: BodyState(self.posture.copy(), 0, False), topics.arrived: 0}
             return None
         path = steps_at_speed(self.posture, self.waypoints[0], self.speed, dt)
         if len(path) <= 1:
             self.posture = as_posture(self.waypoints.pop(0))
         else:
             self.posture = path[0]
-        out: dict[str, Any] = {f"{self.prefix}.posture": BodyState(self.posture.copy(), self.goal_seq, True)}
+        out: dict[str, Any] = {topics.posture: BodyState(self.posture.copy(), self.goal_seq, True)}
         if not self.waypoints:
-            out[f"{self.prefix}.posture"] = BodyState(self.posture.copy(), self.goal_seq, False)
-            out[f"{self.prefix}.arrived"] = self.goal_seq
+            out[topics.posture] = BodyState(self.posture.copy(), self.goal_seq, False)
+            out[topics.arrived] = self.goal_seq
         return out
 
 
@@ -114,10 +116,11 @@ class CameraAgent(Agent):
         self.render = render
         self.posture_name = posture_name
         self.frame_name = frame_name
+        self.reads, self.writes = frozenset({posture_name}), frozenset({frame_name})
         self.period, self.cost, self.phases, self.eager = period, cost, phases, eager
         self.index = 0
 
-    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """One picture of the body as it is now."""
         state: BodyState | None = board.value(self.posture_name)
         posture = REST_POSTURE if state is None else state.posture
@@ -133,10 +136,12 @@ class PerceptionAgent(Agent):
     """Encodes the newest frame of the phase's camera whenever it is free; the frames it missed are dropped."""
 
     name = "perception"
+    writes = frozenset({PERCEPT})
 
     def __init__(self, encoder: ImageEncoder, sources: Mapping[int, str], cost: float) -> None:
         self.encoder = encoder
         self.sources = dict(sources)
+        self.reads = frozenset(self.sources.values())
         self.cost = cost
         self.phases = frozenset(self.sources)
         self.last_index: dict[str, int] = {}
@@ -146,7 +151,7 @@ class PerceptionAgent(Agent):
         """The frames of the phase's camera."""
         return self.sources[phase]
 
-    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Encode the newest frame."""
         assert trigger is not None
         frame: CameraFrame = trigger.value
@@ -165,6 +170,8 @@ class AssociationAgent(Agent):
     """
 
     name = "association"
+    reads = frozenset({PERCEPT, PHASE})
+    writes = frozenset({LEARNER.goal, ANSWER, PAIRS, PHASE1_EVENT, PHASE})
 
     def __init__(self, step: Phase1Step, codec: PostureCodec, max_frames: int, cost: float) -> None:
         self.phase1 = step
@@ -178,7 +185,7 @@ class AssociationAgent(Agent):
         """Every percept."""
         return PERCEPT
 
-    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Decide one percept."""
         assert trigger is not None
         percept: Percept = trigger.value
@@ -192,7 +199,7 @@ class AssociationAgent(Agent):
         goal = Goal.to(
             self.codec.decode(answer), latent=answer, frame_time=percept.frame.time, frame_index=percept.frame.index
         )
-        return {"learner.goal": goal, ANSWER: answer}
+        return {LEARNER.goal: goal, ANSWER: answer}
 
     def _learn(self, percept: Percept) -> Mapping[str, Any]:
         frame = percept.frame
@@ -218,6 +225,8 @@ class BabblingAgent(Agent):
 
     name = "babbling"
     phases = frozenset({1})
+    reads = frozenset({LEARNER.arrived, LEARNER.goal})
+    writes = frozenset({LEARNER.goal, BABBLING_MOVEMENTS})
 
     def __init__(
         self,
@@ -239,12 +248,12 @@ class BabblingAgent(Agent):
 
     def trigger_for(self, phase: int) -> str | None:
         """The learner's arrivals."""
-        return "learner.arrived"
+        return LEARNER.arrived
 
-    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """A new goal if the learner arrived at the latest one."""
         assert trigger is not None
-        goal = board.read("learner.goal")
+        goal = board.read(LEARNER.goal)
         if goal is not None and trigger.value != goal.seq:
             return None
         z = self.queue.pop(0) if self.queue else self.rng.uniform(-self.latent_range, self.latent_range, 2)
@@ -255,7 +264,7 @@ class BabblingAgent(Agent):
             waypoints = posture[None]
         self.here = np.asarray(z, dtype=np.float64)
         self.movements += 1
-        return {"learner.goal": Goal(posture, waypoints, latent=self.here), "babbling.movements": self.movements}
+        return {LEARNER.goal: Goal(posture, waypoints, latent=self.here), BABBLING_MOVEMENTS: self.movements}
 
 
 @dataclass(frozen=True)
@@ -278,6 +287,8 @@ class TwinDriver(Agent):
 
     name = "twin-driver"
     phases = frozenset({2})
+    reads = frozenset({TWIN.posture, TWIN.goal, TWIN.arrived, LEARNER.posture, ANSWER})
+    writes = frozenset({PHASE2_ERROR, TWIN.goal, PHASE2_RESULT, TWIN_DONE})
 
     def __init__(self, shows: list[Shown], hold_s: float, period: float, mirror: bool) -> None:
         self.shows = shows
@@ -296,14 +307,14 @@ class TwinDriver(Agent):
         """Whether every posture was shown and recorded."""
         return self.i >= len(self.shows)
 
-    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Sample the imitation, and move on to the next posture when the hold is over."""
         if self.done:
             return None
         self.started = now if self.started is None else self.started
         out: dict[str, Any] = {}
-        twin: BodyState | None = board.value("twin.posture")
-        learner: BodyState | None = board.value("learner.posture")
+        twin: BodyState | None = board.value(TWIN.posture)
+        learner: BodyState | None = board.value(LEARNER.posture)
         if twin is not None and learner is not None:
             target = mirror_posture(twin.posture) if self.mirror else twin.posture
             self.trace.append((now, target, learner.posture))
@@ -311,11 +322,11 @@ class TwinDriver(Agent):
         show = self.shows[self.i]
         if not self.sent:
             self.sent = True
-            out["twin.goal"] = Goal.to(show.shown)
+            out[TWIN.goal] = Goal.to(show.shown)
             return out
-        goal = board.read("twin.goal")
+        goal = board.read(TWIN.goal)
         if self.hold_until is None:
-            if goal is not None and board.value("twin.arrived") == goal.seq:
+            if goal is not None and board.value(TWIN.arrived) == goal.seq:
                 self.hold_until = now + self.hold_s
             return out
         if now < self.hold_until or learner is None:

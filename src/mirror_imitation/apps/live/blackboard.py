@@ -70,6 +70,31 @@ class Subscription:
         self._board._unsubscribe(self)
 
 
+class UndeclaredTopic(LookupError):
+    """An agent read or wrote a topic it did not declare."""
+
+
+class Reader:
+    """What an agent sees of the board: the latest entries of the topics it declared it ``reads``."""
+
+    def __init__(self, board: Blackboard, names: frozenset[str], who: str) -> None:
+        self._board, self.names, self.who = board, names, who
+
+    def _check(self, name: str) -> None:
+        if name not in self.names:
+            raise UndeclaredTopic(f"agent {self.who} reads {name!r}, which it does not declare in its reads")
+
+    def read(self, name: str) -> Entry | None:
+        """The latest entry of ``name``, or None if nothing was written under it."""
+        self._check(name)
+        return self._board.read(name)
+
+    def value(self, name: str, default: Any = None) -> Any:
+        """The latest value of ``name``, or ``default``."""
+        self._check(name)
+        return self._board.value(name, default)
+
+
 class Blackboard:
     """Named, timestamped values shared by the agents of a live run.
 
@@ -161,6 +186,10 @@ class Blackboard:
         with self._cond:
             self.closed = True
             self._cond.notify_all()
+
+    def reader(self, names: frozenset[str], who: str) -> Reader:
+        """A read-only view of this board that refuses every name not in ``names`` (an agent's declared reads)."""
+        return Reader(self, names, who)
 
     def sleep(self, seconds: float) -> bool:
         """Wait ``seconds`` of wall time or until the board closes; whether it is still open."""

@@ -14,6 +14,12 @@ its ``phases``.
   configured ``cost``. Events are ordered by (time, order of scheduling), so
   a run is repeatable bit for bit and runs as fast as the machine allows.
 
+Each agent declares the topics it ``reads`` and ``writes`` (names from
+:mod:`.topics`); a runner checks the wiring when it is built and, while it
+runs, gives each agent a :class:`~.blackboard.Reader` of its reads only and
+refuses a value under a topic the agent did not declare. Both runners decide
+whether an agent may step with the one :func:`readiness` check.
+
 An agent that raises stops the run; the failure is kept by name in
 :attr:`Runner.failures` and written to the blackboard under ``errors``.
 """
@@ -28,14 +34,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from mirror_imitation.apps.live.blackboard import Blackboard, BlackboardClosed, Entry
+from mirror_imitation.apps.live.blackboard import Blackboard, BlackboardClosed, Entry, Reader, UndeclaredTopic
+from mirror_imitation.apps.live.topics import ERRORS, PHASE, check_wiring
 
 log = logging.getLogger(__name__)
 
-PHASE = "phase"
-"""The blackboard name of the current phase (1: mirror, 2: imitation)."""
-ERRORS = "errors"
-"""The blackboard name of the agents' failures: a list of ``{"agent", "error"}``."""
 CLOCKS = ("wall", "sim")
 
 
@@ -43,22 +46,49 @@ class Agent:
     """One process of the live run: a ``step`` at a time, talking only through the blackboard.
 
     Subclasses set ``name``, ``period`` (seconds between two step starts),
-    ``cost`` (the simulated seconds of a step), ``phases`` and, for
-    event-driven agents, override :meth:`trigger_for`.
+    ``cost`` (the simulated seconds of a step), ``phases``, the topics it
+    ``reads`` and ``writes`` (see :mod:`.topics`) and, for event-driven
+    agents, override :meth:`trigger_for` (its topic must be among the reads).
     """
 
     name: str = "agent"
     period: float = 0.0
     cost: float = 0.0
     phases: frozenset[int] = frozenset({1, 2})
+    reads: frozenset[str] = frozenset()
+    writes: frozenset[str] = frozenset()
 
     def trigger_for(self, phase: int) -> str | None:
         """The name whose newer entries start a step in ``phase`` (None: a periodic agent)."""
         return None
 
-    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Do one step at clock time ``now``; the values to publish (name -> value) or None."""
         raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class Readiness:
+    """Whether an agent may step now: ``waits_for`` a topic (None: ready) newer than ``after``, or the ``trigger``."""
+
+    waits_for: str | None
+    after: int = 0
+    trigger: Entry | None = None
+
+
+def readiness(board: Blackboard, agent: Agent, seen: int) -> Readiness:
+    """May ``agent`` step now? It waits for its phase, then (if event-driven) for a trigger entry newer than ``seen``."""
+    phase = board.value(PHASE, 1)
+    if phase not in agent.phases:
+        entry = board.read(PHASE)
+        return Readiness(PHASE, 0 if entry is None else entry.seq)
+    name = agent.trigger_for(phase)
+    if name is None:
+        return Readiness(None)
+    entry = board.read(name)
+    if entry is None or entry.seq <= seen:
+        return Readiness(name, seen)
+    return Readiness(None, seen, entry)
 
 
 @dataclass
@@ -107,12 +137,16 @@ class AgentFailure:
 class Runner:
     """What both runners share: the agents, their stats, the stop condition and the failures."""
 
-    def __init__(self, board: Blackboard, agents: list[Agent], stop: Callable[[], bool]) -> None:
+    def __init__(
+        self, board: Blackboard, agents: list[Agent], stop: Callable[[], bool], given: frozenset[str] = frozenset()
+    ) -> None:
         names = [a.name for a in agents]
         if len(set(names)) != len(names):
             raise ValueError(f"agent names must be unique, got {names}")
+        check_wiring(agents, given | {ERRORS})
         self.board = board
         self.agents = agents
+        self.readers = [board.reader(a.reads, a.name) for a in agents]
         self.should_stop = stop
         self.stats = {a.name: AgentStats(a.name) for a in agents}
         self.failures: list[AgentFailure] = []
@@ -132,6 +166,17 @@ class Runner:
     def _publish(self, outputs: Mapping[str, Any] | None, at: float) -> None:
         for name, value in (outputs or {}).items():
             self.board.write(name, value, time=at)
+
+    @staticmethod
+    def _declared(agent: Agent, outputs: Mapping[str, Any] | None) -> dict[str, Any]:
+        """``outputs`` as a dict, once every name in it is among the agent's declared writes."""
+        out = dict(outputs or {})
+        undeclared = sorted(set(out) - agent.writes)
+        if undeclared:
+            raise UndeclaredTopic(
+                f"agent {agent.name} writes {undeclared[0]!r}, which it does not declare in its writes"
+            )
+        return out
 
     def agent_summary(self) -> list[dict[str, float | int | str]]:
         """Each agent's rate and latency over the run so far."""
@@ -153,9 +198,15 @@ class SimClockRunner(Runner):
     """All agents in one thread on a simulated clock: each step lasts the agent's ``cost``; repeatable."""
 
     def __init__(
-        self, board: Blackboard, agents: list[Agent], stop: Callable[[], bool], clock: SimClock, until: float
+        self,
+        board: Blackboard,
+        agents: list[Agent],
+        stop: Callable[[], bool],
+        clock: SimClock,
+        until: float,
+        given: frozenset[str] = frozenset(),
     ) -> None:
-        super().__init__(board, agents, stop)
+        super().__init__(board, agents, stop, given)
         self.clock = clock
         self.until = until
         self._events: list[tuple[float, int, int, Mapping[str, Any] | None]] = []
@@ -190,26 +241,20 @@ class SimClockRunner(Runner):
 
     def _start(self, index: int, at: float) -> None:
         agent = self.agents[index]
-        phase = self.board.value(PHASE, 1)
-        if phase not in agent.phases:
-            self._parked[index] = PHASE
+        ready = readiness(self.board, agent, self._seen.get(index, 0))
+        if ready.waits_for is not None:
+            self._parked[index] = ready.waits_for
             return
-        trigger_name = agent.trigger_for(phase)
-        entry = None
-        if trigger_name is not None:
-            entry = self.board.read(trigger_name)
-            if entry is None or entry.seq <= self._seen.get(index, 0):
-                self._parked[index] = trigger_name
-                return
-            self._seen[index] = entry.seq
+        if ready.trigger is not None:
+            self._seen[index] = ready.trigger.seq
         t0 = time.perf_counter()
         try:
-            outputs = agent.step(self.board, at, entry)
+            outputs = self._declared(agent, agent.step(self.readers[index], at, ready.trigger))
         except Exception as err:  # noqa: BLE001 - any agent error stops the run and is reported by name
             self._fail(agent, err)
             return
         self.stats[agent.name].record(at, agent.cost, time.perf_counter() - t0)
-        self._schedule(at + agent.cost, index, dict(outputs or {}))
+        self._schedule(at + agent.cost, index, outputs)
         self._next_start[index] = at + max(agent.period, agent.cost)
 
     def _finish(self, index: int, at: float, outputs: Mapping[str, Any]) -> None:
@@ -239,9 +284,15 @@ class WallClockRunner(Runner):
     """How long a waiting agent sleeps before it looks at the stop condition again."""
 
     def __init__(
-        self, board: Blackboard, agents: list[Agent], stop: Callable[[], bool], clock: WallClock, until: float
+        self,
+        board: Blackboard,
+        agents: list[Agent],
+        stop: Callable[[], bool],
+        clock: WallClock,
+        until: float,
+        given: frozenset[str] = frozenset(),
     ) -> None:
-        super().__init__(board, agents, stop)
+        super().__init__(board, agents, stop, given)
         self.clock = clock
         self.until = until
         self._threads: list[threading.Thread] = []
@@ -250,26 +301,20 @@ class WallClockRunner(Runner):
         """Real seconds since the run began."""
         return self.clock()
 
-    def _loop(self, agent: Agent) -> None:
+    def _loop(self, agent: Agent, reader: Reader) -> None:
         seen = 0
         board = self.board
         try:
             while not board.closed:
-                phase = board.value(PHASE, 1)
-                if phase not in agent.phases:
-                    entry = board.read(PHASE)
-                    board.wait(PHASE, after=0 if entry is None else entry.seq, timeout=self.POLL_S)
+                ready = readiness(board, agent, seen)
+                if ready.waits_for is not None:
+                    board.wait(ready.waits_for, after=ready.after, timeout=self.POLL_S)
                     continue
-                trigger_name = agent.trigger_for(phase)
-                entry = None
-                if trigger_name is not None:
-                    entry = board.wait(trigger_name, after=seen, timeout=self.POLL_S)
-                    if entry is None:
-                        continue
-                    seen = entry.seq
+                if ready.trigger is not None:
+                    seen = ready.trigger.seq
                 start = self.clock()
                 t0 = time.perf_counter()
-                outputs = agent.step(board, start, entry)
+                outputs = self._declared(agent, agent.step(reader, start, ready.trigger))
                 end = self.clock()
                 self._publish(outputs, end)
                 self.stats[agent.name].record(start, end - start, time.perf_counter() - t0)
@@ -285,7 +330,8 @@ class WallClockRunner(Runner):
     def run(self) -> None:
         """Start every agent's thread, wait for the stop condition (or ``until``), then stop them all."""
         self._threads = [
-            threading.Thread(target=self._loop, args=(a,), name=f"live-{a.name}", daemon=True) for a in self.agents
+            threading.Thread(target=self._loop, args=(a, r), name=f"live-{a.name}", daemon=True)
+            for a, r in zip(self.agents, self.readers, strict=True)
         ]
         for thread in self._threads:
             thread.start()

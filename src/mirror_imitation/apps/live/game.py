@@ -18,9 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.apps.live.blackboard import Blackboard, Entry
-from mirror_imitation.apps.live.clock import PHASE, Agent
-from mirror_imitation.apps.live.messages import PAIRS, PHASE1_EVENT, TWIN_FRAME, Goal, Percept
+from mirror_imitation.apps.live.blackboard import Entry, Reader
+from mirror_imitation.apps.live.clock import Agent
+from mirror_imitation.apps.live.messages import Goal, Percept
+from mirror_imitation.apps.live.topics import LEARNER, PAIRS, PERCEPT, PHASE, PHASE1_EVENT, TWIN_FRAME
 from mirror_imitation.core.joints import as_posture
 from mirror_imitation.experiment.phase1 import Frame, Phase1Step
 from mirror_imitation.posture.codec import PostureCodec
@@ -31,6 +32,8 @@ class GameAgent(Agent):
 
     name = "game"
     phases = frozenset({1})
+    reads = frozenset({PERCEPT})
+    writes = frozenset({LEARNER.goal, PAIRS, PHASE1_EVENT, PHASE})
 
     def __init__(
         self,
@@ -55,14 +58,14 @@ class GameAgent(Agent):
 
     def trigger_for(self, phase: int) -> str | None:
         """Every percept of the person."""
-        return "percept"
+        return PERCEPT
 
     def _next(self) -> Goal:
         z = self.rng.uniform(-self.latent_range, self.latent_range, 2)
         self.shown = as_posture(self.codec.decode(z))
         return Goal.to(self.shown, latent=z)
 
-    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Watch the person; store a pair at the end of each still spell."""
         assert trigger is not None
         percept: Percept = trigger.value
@@ -70,7 +73,7 @@ class GameAgent(Agent):
             return None
         out: dict[str, Any] = {}
         if self.shown is None:
-            out["learner.goal"] = self._next()
+            out[LEARNER.goal] = self._next()
         image = percept.frame.image.astype(np.int16)
         difference = np.inf if self.last is None else float(np.abs(image - self.last).mean())
         self.last = image
@@ -91,5 +94,5 @@ class GameAgent(Agent):
         if event.full:
             out[PHASE] = 2
         else:
-            out["learner.goal"] = self._next()
+            out[LEARNER.goal] = self._next()
         return out

@@ -1,4 +1,4 @@
-"""The values the live agents write on the blackboard, and the names they write them under."""
+"""The values the live agents write on the blackboard (the names they write them under are in :mod:`.topics`)."""
 
 from __future__ import annotations
 
@@ -11,17 +11,6 @@ import numpy as np
 
 from mirror_imitation.core.joints import as_posture
 from mirror_imitation.sim import Body
-
-MIRROR_FRAME = "mirror.frame"
-TWIN_FRAME = "twin.frame"
-IMITATOR_FRAME = "imitator.frame"
-PERCEPT = "percept"
-PAIRS = "pairs"
-PHASE1_EVENT = "phase1.event"
-ANSWER = "imitator.answer"
-PHASE2_RESULT = "phase2.result"
-PHASE2_ERROR = "phase2.error"
-TWIN_DONE = "twin.done"
 
 
 @dataclass(frozen=True)

@@ -30,17 +30,18 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.apps.live.clock import ERRORS, PHASE
-from mirror_imitation.apps.live.messages import (
+from mirror_imitation.apps.live.session import LiveSession
+from mirror_imitation.apps.live.topics import (
+    ERRORS,
     IMITATOR_FRAME,
     MIRROR_FRAME,
     PAIRS,
+    PHASE,
     PHASE1_EVENT,
     PHASE2_ERROR,
     PHASE2_RESULT,
     TWIN_FRAME,
 )
-from mirror_imitation.apps.live.session import LiveSession
 
 log = logging.getLogger(__name__)
 

@@ -35,7 +35,6 @@ from mirror_imitation.apps.live.agents import (
 from mirror_imitation.apps.live.blackboard import Blackboard
 from mirror_imitation.apps.live.clock import (
     CLOCKS,
-    PHASE,
     Agent,
     Runner,
     SimClock,
@@ -43,9 +42,10 @@ from mirror_imitation.apps.live.clock import (
     WallClock,
     WallClockRunner,
 )
-from mirror_imitation.apps.live.messages import IMITATOR_FRAME, MIRROR_FRAME, TWIN_DONE, TWIN_FRAME, BodyView
+from mirror_imitation.apps.live.messages import BodyView
 from mirror_imitation.apps.live.outcome import LiveOutcome
 from mirror_imitation.apps.live.sources import FrameSource
+from mirror_imitation.apps.live.topics import IMITATOR_FRAME, LEARNER, MIRROR_FRAME, PHASE, TWIN, TWIN_DONE, TWIN_FRAME
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Phase1Step
@@ -184,7 +184,7 @@ class LiveSession:
                 CameraAgent(
                     "imitator-view",
                     learner_view.render,
-                    "learner.posture",
+                    LEARNER.posture,
                     IMITATOR_FRAME,
                     period=0.2,
                     cost=0.0,
@@ -192,7 +192,7 @@ class LiveSession:
                     eager=False,
                 )
             )
-        self.goals = self.board.subscribe(["learner.goal", PHASE])
+        self.goals = self.board.subscribe([LEARNER.goal, PHASE])
         if self.learned:
             self.board.write(PHASE, 2, time=0.0)
         self.runner: Runner = self._runner()
@@ -238,7 +238,7 @@ class LiveSession:
         camera = CameraAgent(
             "mirror-camera",
             self._render(learner_view),
-            "learner.posture",
+            LEARNER.posture,
             MIRROR_FRAME,
             period=live.camera_s,
             cost=live.camera_s,
@@ -258,7 +258,7 @@ class LiveSession:
         camera = CameraAgent(
             "twin-camera",
             self._render(BodyView(self.twin)),
-            "twin.posture",
+            TWIN.posture,
             TWIN_FRAME,
             period=live.camera_s,
             cost=live.camera_s,
@@ -280,10 +280,11 @@ class LiveSession:
         return self.board.value(TWIN_DONE, False)
 
     def _runner(self) -> Runner:
+        given = frozenset({PHASE}) if self.learned else frozenset()
         if isinstance(self.clock, SimClock):
-            return SimClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration)
+            return SimClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration, given)
         assert isinstance(self.clock, WallClock)
-        return WallClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration)
+        return WallClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration, given)
 
     def run(self) -> LiveOutcome:
         """Run both phases (or phase 2 from the saved memory) until the twin is done, the duration is up,
@@ -320,7 +321,7 @@ class LiveSession:
         phase_entries = [e for e in goals if e.name == PHASE]
         phase1_s = 0.0 if self.learned or not phase_entries else phase_entries[0].time
         latencies = [
-            e.time - e.value.frame_time for e in goals if e.name == "learner.goal" and e.value.frame_time is not None
+            e.time - e.value.frame_time for e in goals if e.name == LEARNER.goal and e.value.frame_time is not None
         ]
         if self.recorder.postures:
             record = self.recorder.record(not self.memory.full, phase1_s)
@@ -336,7 +337,7 @@ class LiveSession:
                     np.stack(self.driver.answers[start : start + n]), np.stack(self.driver.taken[start : start + n])
                 )
             start += len(ts.shown)
-        phase2_goals = [e.value for e in goals if e.name == "learner.goal" and e.value.frame_index is not None]
+        phase2_goals = [e.value for e in goals if e.name == LEARNER.goal and e.value.frame_index is not None]
         source_goals = phase2_goals if self.source is not None else []
         trace = self.driver.trace
         fpm = [n for seq, n in sorted(self.association.frames_per_goal.items()) if seq > 0]

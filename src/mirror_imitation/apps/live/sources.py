@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.apps.live.blackboard import Blackboard, Entry
+from mirror_imitation.apps.live.blackboard import Entry, Reader
 from mirror_imitation.apps.live.clock import Agent
-from mirror_imitation.apps.live.messages import PERCEPT, TWIN_DONE, TWIN_FRAME, CameraFrame
+from mirror_imitation.apps.live.messages import CameraFrame
+from mirror_imitation.apps.live.topics import PERCEPT, TWIN_DONE, TWIN_FRAME
 from mirror_imitation.sim import Body
 
 log = logging.getLogger(__name__)
@@ -150,6 +151,8 @@ class SourceAgent(Agent):
     """
 
     name = "source-camera"
+    reads = frozenset({PERCEPT})
+    writes = frozenset({TWIN_FRAME, TWIN_DONE})
 
     def __init__(self, source: FrameSource, paced: bool, phases: frozenset[int] = frozenset({2})) -> None:
         self.source, self.paced, self.phases = source, paced, phases
@@ -157,7 +160,7 @@ class SourceAgent(Agent):
         self.index = 0
         self.ended = False
 
-    def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """The next frame, or the end of the video."""
         percept = board.value(PERCEPT)
         perceived = -1 if percept is None or percept.frame.source != TWIN_FRAME else percept.frame.index
