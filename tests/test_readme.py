@@ -1,14 +1,22 @@
-"""The README's "Extending" example runs exactly as written."""
+"""The README and the docs/ pages: the Extending example runs as written, every command shown parses, the README is short."""
 
 import re
+import shlex
 import sys
 from pathlib import Path
 
 import pytest
 
+from mirror_imitation.cli import build_parser, join_negative_values
 from mirror_imitation.core.rules import RULES
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+ROOT = Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+PAGES = [README, *sorted((ROOT / "docs").glob("*.md"))]
+MAX_README_LINES = 300
+
+# Placeholders the pages use in commands, and a real value of the same kind.
+PLACEHOLDERS = {"P": "paper", "S": "0", "N": "1", "X": "1", "HOST:PORT": "127.0.0.1:6379", "FILE": "file.png"}
 
 
 def _example(name: str) -> str:
@@ -16,6 +24,61 @@ def _example(name: str) -> str:
     match = re.search(rf"<!-- example: {re.escape(name)} -->\s*```python\n(.*?)```", text, re.S)
     assert match, f"README.md has no example block {name!r}"
     return match.group(1)
+
+
+def _commands(page: Path) -> list[str]:
+    """The `mirror-imitation ...` commands of a page: each line of a bash block, and each inline code span."""
+    text = page.read_text(encoding="utf-8")
+    found = []
+    for block in re.findall(r"```bash\n(.*?)```", text, re.S):
+        found += [line for line in block.splitlines() if line.startswith("mirror-imitation ")]
+    found += [" ".join(span.split()) for span in re.findall(r"`(mirror-imitation [^`]+)`", text)]
+    return found
+
+
+def _argv(command: str) -> list[str]:
+    """A shown command as argv: without its comment, optional parts `[...]` kept, placeholders filled in."""
+    words = shlex.split(command.split(" # ")[0].split("   #")[0], comments=False)[1:]
+    words = [w.strip("[]") if w.startswith("[") or w.endswith("]") else w for w in words]
+    return [PLACEHOLDERS.get(w, w) for w in words if w not in ("", "...")]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_command_shown_parses(page: Path) -> None:
+    parser = build_parser()
+    bad = []
+    for command in _commands(page):
+        try:
+            parser.parse_args(join_negative_values(_argv(command)))
+        except SystemExit:
+            bad.append(command)
+    assert not bad, f"{page.name} shows commands that do not parse (see the usage errors above): {bad}"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_study_file_and_script_shown_exists(page: Path) -> None:
+    text = page.read_text(encoding="utf-8")
+    shown = set(re.findall(r"\b((?:studies|benchmarks)/[\w./-]+\.(?:toml|py|json))\b", text))
+    shown |= {f"studies/{name}" for name in re.findall(r"`([\w-]+\.toml)`", text)}
+    missing = sorted(path for path in shown if not (ROOT / path).is_file())
+    assert not missing, f"{page.name} names files that do not exist: {missing}"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_link_to_a_page_or_image_resolves(page: Path) -> None:
+    links = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", page.read_text(encoding="utf-8"))
+    broken = [link for link in links if "://" not in link and not (page.parent / link).exists()]
+    assert not broken, f"{page.name} links to missing files: {broken}"
+
+
+def test_the_readme_is_a_front_door() -> None:
+    lines = README.read_text(encoding="utf-8").splitlines()
+    assert len(lines) <= MAX_README_LINES, (
+        f"README.md has {len(lines)} lines; move detail into docs/ (at most {MAX_README_LINES})"
+    )
+    linked = set(re.findall(r"\]\(docs/([\w-]+\.md)", "\n".join(lines)))
+    unlinked = sorted(p.name for p in PAGES[1:] if p.name not in linked)
+    assert not unlinked, f"README.md does not link these docs/ pages: {unlinked}"
 
 
 def test_the_extending_example_adds_a_rule(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
