@@ -20,7 +20,7 @@ from mirror_imitation import __version__
 from mirror_imitation.experiment.config import (
     CALIBRATIONS,
     FIELDS,
-    GOALS,
+    GOAL_KINDS,
     PATHS,
     PRESETS,
     SPLITS,
@@ -216,7 +216,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--goals",
         default=None,
-        choices=GOALS,
+        choices=GOAL_KINDS,
         help="babbling goes to G(z), z in the latent box (default, the paper's), to postures of the dataset's train "
         "split, or (cover) to the one of --cover-candidates such postures farthest from the goals visited so far",
     )

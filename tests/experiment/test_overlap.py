@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser
 from mirror_imitation.experiment.overlap import RenderWorkerError, RenderWorkers
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Recorder, run_phase1
 from mirror_imitation.perception import make_encoder
@@ -24,6 +25,10 @@ def codec() -> PostureCodec:
     return PostureCodec.default()
 
 
+def _policy(codec: PostureCodec, seed: int, step_deg: float) -> BabblingPolicy:
+    return BabblingPolicy(GoalChooser(codec, np.random.default_rng(seed)), step_deg)
+
+
 def _run(codec: PostureCodec, workers: int, capacity: int, encoder_spec: str = "pixels:24") -> dict[str, np.ndarray]:
     """Phase 1 of a few frames; everything it produced, and where the body ended."""
     encoder = make_encoder(encoder_spec)
@@ -32,7 +37,14 @@ def _run(codec: PostureCodec, workers: int, capacity: int, encoder_spec: str = "
     keys = Phase1Recorder(keep_keys=True)
     try:
         record = run_phase1(
-            body, encoder, codec, memory, seed=4, step_deg=12.0, max_frames=21, sinks=[keys], render_workers=workers
+            body,
+            encoder,
+            codec,
+            memory,
+            policy=_policy(codec, 4, 12.0),
+            max_frames=21,
+            sinks=[keys],
+            render_workers=workers,
         )
         end = body.posture
     finally:
@@ -104,8 +116,7 @@ def test_a_worker_that_dies_stops_phase1_with_a_clear_error(codec: PostureCodec)
                 encoder,
                 codec,
                 memory,
-                seed=0,
-                step_deg=3.0,
+                policy=_policy(codec, 0, 3.0),
                 max_frames=400,
                 sinks=[kill_the_worker],
                 render_workers=1,

@@ -41,6 +41,7 @@ import numpy as np
 from mirror_imitation import __version__, fileio
 from mirror_imitation.core.joints import PAPER_RANGES_DEG
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser
 from mirror_imitation.experiment.phase1 import run_phase1
 from mirror_imitation.perception import ImageEncoder, make_encoder
 from mirror_imitation.perception.quantized import quiet_root_warnings
@@ -269,8 +270,7 @@ def bench_phase1(config: BenchConfig, codec: PostureCodec) -> list[dict[str, Any
                     encoder,
                     codec,
                     memory,
-                    seed=0,
-                    step_deg=3.0,
+                    policy=BabblingPolicy(GoalChooser(codec, np.random.default_rng(0)), step_deg=3.0),
                     max_frames=config.frames,
                     render_workers=workers,
                     backend=body_name,

@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any
 from mirror_imitation import __version__
 from mirror_imitation.core.memory import resolve_scale
 from mirror_imitation.core.rules import RULES
+from mirror_imitation.experiment.goals import GOAL_KINDS, PATHS
 from mirror_imitation.perception import check_encoder_spec
 from mirror_imitation.posture.codec import CODECS, check_latent_dim
 from mirror_imitation.sim import BODIES
@@ -93,8 +94,6 @@ PRESETS["imitate-vit"] = {**_IMITATE, "encoder": "dinov2-vits14", "pooling": "gr
 PRESETS["best-vit-block6"] = {**PRESETS["best-vit"], "encoder": "dinov2-vits14:6"}
 
 SPLITS = ("test", "validation")
-PATHS = ("joint", "latent")
-GOALS = ("latent", "postures", "cover")
 CALIBRATIONS = ("none", "frames", "loo")
 TWIN_SHOWS = ("projected", "raw")
 MAX_T = 100_000
@@ -237,7 +236,7 @@ class Phase1Config:
     def __post_init__(self) -> None:
         check_scene_spec(self.scene, "phase1.scene (--scene)")
         _int("phase1", "seed", self.seed)
-        _choice("phase1", "goals", self.goals, GOALS)
+        _choice("phase1", "goals", self.goals, GOAL_KINDS)
         _bool("phase1", "flip", self.flip)
         _int("phase1", "cover_candidates", self.cover_candidates, 2)
         object.__setattr__(self, "step_deg", check_step(self.step_deg))

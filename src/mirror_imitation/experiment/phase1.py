@@ -1,7 +1,7 @@
 """Phase 1 of the paper (Algorithm 1): learning at the mirror, one frame at a time.
 
-The robot babbles towards G(z) for random latent points z in [-r, r]^k and,
-at every frame of the movement, sees itself in the mirror (key k = F(image))
+The robot babbles (towards goals its :class:`~mirror_imitation.experiment.goals.BabblingPolicy`
+chooses) and, at every frame of the movement, sees itself in the mirror (key k = F(image))
 and feels its posture (value v = H(posture)); the pair is stored when the
 memory's answer A(k) is more than eps from v, until the memory holds t pairs.
 
@@ -24,13 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.core.joints import RANGE_SPAN_DEG, as_postures
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.frames import Frame, encode_frames
+from mirror_imitation.experiment.goals import BabblingPolicy, babble
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import DEFAULT_BODY, Body
-from mirror_imitation.sim.motion import joint_path
 
 ENCODE_CHUNK = 8
 """Frames rendered before they are encoded together (does not change any result)."""
@@ -118,90 +117,6 @@ class Phase1Recorder:
         return Phase1Record(np.stack(self.postures), np.stack(self.values), np.array(self.kept), cap_hit, seconds, keys)
 
 
-def latent_path(
-    codec: PostureCodec, start: np.ndarray, goal: np.ndarray, step_deg: float, resolution: int = 256
-) -> np.ndarray:
-    """Postures G(z) along the straight latent segment start -> goal, about ``step_deg`` apart.
-
-    The segment is decoded finely and a posture is kept whenever some joint
-    has moved ``step_deg`` since the last one kept; the goal's posture ends the path.
-    """
-    s = np.linspace(0.0, 1.0, resolution)[1:, None]
-    fine = as_postures(codec.decode(start[None] + s * (goal - start)[None]))
-    kept, last = [], as_postures(codec.decode(start))[0]
-    for posture in fine[:-1]:
-        if np.max(np.abs(posture - last)) >= step_deg:
-            kept.append(posture)
-            last = posture
-    kept.append(fine[-1])
-    return np.stack(kept)
-
-
-def babbling_postures(
-    body: Body,
-    codec: PostureCodec,
-    rng: np.random.Generator,
-    step_deg: float,
-    first: np.ndarray | None = None,
-    path: str = "joint",
-    latent_range: float = 1.0,
-    goals: np.ndarray | None = None,
-    cover: int = 0,
-) -> Iterator[np.ndarray]:
-    """Move ``body`` as it babbles and yield each posture it takes, starting with the current one.
-
-    Each movement goes to G(z) for a fresh z uniform in [-r, r]^k (r =
-    ``latent_range``; the paper's r is 1) or, when ``goals`` (postures, N x
-    10) are given, to one of them drawn at random (the robot's own motor
-    repertoire); ``first`` (latent points) are visited before the random
-    ones. ``path="joint"`` moves along a straight line in joint space (the
-    robot's motor control, see :func:`~mirror_imitation.sim.motion.joint_path`);
-    ``path="latent"`` along a straight line in the latent space, taking G(z)
-    at each step, so every posture passed lies on the codec's manifold (the
-    first movement, from the rest pose, is always a joint-space one). A
-    movement that goes nowhere (the goal is where the body is) still gives
-    one frame, so the stream never stalls. With ``cover`` > 1 each goal
-    posture is the one of ``cover`` random candidates farthest (per arm,
-    range-normalised L1) from the goals visited so far: the babbling spreads
-    over the repertoire, and the stream still depends only on the seed.
-    """
-    yield body.posture
-    queue = [] if first is None else list(np.atleast_2d(first))
-    here: np.ndarray | None = None
-    visited = [body.posture / RANGE_SPAN_DEG]
-    while True:
-        goal: np.ndarray | None = None
-        if queue:
-            z = queue.pop(0)
-        elif goals is not None:
-            if cover > 1:
-                picks = goals[rng.integers(len(goals), size=cover)]
-                seen = np.stack(visited)
-                goal = picks[int(np.argmax([_arm_gap(c / RANGE_SPAN_DEG, seen) for c in picks]))]
-                visited.append(goal / RANGE_SPAN_DEG)
-            else:
-                goal = goals[int(rng.integers(len(goals)))]
-            z = codec.encode(goal)
-        else:
-            z = rng.uniform(-latent_range, latent_range, codec.latent_dim)
-        if path == "latent" and here is not None:
-            postures = latent_path(codec, here, z, step_deg)
-        else:
-            postures = joint_path(body.posture, codec.decode(z) if goal is None else goal, step_deg)
-        for posture in postures:
-            yield body.set_posture(posture)
-        if len(postures) == 0:
-            yield body.posture
-        here = z
-
-
-def _arm_gap(candidate: np.ndarray, seen: np.ndarray) -> float:
-    """The two arms' distances (L1, range-normalised) to their nearest seen arm posture, summed."""
-    right = np.abs(seen[:, :5] - candidate[:5]).sum(axis=1).min()
-    left = np.abs(seen[:, 5:] - candidate[5:]).sum(axis=1).min()
-    return float(right + left)
-
-
 def observe(
     body: Body,
     encoder: ImageEncoder,
@@ -257,35 +172,27 @@ def run_phase1(
     codec: PostureCodec,
     memory: AssociativeMemory,
     *,
-    seed: int,
-    step_deg: float,
+    policy: BabblingPolicy,
     max_frames: int,
-    path: str = "joint",
-    latent_range: float = 1.0,
-    first: np.ndarray | None = None,
     sinks: Sequence[Sink] = (),
     render_workers: int = 0,
     backend: str = DEFAULT_BODY,
     keep_keys: bool = False,
-    goals: np.ndarray | None = None,
     flip: bool = False,
-    cover: int = 0,
 ) -> Phase1Record:
     """Phase 1 at the mirror (Algorithm 1): fill ``memory`` with up to its capacity of pairs.
 
-    ``body`` sees itself (its camera should mirror); babbling is drawn from
-    ``seed``; at most ``max_frames`` frames are seen. With ``render_workers``
-    > 0, that many processes render (each with its own ``backend`` body)
-    while this one encodes: the same frames bit for bit, sooner (see
+    ``body`` sees itself (its camera should mirror) and babbles as ``policy``
+    says (see :mod:`~mirror_imitation.experiment.goals`); at most
+    ``max_frames`` frames are seen. With ``render_workers`` > 0, that many
+    processes render (each with its own ``backend`` body) while this one
+    encodes: the same frames bit for bit, sooner (see
     :mod:`mirror_imitation.experiment.overlap`). ``keep_keys`` keeps every
-    frame's key in the record (self-calibration reads them); ``goals`` are
-    the postures to babble towards, ``cover`` how many candidates each goal
-    is chosen from (see :func:`babbling_postures`); ``flip``
-    adds each frame's flipped twin (see :func:`observe`).
+    frame's key in the record (self-calibration reads them); ``flip`` adds
+    each frame's flipped twin (see :func:`observe`).
     """
     t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    stream = babbling_postures(body, codec, rng, step_deg, first, path, latent_range, goals, cover)
+    stream = babble(body, policy)
     recorder = Phase1Recorder(keep_keys=keep_keys)
     if render_workers:
         from mirror_imitation.experiment.overlap import observe_overlapped

@@ -19,7 +19,8 @@ import numpy as np
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.calibration import calibrate
 from mirror_imitation.experiment.config import ExperimentConfig, Phase2Config
-from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, babbling_postures, run_phase1
+from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser, babble
+from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, run_phase1
 from mirror_imitation.experiment.phase2 import Imitation, TwinSource, imitate
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets, build_test_sets
@@ -52,18 +53,13 @@ def load_codec(config: ExperimentConfig) -> PostureCodec:
     return codec
 
 
-def babbling_goals(config: ExperimentConfig) -> np.ndarray | None:
-    """The postures phase 1 babbles towards: the dataset's train split with ``goals`` postures or cover, else None."""
+def babbling_repertoire(config: ExperimentConfig) -> np.ndarray | None:
+    """The robot's motor repertoire for ``postures`` and ``cover`` goals: the dataset's train split (else None)."""
     if config.phase1.goals == "latent":
         return None
     from mirror_imitation.posture.babbling import load_or_build
 
     return load_or_build(config.dataset_config()).train
-
-
-def babbling_cover(config: ExperimentConfig) -> int:
-    """How many candidates each babbling goal is chosen from (0: one random goal)."""
-    return config.phase1.cover_candidates if config.phase1.goals == "cover" else 0
 
 
 def make_memory(config: ExperimentConfig, key_dim: int, codec: PostureCodec, encoder: str) -> AssociativeMemory:
@@ -137,15 +133,29 @@ class Pipeline:
         """An empty memory for the config (see :func:`make_memory`), keyed by this encoder."""
         return make_memory(self.config, self.encoder.dim, self.codec, self.encoder.name)
 
+    def goal_chooser(self, rng: np.random.Generator, first: bool = True) -> GoalChooser:
+        """The config's babbling goals drawn from ``rng`` (``first``: the showcase postures first, with ``present_test``)."""
+        p1 = self.config.phase1
+        shown = self.test_sets["showcase"].latents if first and p1.present_test else None
+        return GoalChooser(
+            self.codec,
+            rng,
+            kind=p1.goals,
+            latent_range=p1.latent_range,
+            repertoire=babbling_repertoire(self.config),
+            cover=p1.cover_candidates,
+            first=shown,
+        )
+
+    def babbling_policy(self, rng: np.random.Generator | None = None) -> BabblingPolicy:
+        """How the learner babbles: the config's goals (from ``rng``, default the phase-1 seed), path and step."""
+        p1 = self.config.phase1
+        chooser = self.goal_chooser(np.random.default_rng(p1.seed) if rng is None else rng)
+        return BabblingPolicy(chooser, p1.step_deg, p1.path)
+
     def babble(self, learner: Body) -> Iterator[np.ndarray]:
         """The postures ``learner`` takes as it babbles with the config's seed, step, path and goals."""
-        p1 = self.config.phase1
-        first = self.test_sets["showcase"].latents if p1.present_test else None
-        rng = np.random.default_rng(p1.seed)
-        goals = babbling_goals(self.config)
-        return babbling_postures(
-            learner, self.codec, rng, p1.step_deg, first, p1.path, p1.latent_range, goals, babbling_cover(self.config)
-        )
+        return babble(learner, self.babbling_policy())
 
     def phase1(
         self, learner: Body, memory: AssociativeMemory, sinks: Sequence[Sink] = (), render_workers: int = 0
@@ -155,26 +165,18 @@ class Pipeline:
         ``render_workers`` > 0 renders in that many processes while this one
         encodes: the same record bit for bit, sooner.
         """
-        p1 = self.config.phase1
-        first = self.test_sets["showcase"].latents if p1.present_test else None
         return run_phase1(
             learner,
             self.encoder,
             self.codec,
             memory,
-            seed=p1.seed,
-            step_deg=p1.step_deg,
-            max_frames=p1.max_frames,
-            path=p1.path,
-            latent_range=p1.latent_range,
-            first=first,
+            policy=self.babbling_policy(),
+            max_frames=self.config.phase1.max_frames,
             sinks=sinks,
             render_workers=render_workers,
             backend=self.config.body.backend,
             keep_keys=self.config.memory.calibrate == "frames",
-            goals=babbling_goals(self.config),
-            flip=p1.flip,
-            cover=babbling_cover(self.config),
+            flip=self.config.phase1.flip,
         )
 
     def for_phase2(self, memory: AssociativeMemory, record: Phase1Record) -> tuple[AssociativeMemory, float | None]:

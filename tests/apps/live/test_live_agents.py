@@ -51,3 +51,30 @@ def test_perception_encodes_the_newest_frame_and_counts_the_dropped_ones() -> No
         out = perception.step(board, 0.0, entry)
     assert out["percept"].dropped == 2 and perception.dropped == 2
     assert out["percept"].key[0] == pytest.approx(4.0)
+
+
+@pytest.mark.parametrize("kind", ["latent", "cover"])
+def test_live_babbling_draws_the_batch_runs_goals_for_any_posture_model(kind) -> None:
+    from mirror_imitation.apps.live.agents import BabblingAgent
+    from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser
+    from mirror_imitation.posture.codec import IdentityCodec
+
+    codec = IdentityCodec()
+    rng = np.random.default_rng(7)
+    repertoire = np.tile(REST_POSTURE, (30, 1)) + rng.uniform(0, 20, (30, 10)) * (np.arange(10) % 5 != 4)
+
+    def chooser() -> GoalChooser:
+        return GoalChooser(codec, np.random.default_rng(3), kind=kind, repertoire=repertoire, cover=4)
+
+    agent = BabblingAgent(BabblingPolicy(chooser(), step_deg=20.0), cost=0.001)
+    board = Blackboard(SimClock())
+    expected = chooser()
+    for _ in range(4):
+        arrived = board.write(
+            "learner.arrived", 0 if board.read("learner.goal") is None else board.read("learner.goal").seq
+        )
+        out = agent.step(board, 0.0, arrived)
+        goal = board.write("learner.goal", out["learner.goal"])
+        want = expected.next(REST_POSTURE)
+        np.testing.assert_array_equal(goal.value.posture, want.posture)
+        assert goal.value.latent.shape == (codec.latent_dim,)

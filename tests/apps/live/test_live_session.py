@@ -101,3 +101,14 @@ def test_a_live_run_with_the_default_vit(tmp_path) -> None:
     agents = {a["agent"]: a for a in report.metrics["live"]["agents"]}
     assert agents["perception"]["latency_ms"] == pytest.approx(100.0)
     assert report.metrics["live"]["dropped_frames"] > 0
+
+
+@pytest.mark.parametrize("preset", ["best", "imitate"])
+def test_every_preset_family_runs_live_on_the_sim_clock(preset, tmp_path) -> None:
+    config = ExperimentConfig.from_preset(preset, **SMALL)
+    report = run_live(config, LIVE, tmp_path / preset, announce=lambda text: None)
+    metrics = report.metrics
+    assert metrics["live"]["status"] == "done" and metrics["live"]["complete"], metrics["live"]["failures"]
+    assert metrics["pairs"] == 5 and np.isfinite(metrics["nmae_raw_percent"])
+    memory = _memory(tmp_path / preset)
+    assert memory.values.shape == (5, 8 if preset == "imitate" else 2)

@@ -94,13 +94,15 @@ def _moves(postures: np.ndarray, hold: int, between: int) -> np.ndarray:
 
 
 @pytest.mark.e2e
-def test_the_imitation_game_with_a_video_person(tmp_path) -> None:
-    from mirror_imitation.core.joints import as_posture, mirror_posture
+@pytest.mark.parametrize("preset", ["paper", "imitate"])
+def test_the_imitation_game_with_a_video_person(tmp_path, preset) -> None:
+    from mirror_imitation.core.joints import REST_POSTURE, as_postures, mirror_posture
 
-    config = ExperimentConfig.from_preset("paper", encoder="pixels:16", t=3, eps=0.0, n_test=2, dataset_n=240)
+    config = ExperimentConfig.from_preset(preset, encoder="pixels:16", t=3, eps=0.0, n_test=2, dataset_n=240)
     pipe = build(config)
-    rng = np.random.default_rng(config.phase1.seed)
-    shown_by_robot = np.stack([as_posture(pipe.codec.decode(rng.uniform(-1, 1, 2))) for _ in range(3)])
+    # The robot shows the goals of its babbling policy (G(z) for paper, cover goals of the repertoire for imitate).
+    chooser = pipe.goal_chooser(np.random.default_rng(config.phase1.seed), first=False)
+    shown_by_robot = as_postures(chooser.postures(REST_POSTURE, 3))
     heldout = pipe.test_sets["heldout"]
     # The person faces the robot: it shows the mirror image of each robot posture, then two test postures.
     person = np.concatenate([mirror_posture(shown_by_robot), heldout.shown])

@@ -12,7 +12,7 @@ same kinds of agents:
   (frames it had no time for are dropped, as in the paper) and writes ``percept``;
 - :class:`AssociationAgent` runs phase 1's :class:`~mirror_imitation.experiment.phase1.Phase1Step`
   on each percept of the mirror and, in phase 2, sets the imitator's goal G(A(key));
-- :class:`BabblingAgent` gives the learner a new goal G(z) when a movement is done;
+- :class:`BabblingAgent` gives the learner its next babbling goal when a movement is done;
 - :class:`TwinDriver` moves the twin through the test postures, holding each,
   and records what the imitator did.
 """
@@ -42,7 +42,8 @@ from mirror_imitation.apps.live.messages import (
     Percept,
 )
 from mirror_imitation.core.joints import REST_POSTURE, as_posture, mirror_posture, nmae_per_posture
-from mirror_imitation.experiment.phase1 import Frame, Phase1Step, latent_path
+from mirror_imitation.experiment.goals import BabblingPolicy
+from mirror_imitation.experiment.phase1 import Frame, Phase1Step
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim.motion import steps_at_speed
@@ -210,29 +211,20 @@ class AssociationAgent(Agent):
 
 
 class BabblingAgent(Agent):
-    """Gives the learner a new goal G(z), z uniform in [-r, r]^2, when its movement is done (phase 1).
+    """Gives the learner its next babbling goal when its movement is done (phase 1).
 
-    ``first`` latent points are visited before the random ones; ``path="latent"``
-    moves through G of the straight latent segment (waypoints ``step_deg`` apart).
+    The goals come from the run's :class:`~mirror_imitation.experiment.goals.BabblingPolicy`
+    (the batch run's: latent, repertoire or cover goals, any posture model);
+    the learner's body moves to each at the joint speed, or, with
+    ``path="latent"``, through G of the straight latent segment (waypoints
+    ``step_deg`` apart).
     """
 
     name = "babbling"
     phases = frozenset({1})
 
-    def __init__(
-        self,
-        codec: PostureCodec,
-        rng: np.random.Generator,
-        *,
-        latent_range: float,
-        path: str,
-        step_deg: float,
-        first: np.ndarray | None,
-        cost: float,
-    ) -> None:
-        self.codec, self.rng = codec, rng
-        self.latent_range, self.path, self.step_deg = latent_range, path, step_deg
-        self.queue = [] if first is None else list(np.atleast_2d(first))
+    def __init__(self, policy: BabblingPolicy, *, cost: float) -> None:
+        self.policy = policy
         self.cost = cost
         self.here: np.ndarray | None = None
         self.movements = 0
@@ -243,17 +235,20 @@ class BabblingAgent(Agent):
 
     def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """A new goal if the learner arrived at the latest one."""
-        assert trigger is not None
+        if trigger is None:
+            return None
         goal = board.read("learner.goal")
         if goal is not None and trigger.value != goal.seq:
             return None
-        z = self.queue.pop(0) if self.queue else self.rng.uniform(-self.latent_range, self.latent_range, 2)
-        posture = as_posture(self.codec.decode(z))
-        if self.path == "latent" and self.here is not None:
-            waypoints = latent_path(self.codec, self.here, z, self.step_deg)
+        state: BodyState | None = board.value("learner.posture")
+        at = REST_POSTURE if state is None else state.posture
+        chosen = self.policy.chooser.next(at)
+        posture = as_posture(chosen.posture)
+        if self.policy.path == "latent" and self.here is not None:
+            waypoints = self.policy.waypoints(at, self.here, chosen)
         else:
             waypoints = posture[None]
-        self.here = np.asarray(z, dtype=np.float64)
+        self.here = np.asarray(chosen.latent, dtype=np.float64)
         self.movements += 1
         return {"learner.goal": Goal(posture, waypoints, latent=self.here), "babbling.movements": self.movements}
 
@@ -279,8 +274,9 @@ class TwinDriver(Agent):
     name = "twin-driver"
     phases = frozenset({2})
 
-    def __init__(self, shows: list[Shown], hold_s: float, period: float, mirror: bool) -> None:
+    def __init__(self, shows: list[Shown], hold_s: float, period: float, mirror: bool, value_dim: int) -> None:
         self.shows = shows
+        self.value_dim = value_dim
         self.hold_s, self.period, self.mirror = hold_s, period, mirror
         self.cost = 0.0
         self.i = 0
@@ -322,7 +318,7 @@ class TwinDriver(Agent):
             return out
         answer = board.value(ANSWER)
         self.taken.append(learner.posture.copy())
-        self.answers.append(np.full(2, np.nan) if answer is None else np.asarray(answer))
+        self.answers.append(np.full(self.value_dim, np.nan) if answer is None else np.asarray(answer))
         error = float(nmae_per_posture(learner.posture, show.target)[0])
         out[PHASE2_RESULT] = {"set": show.set_key, "index": show.index, "nmae": error, "done": self.i + 1}
         self.i += 1

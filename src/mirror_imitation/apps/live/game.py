@@ -1,7 +1,8 @@
 """The imitation game of the authors' earlier work: a person imitates the robot in phase 1.
 
-The robot shows a posture p = G(z) (z uniform in [-r, r]^2, drawn from the
-babbling seed); the person in front of the camera imitates it; once the
+The robot shows a posture p, the next goal of the run's babbling policy
+(:class:`~mirror_imitation.experiment.goals.GoalChooser`, drawn from the
+babbling seed: G(z), a repertoire posture or a cover goal); the person in front of the camera imitates it; once the
 person has held still (the mean absolute difference of consecutive
 perceived frames stays below ``threshold`` for ``frames`` frames), the pair
 (F(image), H(p)) is offered to the memory through the shared
@@ -21,9 +22,9 @@ import numpy as np
 from mirror_imitation.apps.live.blackboard import Blackboard, Entry
 from mirror_imitation.apps.live.clock import PHASE, Agent
 from mirror_imitation.apps.live.messages import PAIRS, PHASE1_EVENT, TWIN_FRAME, Goal, Percept
-from mirror_imitation.core.joints import as_posture
+from mirror_imitation.core.joints import REST_POSTURE, as_posture
+from mirror_imitation.experiment.goals import GoalChooser
 from mirror_imitation.experiment.phase1 import Frame, Phase1Step
-from mirror_imitation.posture.codec import PostureCodec
 
 
 class GameAgent(Agent):
@@ -35,16 +36,14 @@ class GameAgent(Agent):
     def __init__(
         self,
         step: Phase1Step,
-        codec: PostureCodec,
-        rng: np.random.Generator,
+        chooser: GoalChooser,
         *,
-        latent_range: float,
         threshold: float,
         frames: int,
         cost: float,
     ) -> None:
-        self.phase1, self.codec, self.rng = step, codec, rng
-        self.latent_range, self.threshold, self.still_frames = latent_range, threshold, frames
+        self.phase1, self.chooser, self.codec = step, chooser, chooser.codec
+        self.threshold, self.still_frames = threshold, frames
         self.cost = cost
         self.shown: np.ndarray | None = None
         self.last: np.ndarray | None = None
@@ -58,13 +57,14 @@ class GameAgent(Agent):
         return "percept"
 
     def _next(self) -> Goal:
-        z = self.rng.uniform(-self.latent_range, self.latent_range, 2)
-        self.shown = as_posture(self.codec.decode(z))
-        return Goal.to(self.shown, latent=z)
+        goal = self.chooser.next(REST_POSTURE if self.shown is None else self.shown)
+        self.shown = as_posture(goal.posture)
+        return Goal.to(self.shown, latent=np.asarray(goal.latent, dtype=np.float64))
 
     def step(self, board: Blackboard, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Watch the person; store a pair at the end of each still spell."""
-        assert trigger is not None
+        if trigger is None:
+            return None
         percept: Percept = trigger.value
         if percept.frame.source != TWIN_FRAME or self.phase1.done:
             return None
@@ -81,7 +81,6 @@ class GameAgent(Agent):
         self.still += 1
         if not (self.armed and self.still >= self.still_frames):
             return out
-        assert self.shown is not None
         value = self.codec.encode(self.shown)
         event = self.phase1(Frame(self.offered, self.shown, value, percept.key))
         self.offered += 1

@@ -163,7 +163,7 @@ class LiveSession:
         self.association = AssociationAgent(
             Phase1Step(self.memory, [self.recorder]), pipe.codec, p1.max_frames, live.association_s
         )
-        self.driver = TwinDriver(self._shows(), live.hold_s, live.driver_period_s, p1.mirror)
+        self.driver = TwinDriver(self._shows(), live.hold_s, live.driver_period_s, p1.mirror, pipe.codec.latent_dim)
         if live.game and source is None:
             raise ValueError("the game needs a person to watch: give --source webcam[:N] or --source video FILE")
         self.perception = PerceptionAgent(
@@ -217,24 +217,13 @@ class LiveSession:
 
             game = GameAgent(
                 self.association.phase1,
-                self.pipe.codec,
-                np.random.default_rng(p1.seed),
-                latent_range=p1.latent_range,
+                self.pipe.goal_chooser(np.random.default_rng(p1.seed), first=False),
                 threshold=live.still_threshold,
                 frames=live.still_frames,
                 cost=live.babbling_s,
             )
             return [game]
-        first = self.sets["showcase"].latents if p1.present_test and "showcase" in self.sets.sets else None
-        babbling = BabblingAgent(
-            self.pipe.codec,
-            np.random.default_rng(p1.seed),
-            latent_range=p1.latent_range,
-            path=p1.path,
-            step_deg=p1.step_deg,
-            first=first,
-            cost=live.babbling_s,
-        )
+        babbling = BabblingAgent(self.pipe.babbling_policy(), cost=live.babbling_s)
         camera = CameraAgent(
             "mirror-camera",
             self._render(learner_view),
@@ -325,7 +314,9 @@ class LiveSession:
         if self.recorder.postures:
             record = self.recorder.record(not self.memory.full, phase1_s)
         else:
-            record = Phase1Record(np.zeros((0, 10)), np.zeros((0, 2)), np.zeros(0, bool), False, 0.0)
+            record = Phase1Record(
+                np.zeros((0, 10)), np.zeros((0, self.pipe.codec.latent_dim)), np.zeros(0, bool), False, 0.0
+            )
         imitations: dict[str, Imitation] = {}
         done = len(self.driver.taken)
         start = 0
@@ -361,7 +352,7 @@ class LiveSession:
             source_frames=0 if self.source is None else self._source_agent_frames(),
             source_index=np.array([g.frame_index for g in source_goals], dtype=int),
             source_postures=np.array([g.posture for g in source_goals]).reshape(-1, 10),
-            source_latents=np.array([g.latent for g in source_goals]).reshape(-1, 2),
+            source_latents=np.array([g.latent for g in source_goals]).reshape(-1, self.pipe.codec.latent_dim),
         )
 
     def _source_agent_frames(self) -> int:
