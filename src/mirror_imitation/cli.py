@@ -157,6 +157,7 @@ def _cmd_bench(args: argparse.Namespace) -> None:
 
     lists = {k: getattr(args, k) for k in ("bodies", "encoders", "batch_sizes", "workers", "rules")}
     numbers = {k: getattr(args, k) for k in ("frames", "repeats", "images", "t") if getattr(args, k) is not None}
+    numbers |= {k: tuple(getattr(args, k)) for k in ("foci", "focus_iou") if getattr(args, k) is not None}
     config = BenchConfig(**options_from_lists(lists), **numbers, **({"pooling": args.pooling} if args.pooling else {}))
     out = Path(args.out)
     if out.is_dir():
@@ -548,6 +549,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="bench.json", help="output JSON file (default bench.json)")
     p.add_argument("--bodies", default=None, help="body backends, comma-separated (default pybullet-icub)")
+    p.add_argument(
+        "--foci", nargs="+", default=None, help="foci to time, space-separated (default none motion align saliency)"
+    )
+    p.add_argument(
+        "--focus-iou",
+        nargs="+",
+        default=None,
+        metavar="SCENE",
+        help="also measure each focus's mask IoU against the renderer's mask on the twin before these scenes",
+    )
     p.add_argument(
         "--encoders", default=None, help="encoders, comma-separated (default dinov2-vits14,dinov2-vits14-int8)"
     )

@@ -32,6 +32,10 @@ def test_bench_config_refuses_nonsense() -> None:
         BenchConfig(frames=0)
     with pytest.raises(ValueError, match="worker counts"):
         BenchConfig(workers=(-1,))
+    with pytest.raises(ValueError, match="unknown focus 'blur'"):
+        BenchConfig(foci=("blur",))
+    with pytest.raises(ValueError, match="focus IoU scene"):
+        BenchConfig(focus_iou=("nowhere",))
     assert parse_list("1, 8", int) == (1, 8)
     with pytest.raises(ValueError, match="comma-separated"):
         parse_list(" , ")
@@ -42,6 +46,7 @@ def test_bench_writes_every_stage_for_every_option(tmp_path: Path, capsys: pytes
     out = tmp_path / "bench.json"
     argv = ["bench", "--out", str(out), "--encoders", "pixels:16,dinov2-vits14", "--batch-sizes", "1,2"]
     argv += ["--workers", "0,1", "--frames", "4", "--images", "2", "--repeats", "1", "--t", "10", "-q"]
+    argv += ["--foci", "none", "motion:warmup=4", "--focus-iou", "clean:background=brick"]
     assert main(argv) == 0
     data = json.loads(out.read_text())
     assert data["limits"]["ort_fp32_gflops"] > 0 and data["limits"]["ort_int8_gops"] > 0
@@ -57,6 +62,12 @@ def test_bench_writes_every_stage_for_every_option(tmp_path: Path, capsys: pytes
     assert len(phase1) == 4 and min(phase1.values()) > 0
     assert len(data["machine"]["load_before"]) == 3 and len(data["machine"]["load_after"]) == 3
     assert "frames/s" in capsys.readouterr().out
+    foci = {r["focus"]: r for r in data["focus"]}
+    assert set(foci) == {"none", "motion:crop=0,open=3,threshold=25,warmup=4"}
+    assert all(r["ms_per_frame"] > 0 for r in foci.values()) and foci["none"]["warmup_frames"] == 0
+    iou = {r["focus"].split(":")[0]: r for r in data["focus_iou"]}
+    assert set(iou) == {"none", "motion"} and iou["none"]["recall"] == 1.0
+    assert iou["motion"]["iou_moving"] > iou["none"]["iou_moving"] and iou["motion"]["precision"] > 0.5
 
 
 def test_bench_refuses_a_folder_as_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -18,7 +18,9 @@ round after round, and the median of the rounds is kept):
 - ``query``: one memory read A(q) at t pairs for each association rule;
 - ``phase1``: frames a second of phase 1 end to end (babbling, rendering,
   encoding, H, the memory's decision) for each backend, encoder and number of
-  render workers.
+  render workers;
+- ``focus``: each focus's fit and milliseconds a frame, and (``focus_iou``
+  scenes) its mask IoU against the renderer's (see :mod:`mirror_imitation.apps.focusbench`).
 
 The machine's load (``os.getloadavg``) is recorded before and after, since
 the numbers mean little without it.
@@ -39,15 +41,18 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import __version__, fileio
+from mirror_imitation.apps.focusbench import bench_foci, focus_lines, iou_table
 from mirror_imitation.core.joints import PAPER_RANGES_DEG
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser
 from mirror_imitation.experiment.phase1 import run_phase1
 from mirror_imitation.perception import ImageEncoder, make_encoder
+from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.perception.quantized import quiet_root_warnings
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import make_body
 from mirror_imitation.sim.scene import Appearance, Camera
+from mirror_imitation.sim.scenes import check_scene_spec
 
 VIT_SHAPES: dict[str, tuple[int, int, int]] = {
     "dinov2-vits14": (14, 12, 384),
@@ -75,6 +80,8 @@ class BenchConfig:
     rules: tuple[str, ...] = ("dot", "cosine")
     t: int = 100
     gemm_size: int = 768
+    foci: tuple[str, ...] = ("none", "motion", "align", "saliency")
+    focus_iou: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("images", "frames", "repeats", "t", "gemm_size"):
@@ -85,6 +92,10 @@ class BenchConfig:
             raise ValueError("bench needs at least one body, encoder, batch size and worker count")
         if any(b < 1 for b in self.batch_sizes) or any(w < 0 for w in self.workers):
             raise ValueError("batch sizes must be >= 1 and worker counts >= 0")
+        for focus in self.foci:
+            parse_focus(focus)
+        for scene in self.focus_iou:
+            check_scene_spec(scene, "a focus IoU scene")
 
 
 def vit_gmac(size: int, patch: int = 14, blocks: int = 12, width: int = 384, mlp_ratio: int = 4) -> float:
@@ -316,6 +327,8 @@ class BenchResult:
     phase1: list[dict[str, Any]]
     seconds: float = 0.0
     notes: list[str] = field(default_factory=list)
+    focus: list[dict[str, Any]] = field(default_factory=list)
+    focus_iou: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""
@@ -329,6 +342,8 @@ class BenchResult:
             "decode_ms": self.codec["decode_ms"],
             "query": self.codec["query"],
             "phase1": self.phase1,
+            "focus": self.focus,
+            "focus_iou": self.focus_iou,
             "seconds": self.seconds,
         }
 
@@ -350,8 +365,12 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
     codec_rows = bench_codec_and_query(config, codec, postures)
     say("phase 1 end to end")
     phase1 = bench_phase1(config, codec)
+    say("foci")
+    foci = bench_foci(config.foci, images, config.repeats)
+    iou = iou_table([f for f in config.foci if f != "none"] + ["none"], config.focus_iou) if config.focus_iou else []
     info["load_after"] = list(os.getloadavg())
-    return BenchResult(config, info, limits, render, encode, codec_rows, phase1, time.perf_counter() - start)
+    seconds = time.perf_counter() - start
+    return BenchResult(config, info, limits, render, encode, codec_rows, phase1, seconds, [], foci, iou)
 
 
 def table(result: BenchResult) -> str:
@@ -372,7 +391,7 @@ def table(result: BenchResult) -> str:
         f"phase 1 {r['body']:<14} {r['encoder']:<20} workers {r['render_workers']}  {r['frames_per_s']:6.2f} frames/s"
         for r in result.phase1
     ]
-    return "\n".join(lines)
+    return "\n".join(lines + focus_lines(result.focus, result.focus_iou))
 
 
 def write_bench(result: BenchResult, out: str | Path) -> Path:

@@ -41,22 +41,25 @@ def encode_frames(
     encoder: ImageEncoder,
     codec: PostureCodec,
     flip: bool = False,
+    masks: np.ndarray | None = None,
 ) -> list[Frame]:
     """The frames of rendered ``images`` in ``postures``, numbered from ``start``.
 
     With ``flip`` each frame is followed by its flipped twin (see the module docstring).
     Behind a focus (see :mod:`~mirror_imitation.perception.focused`) every
     frame also carries its keep fraction; a flipped frame is focused with the
-    stream's focus mirrored.
+    stream's focus mirrored. ``masks`` are the renderer's robot masks of the
+    images, for a focus that reads them (``oracle``).
     """
     stack = np.stack(postures)
-    keys, keep = encode_kept(encoder, images)
+    keys, keep = encode_kept(encoder, images, masks)
     values = codec.encode(stack)
     if not flip:
         return [Frame(start + i, stack[i], values[i], keys[i], _at(keep, i)) for i in range(len(stack))]
     mirrored = mirror_posture(stack)
     flipped = np.ascontiguousarray(np.asarray(images)[:, :, ::-1])
-    flipped_keys, flipped_keep = encode_kept(flipped_encoder(encoder), flipped)
+    flipped_masks = None if masks is None else np.ascontiguousarray(masks[:, :, ::-1])
+    flipped_keys, flipped_keep = encode_kept(flipped_encoder(encoder), flipped, flipped_masks)
     flipped_values = codec.encode(mirrored)
     out = []
     for i in range(len(stack)):

@@ -136,6 +136,7 @@ def observe(
     limit: int,
     chunk: int = ENCODE_CHUNK,
     flip: bool = False,
+    masks: bool = False,
 ) -> Iterator[Frame]:
     """Frames of a posture stream that moves ``body``: render each posture, encode images in chunks.
 
@@ -143,22 +144,30 @@ def observe(
     together gives the same keys as encoding each alone (the encoders are
     batch-independent), so the frames do not depend on ``chunk``. With
     ``flip`` every rendered frame is followed by its flipped twin (see
-    :func:`~mirror_imitation.experiment.frames.encode_frames`).
+    :func:`~mirror_imitation.experiment.frames.encode_frames`). With ``masks``
+    each frame is rendered with the renderer's robot mask, which the encoder's
+    focus reads (the ``oracle`` focus).
     """
     stream = iter(postures)
     index = 0
     per_image = 2 if flip else 1
     while index < limit:
-        batch, images = [], []
+        batch, images, found = [], [], []
         want = min(chunk, -(-(limit - index) // per_image))
         for posture in stream:
             batch.append(posture)
-            images.append(body.render())
+            if masks:
+                image, mask = body.render_with_mask()
+                found.append(mask)
+            else:
+                image = body.render()
+            images.append(image)
             if len(batch) == want:
                 break
         if not batch:
             return
-        for frame in encode_frames(index, batch, np.stack(images), encoder, codec, flip):
+        stacked = np.stack(found) if masks else None
+        for frame in encode_frames(index, batch, np.stack(images), encoder, codec, flip, stacked):
             if frame.index >= limit:
                 return
             yield frame
@@ -189,6 +198,7 @@ def run_phase1(
     backend: str = DEFAULT_BODY,
     keep_keys: bool = False,
     flip: bool = False,
+    masks: bool = False,
 ) -> Phase1Record:
     """Phase 1 at the mirror (Algorithm 1): fill ``memory`` with up to its capacity of pairs.
 
@@ -199,12 +209,13 @@ def run_phase1(
     encodes: the same frames bit for bit, sooner (see
     :mod:`mirror_imitation.experiment.overlap`). ``keep_keys`` keeps every
     frame's key in the record (self-calibration reads them); ``flip`` adds
-    each frame's flipped twin (see :func:`observe`).
+    each frame's flipped twin and ``masks`` renders each frame's robot mask
+    for the encoder's focus (see :func:`observe`; it renders here, never in workers).
     """
     t0 = time.perf_counter()
     stream = babble(body, policy)
     recorder = Phase1Recorder(keep_keys=keep_keys)
-    if render_workers:
+    if render_workers and not masks:
         from mirror_imitation.experiment.overlap import observe_overlapped
 
         frames = observe_overlapped(
@@ -219,7 +230,7 @@ def run_phase1(
             flip=flip,
         )
     else:
-        frames = observe(body, encoder, codec, stream, limit=max_frames, flip=flip)
+        frames = observe(body, encoder, codec, stream, limit=max_frames, flip=flip, masks=masks)
     with closing(frames):
         replay(frames, memory, [recorder, *sinks])
     return recorder.record(not memory.full, time.perf_counter() - t0)

@@ -38,21 +38,30 @@ class TwinSource:
     """The twin robot showing ``postures`` one after the other: an :class:`ImageSource`.
 
     An image in which every pixel is background (the camera misses the twin)
-    is reported once as a warning: the imitation of it means nothing.
+    is reported once as a warning: the imitation of it means nothing. With
+    ``masks`` every image is rendered with the renderer's robot mask, kept in
+    :attr:`masks` (for the ``oracle`` focus).
     """
 
-    def __init__(self, twin: Body, postures: np.ndarray) -> None:
+    def __init__(self, twin: Body, postures: np.ndarray, masks: bool = False) -> None:
         self.twin = twin
         self.postures = np.atleast_2d(postures)
+        self.with_masks = masks
+        self.masks: list[np.ndarray] = []
 
     def __len__(self) -> int:
         return len(self.postures)
 
     def __iter__(self) -> Iterator[np.ndarray]:
         warned = False
+        self.masks = []
         for posture in self.postures:
             self.twin.set_posture(posture)
-            image = self.twin.render()
+            if self.with_masks:
+                image, mask = self.twin.render_with_mask()
+                self.masks.append(mask)
+            else:
+                image = self.twin.render()
             if not warned and background_fraction(image, self.twin.appearance) == 1.0:
                 log.warning(
                     "the twin is not in view (camera offset %s): its image is only background; check --camera-offset",
@@ -97,7 +106,8 @@ def imitate(
         images.append(image)
         if progress:
             progress(1)
-    keys, keep = encode_kept(encoder, np.stack(images))
+    masks = getattr(source, "masks", None) or None
+    keys, keep = encode_kept(encoder, np.stack(images), None if masks is None else np.stack(masks))
     result = answer(keys, memory, codec, keep)
     for posture in result.taken:
         imitator.set_posture(posture)

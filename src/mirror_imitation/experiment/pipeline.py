@@ -128,12 +128,13 @@ class Pipeline:
     def learner_focus(self, learner: Body) -> FittedFocus:
         """The focus fitted to phase 1's stream from the learner's own babbling warm-up (fitted once)."""
         if "learner" not in self._fitted:
-            from mirror_imitation.experiment.warmup import learner_warmup_postures, render_warmup
+            from mirror_imitation.experiment.warmup import learner_warmup_rng, render_warmup
 
             spec = self.focus
             images = masks = None
             if spec.warmup:
-                postures = learner_warmup_postures(self.config, self.codec, spec.warmup)
+                chooser = self.goal_chooser(learner_warmup_rng(self.config), first=False)
+                postures = chooser.postures(learner.posture, spec.warmup)
                 images, masks = render_warmup(learner, postures, spec.needs_masks)
             self._fitted["learner"] = fit_focus(spec, images, masks)
         return self._fitted["learner"]
@@ -229,6 +230,7 @@ class Pipeline:
             backend=self.config.body.backend,
             keep_keys=self.config.memory.calibrate == "frames",
             flip=self.config.phase1.flip,
+            masks=self.focus.needs_masks,
         )
 
     def for_phase2(self, memory: AssociativeMemory, record: Phase1Record) -> tuple[AssociativeMemory, float | None]:
@@ -246,7 +248,8 @@ class Pipeline:
         out = {}
         encoder = self.stream_encoder(self.twin_focus(twin, imitator))
         for key, ts in self.test_sets.items():
-            out[key] = imitate(TwinSource(twin, ts.shown), imitator, encoder, self.codec, memory, progress)
+            source = TwinSource(twin, ts.shown, self.focus.needs_masks)
+            out[key] = imitate(source, imitator, encoder, self.codec, memory, progress)
         return out, time.perf_counter() - t0
 
     def score(

@@ -1,9 +1,10 @@
 """The warm-ups a focus is fitted from: a few frames of each stream, drawn outside what is measured.
 
-- Phase 1: W goal postures of the robot's own babbling at the mirror
-  (:func:`learner_warmup_postures`), drawn with a random stream of their own
-  (seeded by the babbling seed and :data:`WARMUP_SALT`), so the babbling
-  itself is unchanged; rendered by the learner body.
+- Phase 1: W goal postures of the robot's own babbling policy at the mirror
+  (its :class:`~mirror_imitation.experiment.goals.GoalChooser`), drawn from a
+  random stream of their own (:func:`learner_warmup_rng`: the babbling seed
+  and :data:`WARMUP_SALT`), so the babbling itself is unchanged; rendered by
+  the learner body.
 - Phase 2: W postures of the babbling dataset's train split (disjoint from
   the test and validation postures, :func:`twin_warmup_postures`), shown the
   way the test postures are shown (mirrored, projected or raw), rendered by
@@ -32,19 +33,9 @@ def _train_split(config: ExperimentConfig) -> np.ndarray:
     return load_or_build(config.dataset_config()).train
 
 
-def learner_warmup_postures(config: ExperimentConfig, codec: PostureCodec, n: int) -> np.ndarray:
-    """``n`` goal postures of phase 1's babbling policy, from a random stream of their own.
-
-    The goals are those the babbling goes to: postures of the train split
-    (``goals`` postures or cover) or G(z) for z uniform in the latent box.
-    """
-    p1 = config.phase1
-    rng = np.random.default_rng([WARMUP_SALT, 1, p1.seed])
-    if p1.goals == "latent":
-        z = rng.uniform(-p1.latent_range, p1.latent_range, (n, codec.latent_dim))
-        return as_postures(codec.decode(z))
-    train = _train_split(config)
-    return as_postures(train[rng.choice(len(train), size=n, replace=False)])
+def learner_warmup_rng(config: ExperimentConfig) -> np.random.Generator:
+    """The random stream phase 1's warm-up goals are drawn from (its own, not the babbling's)."""
+    return np.random.default_rng([WARMUP_SALT, 1, config.phase1.seed])
 
 
 def twin_warmup_postures(config: ExperimentConfig, codec: PostureCodec, n: int) -> np.ndarray:

@@ -51,11 +51,13 @@ class FocusSpec:
 @dataclass(frozen=True)
 class FocusOutput:
     """A focused batch: the ``images`` (N, H, W, 3) uint8, the fraction of pixels each ``keep`` s (N,),
-    and the body's column per frame, ``split`` (N,), where per-arm keys cut the image."""
+    the body's column per frame, ``split`` (N,), where per-arm keys cut the image, and the
+    ``masks`` (N, H, W) the focus kept, in the input images' own frame (before any shift or crop)."""
 
     images: np.ndarray
     keep: np.ndarray
     split: np.ndarray
+    masks: np.ndarray
 
 
 def opened(masks: np.ndarray, size: int) -> np.ndarray:
@@ -160,8 +162,9 @@ class FittedFocus:
         batch = as_image_batch(images)
         n, h, w = batch.shape[:3]
         if self.identity:
-            return FocusOutput(batch, np.ones(n), np.full(n, w / 2.0))
+            return FocusOutput(batch, np.ones(n), np.full(n, w / 2.0), np.ones((n, h, w), dtype=bool))
         kept = opened(self.masks(batch, masks), int(dict(self.spec.params).get("open", 1)))
+        found = kept
         out = paste(batch, kept)
         out, kept = shift_images(out, kept, *self.shift)
         if self.column is None:
@@ -170,7 +173,7 @@ class FittedFocus:
             split = np.full(n, self.column + self.shift[1])
         if dict(self.spec.params).get("crop", 0):
             out, split = crop_to_masks(out, kept, split)
-        return FocusOutput(out, kept.reshape(n, -1).mean(axis=1), split)
+        return FocusOutput(out, kept.reshape(n, -1).mean(axis=1), split, found)
 
     def flipped(self) -> FittedFocus:
         """The same focus for the left-right flipped view of the stream."""

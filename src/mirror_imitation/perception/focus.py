@@ -111,7 +111,7 @@ PARAMS: dict[str, dict[str, Param]] = {
 
 
 FOCI: Registry[Any] = Registry("focus", "mirror_imitation.foci")
-"""Foci by name; each target is ``fit(spec, images, masks, reference) -> FittedFocus``."""
+"""Foci by name; each target is ``fit(spec, images, masks, reference, warn=True) -> FittedFocus``."""
 
 
 def parse_focus(spec: object) -> FocusSpec:
@@ -200,17 +200,23 @@ def _moving_masks(images: np.ndarray, background: np.ndarray, spec: FocusSpec) -
     return opened(diff > float(spec.get("threshold")), int(spec.get("open")))
 
 
-def fit_none(spec: FocusSpec, images: np.ndarray | None, masks: np.ndarray | None, reference: Any) -> FittedFocus:
+def fit_none(
+    spec: FocusSpec, images: np.ndarray | None, masks: np.ndarray | None, reference: Any, warn: bool = True
+) -> FittedFocus:
     """The identity focus."""
     return Unfocused(spec)
 
 
 def fit_motion(
-    spec: FocusSpec, images: np.ndarray | None, masks: np.ndarray | None, reference: np.ndarray | None
+    spec: FocusSpec,
+    images: np.ndarray | None,
+    masks: np.ndarray | None,
+    reference: np.ndarray | None,
+    warn: bool = True,
 ) -> FittedFocus:
     """``motion`` and ``align``: the warm-up's median background, its occupancy, the body's column, the shift.
 
-    A warm-up in which (almost) nothing moves gives a warning and the identity focus.
+    A warm-up in which (almost) nothing moves gives a warning (unless not ``warn``) and the identity focus.
     """
     if images is None or len(images) < 2:
         raise ValueError(f"focus {spec.name!r} needs a warm-up of at least 2 frames")
@@ -218,7 +224,7 @@ def fit_motion(
     background = np.median(batch, axis=0).astype(np.float32)
     occupancy = _moving_masks(batch, background, spec).mean(axis=0)
     if occupancy.mean() < MIN_MOVING:
-        log.warning(
+        (log.warning if warn else log.debug)(
             "focus %s: nothing moved in the %d warm-up frames (%.4f of the pixels); this stream is not focused",
             spec.canonical,
             len(batch),
@@ -231,7 +237,9 @@ def fit_motion(
     return MotionFocus(spec, background, occupancy=occupancy, column=body_column(occupancy), shift=shift)
 
 
-def fit_oracle(spec: FocusSpec, images: np.ndarray | None, masks: np.ndarray | None, reference: Any) -> FittedFocus:
+def fit_oracle(
+    spec: FocusSpec, images: np.ndarray | None, masks: np.ndarray | None, reference: Any, warn: bool = True
+) -> FittedFocus:
     """``oracle``: the body's column from the warm-up's masks (the middle without them)."""
     if masks is None or len(masks) == 0:
         return OracleFocus(spec)
@@ -262,7 +270,13 @@ def fit_focus(
     warmup_images: np.ndarray | None = None,
     warmup_masks: np.ndarray | None = None,
     reference: np.ndarray | None = None,
+    *,
+    warn: bool = True,
 ) -> FittedFocus:
-    """Fit a focus to one stream from its warm-up frames (and masks); ``reference``: the occupancy to align to."""
+    """Fit a focus to one stream from its warm-up frames (and masks); ``reference``: the occupancy to align to.
+
+    ``warn``: log a warning when the warm-up saw nothing move (a running focus refits quietly).
+    """
     parsed = spec if isinstance(spec, FocusSpec) else parse_focus(spec)
-    return FOCI.load(parsed.name)(parsed, warmup_images, warmup_masks, reference)  # type: ignore[no-any-return]
+    fit = FOCI.load(parsed.name)
+    return fit(parsed, warmup_images, warmup_masks, reference, warn=warn)  # type: ignore[no-any-return]

@@ -58,10 +58,15 @@ class FocusedEncoder:
         return f"FocusedEncoder({self.inner!r}, {self.focus!r})"
 
 
-def encode_kept(encoder: object, images: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-    """Keys of ``images`` and, behind a focus, each one's keep fraction (``None`` for a plain encoder)."""
+def encode_kept(
+    encoder: object, images: np.ndarray, masks: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Keys of ``images`` and, behind a focus, each one's keep fraction (``None`` for a plain encoder).
+
+    ``masks``: the renderer's robot masks of the images, for a focus that reads them.
+    """
     if isinstance(encoder, FocusedEncoder):
-        return encoder.encode_kept(images)
+        return encoder.encode_kept(images, masks)
     return encoder.encode(images), None  # type: ignore[attr-defined]
 
 

@@ -71,6 +71,8 @@ class SaliencyFocus(FittedFocus):
         return self
 
 
-def fit_saliency(spec: FocusSpec, images: np.ndarray | None, masks: np.ndarray | None, reference: Any) -> FittedFocus:
+def fit_saliency(
+    spec: FocusSpec, images: np.ndarray | None, masks: np.ndarray | None, reference: Any, warn: bool = True
+) -> FittedFocus:
     """The saliency focus (it takes no warm-up)."""
     return SaliencyFocus(spec, SaliencyModel())

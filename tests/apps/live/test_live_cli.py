@@ -27,6 +27,7 @@ def _error(capsys) -> str:
         (["--resume", "x"], "cannot be resumed"),
         (["--source", "radio"], "--source"),
         (["--serve", "--port", "70000"], "--port must be in 0..65535"),
+        (["--focus", "oracle"], "needs the renderer's masks, which live frames do not carry"),
     ],
 )
 def test_bad_input_is_one_error_line_and_no_folder(tmp_path, capsys, extra, message) -> None:
@@ -76,3 +77,13 @@ def test_live_prints_its_summary(tmp_path, capsys) -> None:
     assert main(["live", *SMALL, "--joint-speed", "180", "--hold", "0.3", "--out", str(out)]) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("NMAE ") and "5 pairs" in last and "status done" in last and str(out) in last
+
+
+def test_live_runs_behind_a_running_motion_focus(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    argv = ["live", *SMALL, "--focus", "motion:warmup=6", "--joint-speed", "180", "--hold", "0.3"]
+    assert main([*argv, "--out", str(out)]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "5 pairs" in last and "status done" in last
+    memory = AssociativeMemory.load(out / "memory.npz")
+    assert memory.encoder == "pixels:16|focus=motion:crop=0,open=3,threshold=25,warmup=6"

@@ -47,6 +47,8 @@ from mirror_imitation.core.joints import REST_POSTURE, as_posture, mirror_postur
 from mirror_imitation.experiment.goals import BabblingPolicy
 from mirror_imitation.experiment.phase1 import Frame, Phase1Step
 from mirror_imitation.perception import ImageEncoder
+from mirror_imitation.perception.focus import parse_focus
+from mirror_imitation.perception.running import RunningEncoder, RunningFocus
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim.motion import steps_at_speed
 
@@ -134,13 +136,22 @@ class CameraAgent(Agent):
 
 
 class PerceptionAgent(Agent):
-    """Encodes the newest frame of the phase's camera whenever it is free; the frames it missed are dropped."""
+    """Encodes the newest frame of the phase's camera whenever it is free; the frames it missed are dropped.
+
+    With a ``focus`` other than ``none`` each camera's frames are encoded behind a
+    :class:`~mirror_imitation.perception.running.RunningFocus` of that camera (a
+    ring-buffer median of its recent frames); ``align`` aligns the later cameras to phase 1's.
+    """
 
     name = "perception"
     writes = frozenset({PERCEPT})
 
-    def __init__(self, encoder: ImageEncoder, sources: Mapping[int, str], cost: float) -> None:
+    def __init__(self, encoder: ImageEncoder, sources: Mapping[int, str], cost: float, focus: str = "none") -> None:
         self.encoder = encoder
+        self.focus = focus
+        if parse_focus(focus).needs_masks:
+            raise ValueError(f"the focus {focus!r} needs the renderer's masks, which live frames do not carry")
+        self.running: dict[str, RunningEncoder] = {}
         self.sources = dict(sources)
         self.reads = frozenset(self.sources.values())
         self.cost = cost
@@ -156,11 +167,26 @@ class PerceptionAgent(Agent):
         """Encode the newest frame."""
         assert trigger is not None
         frame: CameraFrame = trigger.value
-        key = self.encoder.encode(frame.image[None])[0]
+        key = self.encoder_for(frame.source).encode(frame.image[None])[0]
         dropped = frame.index - self.last_index.get(frame.source, -1) - 1
         self.last_index[frame.source] = frame.index
         self.dropped += dropped
         return {PERCEPT: Percept(key, frame, dropped)}
+
+    def encoder_for(self, source: str) -> ImageEncoder:
+        """The encoder of one camera's frames: the bare encoder, or behind that camera's running focus."""
+        if self.focus == "none":
+            return self.encoder
+        if source not in self.running:
+            first = self.sources.get(min(self.sources))
+
+            def reference() -> np.ndarray | None:
+                mirror = self.running.get(first) if first is not None else None
+                return None if mirror is None else mirror.focus.occupancy
+
+            focus = RunningFocus(self.focus, reference=None if source == first else reference)
+            self.running[source] = RunningEncoder(self.encoder, focus)
+        return self.running[source]
 
 
 class AssociationAgent(Agent):

@@ -35,6 +35,7 @@ from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FI
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline, build
+from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.sim.scene import Camera
 
 log = logging.getLogger(__name__)
@@ -92,6 +93,11 @@ def run_live(
     tell = announce or (lambda text: print(text, file=sys.stderr))
     if live.game and (source is None or source.kind == "twin"):
         raise ValueError("--game needs a person to watch: give --source webcam[:N] or --source video FILE")
+    if parse_focus(config.perception.focus).needs_masks:
+        raise ValueError(
+            f"the focus {config.perception.focus!r} needs the renderer's masks, which live frames do not carry; "
+            "use motion, align or saliency"
+        )
     out = check_new_out(out, "live")
     if serve is not None:
         from mirror_imitation.apps.live.server import require_server

@@ -170,6 +170,7 @@ class LiveSession:
             pipe.encoder,
             {1: TWIN_FRAME if live.game else MIRROR_FRAME, 2: TWIN_FRAME},
             live.perception_cost(pipe.encoder.name),
+            pipe.config.perception.focus,
         )
         learner_view = BodyView(self.learner)
         self.agents: list[Agent] = [

@@ -37,6 +37,8 @@ from mirror_imitation.sim.scenes import Scene, background_kind, parse_scene
 log = logging.getLogger(__name__)
 
 FORMAT_VERSION = 1
+WARMUP_DRAW = 2
+"""The version of how a focus's warm-up postures are drawn (part of a focused recording's name)."""
 
 
 def recordings_dir() -> Path:
@@ -57,6 +59,7 @@ def _keys(config: ExperimentConfig) -> dict[str, Any]:
         out["halves"] = True
     if config.perception.focus != "none":
         out["focus"] = config.perception.focus
+        out["warmup_draw"] = WARMUP_DRAW
     return out
 
 
@@ -200,7 +203,8 @@ def record_stream(config: ExperimentConfig, n_frames: int, pipe: Pipeline | None
             if not np.array_equal(next(stream), old["postures"][i]):  # type: ignore[index]
                 raise RuntimeError(f"the cached recording {path} does not match its stream; delete it")
         more = n_frames - have + (flip and (n_frames - have) % 2)  # a flipped stream stays in whole pairs
-        frames = list(observe(body, encoder, pipe.codec, stream, limit=more, flip=flip))
+        masks = pipe.focus.needs_masks
+        frames = list(observe(body, encoder, pipe.codec, stream, limit=more, flip=flip, masks=masks))
     finally:
         body.close()
     new = {
@@ -243,7 +247,8 @@ def record_twin(config: ExperimentConfig, pipe: Pipeline | None = None) -> TwinR
     try:
         encoder = pipe.stream_encoder(pipe.twin_focus(twin, learner))
         encoded = {
-            key: encode_kept(encoder, np.stack(list(TwinSource(twin, ts.shown)))) for key, ts in pipe.test_sets.items()
+            key: _twin_keys(encoder, TwinSource(twin, ts.shown, pipe.focus.needs_masks))
+            for key, ts in pipe.test_sets.items()
         }
     finally:
         twin.close()
@@ -254,6 +259,12 @@ def record_twin(config: ExperimentConfig, pipe: Pipeline | None = None) -> TwinR
     arrays = {f"keys/{k}": v for k, v in keys.items()} | {f"keep/{k}": v for k, v in keep.items()}
     fileio.write_npz(path, spec=np.array(json.dumps(twin_spec(config), sort_keys=True)), **arrays)
     return TwinRecording(keys, keep or None)
+
+
+def _twin_keys(encoder: object, source: TwinSource) -> tuple[np.ndarray, np.ndarray | None]:
+    """The keys (and keep fractions) of every image the twin shows, as phase 2 encodes them."""
+    images = np.stack(list(source))
+    return encode_kept(encoder, images, np.stack(source.masks) if source.masks else None)
 
 
 def cache_report() -> dict[str, float]:
