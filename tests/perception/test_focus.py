@@ -186,3 +186,13 @@ def test_motion_on_real_renders_finds_the_arms_before_a_photo() -> None:
     brick, clean = (np.any(outs[s].images != 255, -1) for s in ("clean:background=brick", "clean"))
     assert (brick & clean).sum() / (brick | clean).sum() > 0.6  # the photo is gone, the arms stay
     assert abs(outs["clean"].split[0] - 48) < 6
+
+
+def test_a_config_refuses_a_warmup_longer_than_a_stream() -> None:
+    from mirror_imitation.experiment.config import ExperimentConfig
+
+    with pytest.raises(ValueError, match="longer than the phase-1 stream"):
+        ExperimentConfig.from_preset("imitate", focus="motion:warmup=300", max_frames=250)
+    with pytest.raises(ValueError, match="longer than the twin's warm-up stream"):
+        ExperimentConfig.from_preset("imitate", focus="motion:warmup=30", dataset_n=24)
+    assert ExperimentConfig.from_preset("imitate", focus="motion").perception.focus.startswith("motion:crop=0")

@@ -400,6 +400,12 @@ class ExperimentConfig:
                 f"the focus's warm-up of {warmup} frames is longer than the phase-1 stream (max_frames "
                 f"{self.phase1.max_frames}); give the focus a shorter warmup= or raise max_frames"
             )
+        train = self.posture.dataset_n - self.posture.dataset_n // 6
+        if warmup > train:
+            raise ValueError(
+                f"the focus's warm-up of {warmup} frames is longer than the twin's warm-up stream (the {train} "
+                "postures of the dataset's train split); give the focus a shorter warmup="
+            )
         if self.phase1.max_frames < self.memory.t:
             raise ValueError(
                 f"max_frames (--max-frames, the phase-1 safety cap) must be >= t ({self.memory.t}), got {self.phase1.max_frames}"

@@ -61,14 +61,19 @@ class FocusOutput:
 
 
 def opened(masks: np.ndarray, size: int) -> np.ndarray:
-    """Binary opening of each (H, W) mask of (N, H, W) with a ``size`` x ``size`` square (1: unchanged)."""
+    """Binary opening of each (H, W) mask of (N, H, W) with a ``size`` x ``size`` square (1: unchanged).
+
+    An erosion then a dilation, outside the image counting as empty, done with
+    separable minimum and maximum filters (for an odd size, exactly scipy's
+    ``binary_opening`` with that square, a few times faster).
+    """
     if size <= 1:
         return masks
     from scipy import ndimage
 
-    structure = np.zeros((1, size, size), dtype=bool)
-    structure[0] = True
-    return ndimage.binary_opening(masks, structure=structure)
+    box = (1, size, size)
+    eroded = ndimage.minimum_filter(np.asarray(masks, dtype=np.uint8), size=box, mode="constant", cval=0)
+    return ndimage.maximum_filter(eroded, size=box, mode="constant", cval=0).astype(bool)  # type: ignore[no-any-return]
 
 
 def body_column(occupancy: np.ndarray) -> float:
@@ -89,8 +94,9 @@ def body_column(occupancy: np.ndarray) -> float:
 
 
 def paste(images: np.ndarray, masks: np.ndarray) -> np.ndarray:
-    """Kept pixels of ``images`` on a white field."""
-    return np.where(masks[..., None], images, np.uint8(WHITE)).astype(np.uint8)
+    """Kept pixels of ``images`` on a white field (a pixel not kept becomes 255 in every channel)."""
+    white = (~np.asarray(masks, dtype=bool)).view(np.uint8) * np.uint8(WHITE)
+    return np.maximum(images, white[..., None])  # type: ignore[no-any-return]
 
 
 def shift_images(images: np.ndarray, masks: np.ndarray, dy: int, dx: int) -> tuple[np.ndarray, np.ndarray]:

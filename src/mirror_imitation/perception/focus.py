@@ -156,12 +156,11 @@ class MotionFocus(FittedFocus):
     def __init__(self, spec: FocusSpec, background: np.ndarray, **kwargs: Any) -> None:
         super().__init__(spec, **kwargs)
         self.background = background
-        self.threshold = float(spec.get("threshold"))
+        self.low, self.high = moving_bounds(background, float(spec.get("threshold")))
 
     def masks(self, images: np.ndarray, masks: np.ndarray | None) -> np.ndarray:
         """Pixels whose largest channel differs from the background by more than the threshold."""
-        diff = np.abs(images.astype(np.float32) - self.background[None])
-        return diff.max(axis=-1) > self.threshold  # type: ignore[no-any-return]
+        return moving(images, self.low, self.high)
 
     def flipped(self) -> FittedFocus:
         """The focus of the mirrored stream: background, occupancy, column and shift mirrored."""
@@ -195,9 +194,27 @@ class OracleFocus(FittedFocus):
         return OracleFocus(self.spec, occupancy=occ, column=column)
 
 
+def moving_bounds(background: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """uint8 bounds (low, high) such that a pixel value v differs from the background by more than the
+    threshold exactly when v < low or v > high (so the test runs in uint8, with no float image)."""
+    low = np.clip(np.ceil(background - threshold), 0, 255).astype(np.uint8)
+    high = np.clip(np.floor(background + threshold), 0, 255).astype(np.uint8)
+    return low, high
+
+
+def moving(images: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """The pixels (N, H, W) of uint8 images some channel of which lies outside [low, high]."""
+    out = np.zeros(images.shape[:-1], dtype=bool)
+    for c in range(images.shape[-1]):
+        channel = images[..., c]
+        out |= channel < low[..., c]
+        out |= channel > high[..., c]
+    return out
+
+
 def _moving_masks(images: np.ndarray, background: np.ndarray, spec: FocusSpec) -> np.ndarray:
-    diff = np.abs(images.astype(np.float32) - background[None]).max(axis=-1)
-    return opened(diff > float(spec.get("threshold")), int(spec.get("open")))
+    low, high = moving_bounds(background, float(spec.get("threshold")))
+    return opened(moving(images, low, high), int(spec.get("open")))
 
 
 def fit_none(
