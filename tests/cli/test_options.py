@@ -1,0 +1,69 @@
+"""Every option of every subcommand keeps its name, default, choices and kind (tests/data/cli_options.json).
+
+The snapshot was taken from the hand-written parser before the options of
+``run``, ``live`` and ``study`` were generated from the config's field
+metadata; it proves no option was lost or changed on the way. New options
+may be added; to record them, rerun ``python tests/cli/test_options.py``.
+"""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from mirror_imitation.cli import build_parser
+
+SNAPSHOT = Path(__file__).resolve().parent.parent / "data" / "cli_options.json"
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    actions = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return dict(actions[0].choices) if actions else {}
+
+
+def _describe(action: argparse.Action) -> dict[str, Any]:
+    return json.loads(
+        json.dumps(
+            {
+                "kind": type(action).__name__,
+                "default": action.default,
+                "choices": sorted(action.choices) if action.choices is not None else None,
+                "nargs": action.nargs,
+                "required": action.required,
+            }
+        )
+    )
+
+
+def options() -> dict[str, dict[str, dict[str, Any]]]:
+    """Each subcommand's options (the positionals under their dest) and how each behaves."""
+    found: dict[str, dict[str, dict[str, Any]]] = {}
+    for name, sub in sorted(_subparsers(build_parser()).items()):
+        found[name] = {}
+        for action in sub._actions:
+            for option in action.option_strings or [action.dest]:
+                found[name][option] = _describe(action)
+    return found
+
+
+def test_no_option_was_lost_or_changed() -> None:
+    before = json.loads(SNAPSHOT.read_text(encoding="utf-8"))
+    now = options()
+    assert sorted(set(before) - set(now)) == [], "subcommands were lost"
+    lost = [f"{cmd} {opt}" for cmd, opts in before.items() for opt in opts if opt not in now[cmd]]
+    assert lost == [], f"options were lost: {lost}"
+    changed = {
+        f"{cmd} {opt}": (old, now[cmd][opt])
+        for cmd, opts in before.items()
+        for opt, old in opts.items()
+        if now[cmd][opt] != old
+    }
+    assert changed == {}, f"options changed (before, now): {changed}"
+
+
+if __name__ == "__main__":
+    old = json.loads(SNAPSHOT.read_text(encoding="utf-8")) if SNAPSHOT.exists() else {}
+    merged = {cmd: {**old.get(cmd, {}), **opts} for cmd, opts in options().items()}
+    SNAPSHOT.write_text(json.dumps(merged, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    print(f"wrote {SNAPSHOT}", file=sys.stderr)
