@@ -1,14 +1,19 @@
 """The README and the docs/ pages: the Extending example runs as written, every command shown parses, the README is short."""
 
+import argparse
 import re
 import shlex
 import sys
+import textwrap
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
 
 from mirror_imitation.cli import build_parser, join_negative_values
+from mirror_imitation.cli.options import add_config_options, config_overrides
 from mirror_imitation.core.rules import RULES
+from mirror_imitation.experiment.config import SECTIONS, ExperimentConfig, Phase1Config, knob
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
@@ -98,3 +103,24 @@ def test_the_extending_example_adds_a_rule(tmp_path: Path, monkeypatch: pytest.M
     finally:
         RULES.unregister("ncosine")
         sys.modules.pop("my_rules", None)
+
+
+def test_the_extending_example_adds_a_knob() -> None:
+    source = "@dataclass(frozen=True)\nclass Phase1(Phase1Config):\n" + textwrap.indent(_example("knob"), "    ")
+    scope: dict[str, object] = {"dataclass": dataclass, "field": field, "knob": knob, "Phase1Config": Phase1Config}
+    exec(compile(source, "README knob", "exec"), scope)
+    phase1 = scope["Phase1"]
+    sections = {**SECTIONS, "phase1": phase1}
+    parser = argparse.ArgumentParser()
+    add_config_options(parser, sections)
+    assert "seconds to rest at each goal (default: 0)" in " ".join(parser.format_help().split())
+    overrides = config_overrides(parser.parse_args(["--pause", "0.5", "--t", "7"]), sections)
+    assert overrides == {"pause_s": 0.5, "t": 7}
+    base = ExperimentConfig(phase1=phase1())  # type: ignore[operator]
+    config = base.override(overrides)
+    assert (config.phase1.pause_s, config.memory.t) == (0.5, 7)  # type: ignore[attr-defined]
+    assert config.flat()["pause_s"] == 0.5
+    assert base.config_hash() == ExperimentConfig().config_hash()  # later=True: at its default it is not hashed
+    assert config.config_hash() != ExperimentConfig().override({"t": 7}).config_hash()
+    with pytest.raises(ValueError, match=r"phase1.pause_s must be >= 0"):
+        base.override({"pause_s": -1.0})

@@ -1,4 +1,4 @@
-"""Every option of every subcommand keeps its name, default, choices and kind (tests/data/cli_options.json).
+"""The command-line options: generated from the config's knobs, and none lost (tests/data/cli_options.json).
 
 The snapshot was taken from the hand-written parser before the options of
 ``run``, ``live`` and ``study`` were generated from the config's field
@@ -13,6 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from mirror_imitation.cli import build_parser
+from mirror_imitation.cli.options import add_config_options, config_overrides, given_config_flags
+from mirror_imitation.experiment.config import SECTIONS
+from mirror_imitation.experiment.knobs import settings
 
 SNAPSHOT = Path(__file__).resolve().parent.parent / "data" / "cli_options.json"
 
@@ -67,3 +70,35 @@ if __name__ == "__main__":
     merged = {cmd: {**old.get(cmd, {}), **opts} for cmd, opts in options().items()}
     SNAPSHOT.write_text(json.dumps(merged, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     print(f"wrote {SNAPSHOT}", file=sys.stderr)
+
+
+def test_the_config_options_are_generated_from_the_knobs() -> None:
+    parser = argparse.ArgumentParser()
+    add_config_options(parser)
+    flags = {o for a in parser._actions for o in a.option_strings} - {"-h", "--help"}
+    assert flags == {str(s.knob.flag) for s in settings(SECTIONS) if s.knob.flag}
+    run = _subparsers(build_parser())["run"]
+    assert flags <= {o for a in run._actions for o in a.option_strings}
+    help_text = " ".join(run.format_help().split())
+    assert "number of pairs to collect (default: 100)" in help_text
+    assert "(the authors' code used 50; default: d)" in help_text
+
+
+def test_no_knob_repeats_its_default_in_its_help() -> None:
+    repeated = [s.knob.flag for s in settings(SECTIONS) if "default" in s.knob.help]
+    assert repeated == []
+
+
+def test_parsed_options_become_flat_overrides() -> None:
+    parser = argparse.ArgumentParser()
+    add_config_options(parser)
+    args = parser.parse_args(["--t", "7", "--no-mirror", "--camera-offset=0,-0.1,0", "--twin-scene", "room"])
+    assert config_overrides(args) == {"t": 7, "mirror": False, "camera_offset": (0.0, -0.1, 0.0), "twin_scene": "room"}
+    assert given_config_flags(args) == ["--t", "--no-mirror", "--camera-offset", "--twin-scene"]
+    assert config_overrides(parser.parse_args([])) == {}
+
+
+def test_every_run_knob_is_in_the_options_page() -> None:
+    page = (Path(__file__).resolve().parents[2] / "docs" / "knobs.md").read_text(encoding="utf-8")
+    missing = [s.knob.flag for s in settings(SECTIONS) if s.knob.flag and f"`{s.knob.flag}" not in page]
+    assert missing == [], f"docs/knobs.md does not list {missing}"

@@ -1,8 +1,12 @@
-"""The experiment's configuration: nested frozen dataclasses that validate themselves, and the presets.
+"""The experiment's configuration: nested frozen dataclasses that validate themselves.
 
 :class:`ExperimentConfig` holds one section per component (memory,
 perception, body, phase 1 at the mirror, phase 2 with the twin, the posture
 model), each checking its own fields' types and ranges when it is built.
+Each field is defined once, with its :func:`~mirror_imitation.experiment.knobs.knob`
+metadata: its flat name (:data:`FIELDS`), its command-line flag and help
+(the ``run``, ``live`` options are generated from them), its generic checks
+and whether it joined after configs were first hashed (:data:`LATER_DEFAULTS`).
 Checks that depend on the machine (does this model file exist?) run only in
 :meth:`ExperimentConfig.check_files`, so a ``config.json`` written elsewhere
 loads and then says what is missing. The encoder, pooling, rule and body
@@ -10,18 +14,8 @@ names are checked against their registries, never against a list kept here.
 
 A config is written as ``config.json`` beside every result (format version
 2, nested); :meth:`ExperimentConfig.from_dict` also reads the flat files of
-format version 1. Presets name tested settings in flat field names (the
-aliases of :data:`FIELDS`): ``paper`` is the paper's; ``best`` and
-``best-vit`` are the best settings found on the validation postures;
-``best-vit-int8`` is ``best-vit`` with the int8 ViT (its NMAE cost against
-fp32, +0.16 points over 3 seeds, is in ``benchmarks/results/int8_accuracy.json``);
-``imitate`` imitates the twin's actual posture (the twin takes raw held-out
-postures): the joint angles themselves as values, one association per arm,
-babbling in 20-degree steps towards postures of the robot's own motor
-repertoire, each the farthest of 8 candidates from the goals so far (chosen
-on the validation split by ``studies/tune-imitate.toml``; there the tuned
-d = 0.02 beat the robot's own choice of d, ``calibrate = "frames"``); ``imitate-vit`` is the same with
-the DINOv2 grid:4 features.
+format version 1. The presets (:data:`PRESETS`) are in
+:mod:`mirror_imitation.experiment.presets`.
 """
 
 from __future__ import annotations
@@ -38,6 +32,8 @@ from mirror_imitation import __version__
 from mirror_imitation.core.memory import resolve_scale
 from mirror_imitation.core.rules import RULES
 from mirror_imitation.experiment.goals import GOAL_KINDS, PATHS
+from mirror_imitation.experiment.knobs import check_knobs, flat_fields, knob, later_defaults, parse_floats3
+from mirror_imitation.experiment.presets import PRESETS
 from mirror_imitation.perception import check_encoder_spec
 from mirror_imitation.posture.codec import CODECS, check_latent_dim
 from mirror_imitation.sim import BODIES
@@ -48,85 +44,35 @@ from mirror_imitation.sim.scenes import Scene, background_kind, check_scene_spec
 if TYPE_CHECKING:
     from mirror_imitation.posture.babbling import BabblingConfig
 
+__all__ = [
+    "CALIBRATIONS",
+    "FIELDS",
+    "FORMAT_VERSION",
+    "LATER_DEFAULTS",
+    "PRESETS",
+    "SECTIONS",
+    "SPLITS",
+    "TWIN_SHOWS",
+    "BodyConfig",
+    "ExperimentConfig",
+    "MemoryConfig",
+    "PerceptionConfig",
+    "Phase1Config",
+    "Phase2Config",
+    "PostureConfig",
+    "knob",
+    "migrate_v1",
+    "parse_d",
+    "without_later_defaults",
+]
+
 FORMAT_VERSION = 2
 """Version of the ``config.json`` layout: 1 was flat, 2 is nested by component."""
-
-PRESETS: dict[str, dict[str, Any]] = {
-    "paper": {"t": 100, "d": "sqrt", "eps": 0.2, "rule": "dot", "encoder": "dinov2-vits14", "pooling": "cls"},
-    "best": {
-        "t": 100,
-        "d": 0.02,
-        "eps": 0.12,
-        "rule": "cosine",
-        "encoder": "pixels:32",
-        "pooling": "cls",
-        "path": "latent",
-    },
-    "best-vit": {"t": 100, "d": 0.05, "eps": 0.2, "rule": "cosine", "encoder": "dinov2-vits14", "pooling": "grid:4"},
-    "best-vit-int8": {
-        "t": 100,
-        "d": 0.05,
-        "eps": 0.2,
-        "rule": "cosine",
-        "encoder": "dinov2-vits14-int8",
-        "pooling": "grid:4",
-    },
-}
-"""Named settings (flat field names); explicit options override them."""
-
-_IMITATE: dict[str, Any] = {
-    "t": 200,
-    "d": 0.02,
-    "eps": 0.4,
-    "rule": "cosine",
-    "encoder": "pixels:32",
-    "pooling": "cls",
-    "path": "joint",
-    "step_deg": 20.0,
-    "goals": "cover",
-    "cover_candidates": 8,
-    "posture_model": "identity",
-    "per_arm": True,
-    "twin_shows": "raw",
-}
-PRESETS["imitate"] = _IMITATE
-PRESETS["imitate-vit"] = {**_IMITATE, "encoder": "dinov2-vits14", "pooling": "grid:4"}
-PRESETS["best-vit-block6"] = {**PRESETS["best-vit"], "encoder": "dinov2-vits14:6"}
 
 SPLITS = ("test", "validation")
 CALIBRATIONS = ("none", "frames", "loo")
 TWIN_SHOWS = ("projected", "raw")
 MAX_T = 100_000
-
-
-def _int(section: str, name: str, value: object, minimum: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ValueError(f"{section}.{name} must be a whole number, got {value!r}")
-    if minimum is not None and value < minimum:
-        raise ValueError(f"{section}.{name} must be >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _number(section: str, name: str, value: object, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{section}.{name} must be a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise ValueError(f"{section}.{name} must be > 0, got {value!r}")
-    if value < 0:
-        raise ValueError(f"{section}.{name} must be >= 0, got {value!r}")
-    return float(value)
-
-
-def _bool(section: str, name: str, value: object) -> bool:
-    if not isinstance(value, bool):
-        raise ValueError(f"{section}.{name} must be true or false, got {value!r}")
-    return value
-
-
-def _choice(section: str, name: str, value: object, choices: tuple[str, ...]) -> str:
-    if not isinstance(value, str) or value not in choices:
-        raise ValueError(f"{section}.{name} must be one of {', '.join(choices)}, got {value!r}")
-    return value
 
 
 def parse_d(value: object) -> float | str:
@@ -157,36 +103,70 @@ class MemoryConfig:
     ``loo`` by leave-one-out on the stored pairs (``none``: use ``d``).
     """
 
-    t: int = 100
-    d: float | str = "sqrt"
-    eps: float = 0.2
-    rule: str = "dot"
-    d_phase1: float | str | None = None
-    per_arm: bool = False
-    calibrate: str = "none"
+    t: int = field(default=100, metadata=knob("--t", help="number of pairs to collect", minimum=1))
+    d: float | str = field(
+        default="sqrt",
+        metadata=knob("--d", help="scale of the association: sqrt, 1/n or a number", check=parse_d, metavar="D"),
+    )
+    eps: float = field(default=0.2, metadata=knob("--eps", help="phase-1 accuracy in latent units"))
+    rule: str = field(
+        default="dot",
+        metadata=knob("--rule", help="association rule: dot (paper), cosine, rbf, zcosine", metavar="RULE"),
+    )
+    d_phase1: float | str | None = field(
+        default=None,
+        metadata=knob(
+            "--d-phase1",
+            metavar="D",
+            help="scale of phase 1's novelty test (the authors' code used 50)",
+            unset="d",
+            later=True,
+        ),
+    )
+    per_arm: bool = field(
+        default=False,
+        metadata=knob(
+            "--per-arm",
+            help="associate each arm on its own: keys of each image half, one value block per arm",
+            later=True,
+        ),
+    )
+    calibrate: str = field(
+        default="none",
+        metadata=knob(
+            "--calibrate",
+            help="the robot picks d for phase 2 itself: by its own unkept mirror frames, or leave-one-out",
+            choices=CALIBRATIONS,
+            later=True,
+        ),
+    )
 
     def __post_init__(self) -> None:
-        t = _int("memory", "t", self.t, 1)
-        if t > MAX_T:
-            raise ValueError(f"memory.t (--t, the pairs to collect) must be at most {MAX_T}, got {t}")
-        object.__setattr__(self, "d", parse_d(self.d))
+        check_knobs(self, "memory")
+        if self.t > MAX_T:
+            raise ValueError(f"memory.t (--t, the pairs to collect) must be at most {MAX_T}, got {self.t}")
         if self.d_phase1 is not None:
             object.__setattr__(self, "d_phase1", parse_d(self.d_phase1))
-        object.__setattr__(self, "eps", _number("memory", "eps", self.eps))
         if not isinstance(self.rule, str) or self.rule not in RULES:
             raise ValueError(f"unknown association rule {self.rule!r}; rules: {', '.join(RULES.names())}")
-        _bool("memory", "per_arm", self.per_arm)
-        _choice("memory", "calibrate", self.calibrate, CALIBRATIONS)
 
 
 @dataclass(frozen=True)
 class PerceptionConfig:
     """The image encoder F: a registered ``encoder`` spec and its ``pooling``."""
 
-    encoder: str = "dinov2-vits14"
-    pooling: str = "cls"
+    encoder: str = field(
+        default="dinov2-vits14",
+        metadata=knob(
+            "--encoder", help="image encoder: dinov2-vits14, pixels[:S], random-vit, onnx:PATH", metavar="NAME"
+        ),
+    )
+    pooling: str = field(
+        default="cls", metadata=knob("--pooling", help="ViT pooling: cls, mean, grid:G, cls+mean", metavar="P")
+    )
 
     def __post_init__(self) -> None:
+        check_knobs(self, "perception")
         check_encoder_spec(self.encoder, self.pooling)
 
 
@@ -194,9 +174,12 @@ class PerceptionConfig:
 class BodyConfig:
     """The body backend (a name in :data:`mirror_imitation.sim.BODIES`) of both robots."""
 
-    backend: str = "pybullet-icub"
+    backend: str = field(
+        default="pybullet-icub", metadata=knob("--body", help="body backend", name="body", metavar="NAME")
+    )
 
     def __post_init__(self) -> None:
+        check_knobs(self, "body")
         if not isinstance(self.backend, str) or self.backend not in BODIES:
             raise ValueError(f"unknown body backend {self.backend!r}; backends: {', '.join(BODIES.names())}")
 
@@ -221,30 +204,61 @@ class Phase1Config:
     see :mod:`~mirror_imitation.experiment.frames`).
     """
 
-    seed: int = 0
-    step_deg: float = 3.0
-    path: str = "joint"
-    latent_range: float = 1.0
-    max_frames: int = 5000
-    mirror: bool = True
-    present_test: bool = False
-    scene: str = "clean"
-    goals: str = "latent"
-    flip: bool = False
-    cover_candidates: int = 16
+    seed: int = field(default=0, metadata=knob("--seed", help="babbling seed of phase 1"))
+    step_deg: float = field(
+        default=3.0, metadata=knob("--step-deg", help="joint step per frame while babbling", check=check_step)
+    )
+    path: str = field(
+        default="joint",
+        metadata=knob(
+            "--path", help="babbling moves in a straight line in joint space or in latent space", choices=PATHS
+        ),
+    )
+    latent_range: float = field(
+        default=1.0,
+        metadata=knob(
+            "--latent-range",
+            help="babbling goals G(z) with z uniform in [-r, r]^2",
+            positive=True,
+        ),
+    )
+    max_frames: int = field(default=5000, metadata=knob("--max-frames", help="safety cap on phase-1 frames", minimum=1))
+    mirror: bool = field(
+        default=True, metadata=knob("--no-mirror", help="phase 1 sees an unflipped front view", name="mirror")
+    )
+    present_test: bool = field(
+        default=False, metadata=knob("--present-test", help="present the showcase postures in phase 1 first")
+    )
+    scene: str = field(
+        default="clean",
+        metadata=knob("--scene", help="phase 1's scene: clean, room, outdoor, ... [:key=value,...]", metavar="SPEC"),
+    )
+    goals: str = field(
+        default="latent",
+        metadata=knob(
+            "--goals",
+            help="babbling goes to G(z), z in the latent box (the paper's), to postures of the dataset's train "
+            "split, or (cover) to the one of --cover-candidates such postures farthest from the goals visited so far",
+            choices=GOAL_KINDS,
+            later=True,
+        ),
+    )
+    flip: bool = field(
+        default=False,
+        metadata=knob(
+            "--flip",
+            help="phase 1 also offers each frame flipped left-right with the arms swapped (the body is symmetric)",
+            later=True,
+        ),
+    )
+    cover_candidates: int = field(
+        default=16,
+        metadata=knob("--cover-candidates", help="with --goals cover: candidates per goal", minimum=2, later=True),
+    )
 
     def __post_init__(self) -> None:
         check_scene_spec(self.scene, "phase1.scene (--scene)")
-        _int("phase1", "seed", self.seed)
-        _choice("phase1", "goals", self.goals, GOAL_KINDS)
-        _bool("phase1", "flip", self.flip)
-        _int("phase1", "cover_candidates", self.cover_candidates, 2)
-        object.__setattr__(self, "step_deg", check_step(self.step_deg))
-        _choice("phase1", "path", self.path, PATHS)
-        object.__setattr__(self, "latent_range", _number("phase1", "latent_range", self.latent_range, positive=True))
-        _int("phase1", "max_frames", self.max_frames, 1)
-        _bool("phase1", "mirror", self.mirror)
-        _bool("phase1", "present_test", self.present_test)
+        check_knobs(self, "phase1")
 
 
 @dataclass(frozen=True)
@@ -258,18 +272,51 @@ class Phase2Config:
     projection G(H(x)) onto the posture model (``projected``, the paper's protocol: its twin's
     postures came from the VAE's decoder)."""
 
-    color: str = "red"
-    background: str = "white"
-    camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    test_seed: int = 0
-    n_test: int = 100
-    split: str = "test"
-    postures_file: str | None = None
-    scene: str = "clean"
-    twin_shows: str = "projected"
+    color: str = field(
+        default="red", metadata=knob("--color", help="the twin's cover colour: red, blue, ..., '#rrggbb'", metavar="C")
+    )
+    background: str = field(
+        default="white",
+        metadata=knob("--background", help="the twin's background colour (wins over --twin-scene's)", metavar="C"),
+    )
+    camera_offset: tuple[float, float, float] = field(
+        default=(0.0, 0.0, 0.0),
+        metadata=knob(
+            "--camera-offset", help="shift of the view of the twin, x,y,z metres", parse=parse_floats3, metavar="X,Y,Z"
+        ),
+    )
+    test_seed: int = field(default=0, metadata=knob("--test-seed", help="seed that draws the held-out postures"))
+    n_test: int = field(default=100, metadata=knob("--n-test", help="number of held-out postures", minimum=1))
+    split: str = field(
+        default="test", metadata=knob("--split", help="draw held-out postures from test or validation", choices=SPLITS)
+    )
+    postures_file: str | None = field(
+        default=None,
+        metadata=knob(
+            "--postures", help="JSON list of 10-angle postures for the twin", unset="held-out postures", metavar="FILE"
+        ),
+    )
+    scene: str = field(
+        default="clean",
+        metadata=knob(
+            "--twin-scene",
+            help="the twin's scene, e.g. room:background=brick,light=0.6,noise=0.02",
+            name="twin_scene",
+            metavar="SPEC",
+        ),
+    )
+    twin_shows: str = field(
+        default="projected",
+        metadata=knob(
+            "--twin-shows",
+            help="the twin takes a held-out posture x projected onto the posture model (G(H(x)), the paper's) or raw x",
+            choices=TWIN_SHOWS,
+            later=True,
+        ),
+    )
 
     def __post_init__(self) -> None:
-        _choice("phase2", "twin_shows", self.twin_shows, TWIN_SHOWS)
+        check_knobs(self, "phase2")
         check_scene_spec(self.scene, "phase2.scene (--twin-scene)")
         if not isinstance(self.color, str):
             raise ValueError(f"phase2.color must be a colour name, '#rrggbb' or 'r,g,b', got {self.color!r}")
@@ -286,9 +333,6 @@ class Phase2Config:
         if len(numbers) != 3:
             raise ValueError(f"phase2.camera_offset must be 3 finite numbers x,y,z in metres, got {offset!r}")
         object.__setattr__(self, "camera_offset", tuple(float(v) for v in numbers))
-        _int("phase2", "test_seed", self.test_seed)
-        _int("phase2", "n_test", self.n_test, 1)
-        _choice("phase2", "split", self.split, SPLITS)
         if self.postures_file is not None and (not isinstance(self.postures_file, str) or not self.postures_file):
             raise ValueError(f"phase2.postures_file must be a file name or null, got {self.postures_file!r}")
 
@@ -306,22 +350,43 @@ class PostureConfig:
     sixth is the test split.
     """
 
-    vae_dir: str | None = None
-    dataset_seed: int = 0
-    dataset_n: int = 60_000
-    model: str = "vae"
-    latent_dim: int = 2
-    vae_per_arm: bool = False
+    vae_dir: str | None = field(
+        default=None, metadata=knob("--vae", help="VAE folder", name="vae_dir", unset="the packaged VAE", metavar="DIR")
+    )
+    dataset_seed: int = field(default=0, metadata=knob(None, help="seed of the babbling dataset"))
+    dataset_n: int = field(
+        default=60_000, metadata=knob(None, help="postures in the babbling dataset (a multiple of 4)", minimum=24)
+    )
+    model: str = field(
+        default="vae",
+        metadata=knob(
+            "--posture-model",
+            help="vae or identity: the joint angles themselves, the control that shows what the VAE costs",
+            name="posture_model",
+            choices=CODECS,
+            later=True,
+        ),
+    )
+    latent_dim: int = field(
+        default=2,
+        metadata=knob(
+            "--latent-dim",
+            help="k, the VAE's latent dimension, 1-10 (2: the packaged VAE; others are trained once and cached)",
+            check=check_latent_dim,
+            later=True,
+        ),
+    )
+    vae_per_arm: bool = field(
+        default=False,
+        metadata=knob("--vae-per-arm", help="a VAE with one latent block per arm (k even)", later=True),
+    )
 
     def __post_init__(self) -> None:
         if self.vae_dir is not None and (not isinstance(self.vae_dir, str) or not self.vae_dir):
             raise ValueError(f"posture.vae_dir must be a folder name or null, got {self.vae_dir!r}")
-        _int("posture", "dataset_seed", self.dataset_seed)
-        n = _int("posture", "dataset_n", self.dataset_n, 24)
-        if n % 4:
-            raise ValueError(f"posture.dataset_n must be a multiple of 4 and >= 24, got {n}")
-        _choice("posture", "model", self.model, CODECS)
-        _bool("posture", "vae_per_arm", self.vae_per_arm)
+        check_knobs(self, "posture")
+        if self.dataset_n % 4:
+            raise ValueError(f"posture.dataset_n must be a multiple of 4 and >= 24, got {self.dataset_n}")
         check_latent_dim(self.latent_dim, self.vae_per_arm)
         default_shape = self.latent_dim == 2 and not self.vae_per_arm
         if self.model == "identity" and (self.vae_dir is not None or not default_shape):
@@ -351,14 +416,8 @@ SECTIONS: dict[str, type] = {
 }
 """The sections of an :class:`ExperimentConfig`, by name."""
 
-FIELDS: dict[str, tuple[str, str]] = {
-    f.name: (section, f.name) for section, cls in SECTIONS.items() for f in fields(cls)
-}
-"""Flat alias -> (section, field): the names presets, command-line options and version-1 files use."""
-FIELDS["body"] = FIELDS.pop("backend")
-FIELDS["posture_model"] = FIELDS.pop("model")
-FIELDS["scene"] = ("phase1", "scene")
-FIELDS["twin_scene"] = ("phase2", "scene")
+FIELDS: dict[str, tuple[str, str]] = flat_fields(SECTIONS)
+"""Flat name -> (section, field): the names presets, command-line options and version-1 files use (from each knob)."""
 
 
 @dataclass(frozen=True)
@@ -404,6 +463,7 @@ class ExperimentConfig:
 
     def override(self, changes: Mapping[str, Any]) -> ExperimentConfig:
         """A copy with ``changes`` applied: keys are flat aliases (``t``) or ``section.field`` (``memory.t``)."""
+        flat = self.flat_names()
         grouped: dict[str, dict[str, Any]] = {}
         top: dict[str, Any] = {}
         for key, value in changes.items():
@@ -413,18 +473,24 @@ class ExperimentConfig:
             if "." in key:
                 section, name = key.split(".", 1)
             else:
-                section, name = FIELDS.get(key, ("", key))
-            if section not in SECTIONS or name not in {f.name for f in fields(SECTIONS[section])}:
-                raise ValueError(
-                    f"unknown config field {key!r}; fields: {', '.join(sorted(FIELDS))} (or section.field)"
-                )
+                section, name = flat.get(key, ("", key))
+            if section not in SECTIONS or name not in {f.name for f in fields(getattr(self, section))}:
+                raise ValueError(f"unknown config field {key!r}; fields: {', '.join(sorted(flat))} (or section.field)")
             grouped.setdefault(section, {})[name] = value
         sections = {name: replace(getattr(self, name), **vals) for name, vals in grouped.items()}
         return replace(self, **top, **sections)
 
+    def section_types(self) -> dict[str, type]:
+        """The class of each section of this config: those of :data:`SECTIONS`, or subclasses that add knobs."""
+        return {name: type(getattr(self, name)) for name in SECTIONS}
+
+    def flat_names(self) -> dict[str, tuple[str, str]]:
+        """Flat name -> (section, field) of this config's sections: :data:`FIELDS`, or more for extended sections."""
+        return flat_fields(self.section_types())
+
     def flat(self) -> dict[str, Any]:
         """Every field under its flat alias (``t``, ``encoder``, ...), for tables and summaries."""
-        return {alias: getattr(getattr(self, section), name) for alias, (section, name) in FIELDS.items()}
+        return {alias: getattr(getattr(self, section), name) for alias, (section, name) in self.flat_names().items()}
 
     def to_dict(self) -> dict[str, Any]:
         """The config as JSON-ready data, with the format and package versions for the record."""
@@ -498,7 +564,7 @@ class ExperimentConfig:
 
         Later knobs at their defaults and a clean scene are left out, as in :meth:`config_hash`.
         """
-        data = without_later_defaults(self.to_dict())
+        data = without_later_defaults(self.to_dict(), later_defaults(self.section_types()))
         return {name: data[name] for name in ("memory", "perception", "body", "phase1", "posture")}
 
     def config_hash(self) -> str:
@@ -506,7 +572,8 @@ class ExperimentConfig:
 
         Later knobs at their defaults and a clean scene are left out, so older configs keep their hash.
         """
-        data = without_later_defaults({k: v for k, v in self.to_dict().items() if k != "package_version"})
+        data = {k: v for k, v in self.to_dict().items() if k != "package_version"}
+        data = without_later_defaults(data, later_defaults(self.section_types()))
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
 
     def dataset_config(self) -> BabblingConfig:
@@ -514,22 +581,20 @@ class ExperimentConfig:
         return self.posture.dataset_config()
 
 
-LATER_DEFAULTS: dict[str, dict[str, Any]] = {
-    "memory": {"d_phase1": None, "per_arm": False, "calibrate": "none"},
-    "phase1": {"goals": "latent", "flip": False, "cover_candidates": 16},
-    "phase2": {"twin_shows": "projected"},
-    "posture": {"model": "vae", "latent_dim": 2, "vae_per_arm": False},
-}
-"""Fields added after configs were first hashed, at their defaults (a clean scene is one too)."""
+LATER_DEFAULTS: dict[str, dict[str, Any]] = later_defaults(SECTIONS)
+"""Fields added after configs were first hashed (``knob(..., later=True)``), at their defaults (a clean scene is one too)."""
 
 
-def without_later_defaults(data: dict[str, Any]) -> dict[str, Any]:
+def without_later_defaults(
+    data: dict[str, Any], later: Mapping[str, Mapping[str, Any]] | None = None
+) -> dict[str, Any]:
     """``to_dict`` data without the fields added later that keep their defaults, and without clean scenes.
 
     So a config that uses none of the later knobs keeps the hash (and the
     study recordings keep the names) it had before those knobs existed.
+    ``later`` is section -> {field: default} (default :data:`LATER_DEFAULTS`).
     """
-    for section, defaults in LATER_DEFAULTS.items():
+    for section, defaults in (LATER_DEFAULTS if later is None else later).items():
         if section in data:
             data[section] = {k: v for k, v in data[section].items() if defaults.get(k, object()) != v}
     for section in ("phase1", "phase2"):

@@ -1,0 +1,87 @@
+"""``mirror-imitation run``: one experiment; its config options are generated from the config's knobs."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mirror_imitation.cli.options import add_config_options, config_overrides, given_config_flags
+from mirror_imitation.experiment.config import PRESETS, ExperimentConfig
+
+
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``mirror-imitation run`` (``live`` has them too): a preset, every config knob, the run's own."""
+    p.add_argument("--preset", default=None, choices=sorted(PRESETS), help="base setting (default: paper)")
+    p.add_argument("--out", default=None, help="results folder (default: a new one under runs/); never overwritten")
+    add_config_options(p)
+    p.add_argument("--config", default=None, dest="config_file", help="repeat the run of a saved config.json")
+    p.add_argument(
+        "--resume",
+        default=None,
+        help="finish an interrupted run in this folder from its config.json (no other options)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--render-workers",
+        type=int,
+        default=0,
+        help="processes that render phase 1 while the main one encodes (same results; default: %(default)s)",
+    )
+
+
+def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
+    """The resolved config of ``run`` options: a saved config (``--config``) or a preset, then the options."""
+    overrides = config_overrides(args)
+    if args.config_file:
+        from mirror_imitation.fileio import read_json
+
+        if args.preset is not None:
+            raise ValueError(
+                "--config repeats a saved run with its own preset; drop --preset (other options still apply)"
+            )
+        return ExperimentConfig.from_dict(read_json(args.config_file)).override(overrides)
+    return ExperimentConfig.from_preset(args.preset or "paper", **overrides)
+
+
+def _given_run_options(args: argparse.Namespace) -> list[str]:
+    """The ``run`` options given on the command line (besides --resume and the output switches)."""
+    given = given_config_flags(args)
+    named = {"preset": "--preset", "out": "--out", "config_file": "--config"}
+    return given + [flag for dest, flag in named.items() if getattr(args, dest, None) is not None]
+
+
+def cmd_run(args: argparse.Namespace) -> None:
+    """Run one experiment (or finish an interrupted one) and print its result lines."""
+    from mirror_imitation.apps.run import detail_line, resume_config, run_experiment, summary_line
+    from mirror_imitation.apps.runfolder import new_run_dir
+
+    if args.resume is not None:
+        others = _given_run_options(args)
+        if others:
+            raise ValueError(
+                f"--resume finishes a run with the settings in its config.json; it takes no other run options (got {', '.join(others)}). "
+                "To change settings, start a new run: mirror-imitation run --config DIR/config.json --out NEW [options]"
+            )
+        out = Path(args.resume)
+        config = resume_config(out)
+    else:
+        if args.out is not None and not args.out.strip():
+            raise ValueError("--out is empty; give a folder name (or leave --out out for a new folder under runs/)")
+        config = config_from_args(args)
+        out = Path(args.out) if args.out is not None else new_run_dir("runs", config.preset)
+    print(f"results: {out}", file=sys.stderr)
+    if args.render_workers < 0:
+        raise ValueError(f"--render-workers must be 0 or more, got {args.render_workers}")
+    result = run_experiment(
+        config, out, progress=not args.no_progress, resume=args.resume is not None, render_workers=args.render_workers
+    )
+    print(detail_line(result, out))
+    print(summary_line(result, config))
+
+
+def add_command(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
+    """Add ``run`` to the subcommands ``sub``."""
+    p = sub.add_parser("run", parents=parents, help="run the whole experiment: mirror phase, twin phase, NMAE")
+    add_run_arguments(p)
+    p.set_defaults(func=cmd_run)

@@ -1,0 +1,199 @@
+"""A config field's knob: its command-line flag, help and checks, kept as the field's metadata.
+
+A section of :class:`~mirror_imitation.experiment.config.ExperimentConfig` declares each field once::
+
+    t: int = field(default=100, metadata=knob("--t", help="pairs to collect in phase 1", minimum=1))
+
+and everything else is read from there: the flat name presets and studies
+use (:func:`flat_fields`), the command-line option (``mirror_imitation.cli.options``
+builds it with the field's default in its help), the generic checks of
+simple fields (:func:`check_knobs`: whole numbers, numbers, switches,
+choices), and whether a field joined after configs were first hashed
+(``later``: left out of the hash at its default, :func:`later_defaults`).
+Checks that need more (a registry, a spec parser) stay in the section's
+``__post_init__``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import typing
+from collections.abc import Callable, Collection, Iterator, Mapping
+from dataclasses import Field, dataclass, fields
+from typing import Any
+
+KNOB = "mirror_imitation.knob"
+"""The key of a field's :class:`Knob` in its dataclass metadata."""
+
+
+@dataclass(frozen=True)
+class Knob:
+    """What a config field needs beyond its type and default: the rest of its definition.
+
+    ``flag`` is its command-line option (None: settable in files, presets
+    and studies only); ``name`` its flat name (default: the field's name);
+    ``help`` says what it does, without its default (shown from the field);
+    ``unset`` says what a default of None means; ``parse`` turns the
+    option's text into a value (default: ``int`` or ``float`` after the
+    field's type, else the text); ``choices`` and ``minimum`` limit the value
+    (``positive``: a number above 0), or ``check`` (value -> value, raising
+    ValueError) replaces those generic checks; ``metavar`` names the value in
+    the help; ``later`` marks a field added after configs were first hashed.
+    A ``bool`` field's flag is a switch that sets the opposite of its default.
+    """
+
+    flag: str | None
+    help: str
+    name: str | None = None
+    unset: str | None = None
+    parse: Callable[[str], Any] | None = None
+    choices: Collection[str] | None = None
+    minimum: int | None = None
+    positive: bool = False
+    check: Callable[[Any], Any] | None = None
+    metavar: str | None = None
+    later: bool = False
+
+
+def knob(
+    flag: str | None,
+    *,
+    help: str,
+    name: str | None = None,
+    unset: str | None = None,
+    parse: Callable[[str], Any] | None = None,
+    choices: Collection[str] | None = None,
+    minimum: int | None = None,
+    positive: bool = False,
+    check: Callable[[Any], Any] | None = None,
+    metavar: str | None = None,
+    later: bool = False,
+) -> dict[str, Knob]:
+    """The ``metadata=`` of a config field: its :class:`Knob` (see there for each argument)."""
+    if flag is not None and not flag.startswith("--"):
+        raise ValueError(f"a knob's flag starts with '--', got {flag!r}")
+    spec = Knob(flag, help, name, unset, parse, choices, minimum, positive, check, metavar, later)
+    return {KNOB: spec}
+
+
+def knob_of(f: Field[Any]) -> Knob | None:
+    """The :class:`Knob` of a dataclass field, or None for a field without one."""
+    found = f.metadata.get(KNOB)
+    return found if isinstance(found, Knob) else None
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One knob of one section: where it lives, its flat name, type and default."""
+
+    section: str
+    field: str
+    name: str
+    type: Any
+    default: Any
+    knob: Knob
+
+
+@functools.cache
+def _settings_of(section: str, cls: type) -> tuple[Setting, ...]:
+    hints = typing.get_type_hints(cls)
+    found = []
+    for f in fields(cls):
+        spec = knob_of(f)
+        if spec is not None:
+            found.append(Setting(section, f.name, spec.name or f.name, hints[f.name], f.default, spec))
+    return tuple(found)
+
+
+def settings(sections: Mapping[str, type]) -> Iterator[Setting]:
+    """Every field with a knob of the ``sections`` (name -> dataclass), in declaration order."""
+    for section, cls in sections.items():
+        yield from _settings_of(section, cls)
+
+
+def flat_fields(sections: Mapping[str, type]) -> dict[str, tuple[str, str]]:
+    """Flat name -> (section, field) of every knob; a name used twice is an error."""
+    found: dict[str, tuple[str, str]] = {}
+    for s in settings(sections):
+        if s.name in found:
+            raise ValueError(f"the flat name {s.name!r} is used by {found[s.name]} and {(s.section, s.field)}")
+        found[s.name] = (s.section, s.field)
+    return found
+
+
+def later_defaults(sections: Mapping[str, type]) -> dict[str, dict[str, Any]]:
+    """Section -> {field: default} of the knobs marked ``later`` (left out of config hashes at their default)."""
+    found: dict[str, dict[str, Any]] = {}
+    for s in settings(sections):
+        if s.knob.later:
+            found.setdefault(s.section, {})[s.field] = s.default
+    return found
+
+
+def check_int(section: str, name: str, value: object, minimum: int | None = None) -> int:
+    """``value`` as a whole number of at least ``minimum``, or a ValueError naming ``section.name``."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{section}.{name} must be a whole number, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise ValueError(f"{section}.{name} must be >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def check_number(section: str, name: str, value: object, *, positive: bool = False) -> float:
+    """``value`` as a finite float >= 0 (> 0 if ``positive``), or a ValueError naming ``section.name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{section}.{name} must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ValueError(f"{section}.{name} must be > 0, got {value!r}")
+    if value < 0:
+        raise ValueError(f"{section}.{name} must be >= 0, got {value!r}")
+    return float(value)
+
+
+def check_bool(section: str, name: str, value: object) -> bool:
+    """``value`` if it is true or false, else a ValueError naming ``section.name``."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{section}.{name} must be true or false, got {value!r}")
+    return value
+
+
+def check_choice(section: str, name: str, value: object, choices: Collection[str]) -> str:
+    """``value`` if it is one of ``choices``, else a ValueError naming ``section.name`` and the choices."""
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{section}.{name} must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def check_knobs(obj: object, section: str) -> None:
+    """Check (and normalise: an int number becomes a float) the simple knobs of a frozen section ``obj``.
+
+    A knob's own ``check`` runs if it has one; else a knob with ``choices``
+    must be one of them, and an ``int``, ``float`` or ``bool`` field must be
+    one (with ``minimum``, ``positive``). Other fields are left to the
+    section's own ``__post_init__``.
+    """
+    for s in settings({section: type(obj)}):
+        value = getattr(obj, s.field)
+        if s.knob.check is not None:
+            object.__setattr__(obj, s.field, s.knob.check(value))
+        elif s.knob.choices is not None:
+            check_choice(section, s.field, value, tuple(s.knob.choices))
+        elif s.type is bool:
+            check_bool(section, s.field, value)
+        elif s.type is int:
+            check_int(section, s.field, value, s.knob.minimum)
+        elif s.type is float:
+            object.__setattr__(obj, s.field, check_number(section, s.field, value, positive=s.knob.positive))
+
+
+def parse_floats3(text: str) -> tuple[float, float, float]:
+    """``"x,y,z"`` as three floats (metres), or a ValueError that shows the expected form."""
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise ValueError(f"expected x,y,z in metres (e.g. 0,0.1,0), got {text!r}")
+    return values  # type: ignore[return-value]
