@@ -88,8 +88,10 @@ def test_an_image_file_background_is_cropped_and_resized(tmp_path: Path) -> None
     stripes = np.zeros((40, 80, 3), dtype=np.uint8)
     stripes[:, 40:] = 255
     Image.fromarray(stripes).save(tmp_path / "wall.png")
-    image = _render(f"clean:background={tmp_path / 'wall.png'}")
+    image = _render(f"clean:background={tmp_path / 'wall.png'},backdrop=paste")
     assert image[0, 0].tolist() == [0, 0, 0] and image[0, -1].tolist() == [255, 255, 255]
+    wall = _render(f"clean:background={tmp_path / 'wall.png'}")  # a lit wall: the white half is shaded
+    assert wall[0, 0].tolist() == [0, 0, 0] and 150 < wall[0, -1].min() < 255
 
 
 def test_the_clean_scene_is_todays_look() -> None:

@@ -17,7 +17,8 @@ far plane) is painted ``appearance.background``, as the PyBullet backend
 paints the pixels its segmentation marks empty. Colour and depth come from
 one render pass. Silhouettes match PyBullet's (IoU about 0.94 over random
 postures); shading differs (MuJoCo's head light, no shadows). Of a
-:class:`~mirror_imitation.sim.scenes.Scene` it renders the background,
+:class:`~mirror_imitation.sim.scenes.Scene` it renders the background (a
+photo as a textured plane behind the robot, or pasted with that mask),
 noise and occlusion (post-processing with that mask); lighting and camera
 jitter raise a ``ValueError``.
 
@@ -37,6 +38,7 @@ import numpy as np
 
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
+from mirror_imitation.sim.backdrop import default_wall, texture_file
 from mirror_imitation.sim.base import ClosesItself
 from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
 from mirror_imitation.sim.scenes import Scene, ScenePainter
@@ -47,6 +49,8 @@ MUJOCO_EXTRA = 'pip install -e ".[mujoco]"'
 _MUJOCO_ELEMENT = '<mujoco><compiler discardvisual="false"/></mujoco>'
 VISUAL_GROUP = 1
 """MuJoCo's URDF importer puts visual geoms in group 1 (collision geoms in group 0)."""
+WALL_GROUP = 2
+"""The geom group of a scene's wall in the world."""
 
 
 def import_mujoco() -> Any:
@@ -68,6 +72,37 @@ def mujoco_urdf_text() -> str:
         raise RuntimeError(f"{src} is not a URDF (no <robot> element); reinstall icub-models==3.2.0")
     end = text.index(">", start) + 1
     return text[:end] + _MUJOCO_ELEMENT + text[end:]
+
+
+def _with_wall(mujoco: Any, texture: np.ndarray) -> Any:
+    """The iCub model with the scene's wall behind it (see :mod:`mirror_imitation.sim.backdrop`), geom group 2."""
+    spec = mujoco.MjSpec.from_string(mujoco_urdf_text())
+    spec.add_texture(name="backdrop", type=mujoco.mjtTexture.mjTEXTURE_2D, file=str(texture_file(texture)))
+    material = spec.add_material(name="backdrop", texrepeat=[1.0, 1.0], texuniform=False)
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "backdrop"
+    wall = default_wall()
+    half = wall.side / 2
+    quat = np.zeros(4)
+    # turn the plane's normal (+z) towards the camera (-x), with the texture upright
+    mujoco.mju_mulQuat(quat, _axis_angle(mujoco, (0.0, 1.0, 0.0), -90.0), _axis_angle(mujoco, (0.0, 0.0, 1.0), -90.0))
+    spec.worldbody.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[half, half, half],  # the third size is the grid spacing MuJoCo draws a plane with: one square
+        pos=list(wall.centre),
+        quat=quat.tolist(),
+        material="backdrop",
+        group=WALL_GROUP,
+        contype=0,
+        conaffinity=0,
+    )
+    return spec.compile()
+
+
+def _axis_angle(mujoco: Any, axis: tuple[float, float, float], degrees: float) -> np.ndarray:
+    """The quaternion of a rotation by ``degrees`` about ``axis``."""
+    quat = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(quat, np.array(axis), np.radians(degrees))
+    return quat
 
 
 def free_camera(mujoco: Any, camera: Camera) -> Any:
@@ -113,10 +148,14 @@ class MujocoICub(ClosesItself):
         self.camera = camera
         self.scene = scene
         self._painter = None if scene is None or scene.plain else ScenePainter(scene, camera, appearance.background)
+        texture = None if self._painter is None else self._painter.wall_texture()
         try:
-            model = mujoco.MjModel.from_xml_string(mujoco_urdf_text())
+            model = (
+                mujoco.MjModel.from_xml_string(mujoco_urdf_text()) if texture is None else _with_wall(mujoco, texture)
+            )
         except ValueError as err:
             raise RuntimeError(f"MuJoCo cannot load the iCub URDF ({err}); reinstall icub-models==3.2.0") from err
+        self._wall = texture is not None
         red = np.all(np.abs(model.geom_rgba[:, :3] - np.array(ICUB_RED)) < 1e-3, axis=1)
         model.geom_rgba[red, :3] = appearance.color
         model.vis.global_.fovy = camera.fov_deg
@@ -133,6 +172,7 @@ class MujocoICub(ClosesItself):
         self._option = mujoco.MjvOption()
         self._option.geomgroup[:] = 0
         self._option.geomgroup[VISUAL_GROUP] = 1
+        self._option.geomgroup[WALL_GROUP] = 1
         self._cam = free_camera(mujoco, camera)
         self._gl: Any = None
         self._open_gl()
@@ -178,15 +218,39 @@ class MujocoICub(ClosesItself):
         """:meth:`render`'s image and a (size, size) bool mask, True on the robot's own pixels.
 
         The mask is where the render pass drew something (depth before the far
-        plane), excluding the occluder, and is mirrored with the image.
+        plane), excluding the occluder, and is mirrored with the image. With a
+        wall in the world, a second pass without the wall finds the robot.
         """
         image, empty = self._render()
+        if self._wall:
+            empty = self._robot_absent()
         if self._painter is not None:
             return image, self._painter.finish_mask(~empty)
         return image, np.ascontiguousarray(~empty[:, ::-1]) if self.camera.mirror else ~empty
 
+    def _robot_absent(self) -> np.ndarray:
+        """The raw (unmirrored) pixels where no robot geom is: another pass with the wall hidden."""
+        self._option.geomgroup[WALL_GROUP] = 0
+        try:
+            self._draw()
+        finally:
+            self._option.geomgroup[WALL_GROUP] = 1
+        return np.flipud(self._depth) >= 1.0
+
     def _render(self) -> tuple[np.ndarray, np.ndarray]:
         """The final image and the raw (unmirrored) mask of the pixels where nothing was drawn."""
+        self._draw()
+        image = np.flipud(self._rgb).copy()
+        empty = np.flipud(self._depth) >= 1.0
+        if self._painter is not None:
+            return self._painter.finish(image, empty, self._painter.frame_rng(self._posture)), empty
+        image[empty] = np.round(np.array(self.appearance.background) * 255).astype(np.uint8)
+        if self.camera.mirror:
+            image = np.ascontiguousarray(image[:, ::-1])
+        return image, empty
+
+    def _draw(self) -> None:
+        """One render pass into the colour and depth buffers."""
         if self._gl is None:
             raise RuntimeError("this MuJoCo body is closed")
         mujoco = self._mj
@@ -196,14 +260,6 @@ class MujocoICub(ClosesItself):
         )
         mujoco.mjr_render(self._viewport, self._scene, self._context)
         mujoco.mjr_readPixels(self._rgb, self._depth, self._viewport, self._context)
-        image = np.flipud(self._rgb).copy()
-        empty = np.flipud(self._depth) >= 1.0
-        if self._painter is not None:
-            return self._painter.finish(image, empty, self._painter.frame_rng(self._posture)), empty
-        image[empty] = np.round(np.array(self.appearance.background) * 255).astype(np.uint8)
-        if self.camera.mirror:
-            image = np.ascontiguousarray(image[:, ::-1])
-        return image, empty
 
     def close(self) -> None:
         """Free the OpenGL context (idempotent)."""

@@ -8,8 +8,9 @@ Only the paper's 10 arm joints move; every other joint stays at 0. Its
 PyBullet's software renderer, deterministically (the same posture gives the
 same pixels); ``mirror=True`` flips the image left-right, which is what a
 real mirror shows. A :class:`~mirror_imitation.sim.scenes.Scene` adds a
-photo background (composited off the robot with PyBullet's segmentation
-mask), lighting, camera jitter, occlusion and sensor noise. Registered in :data:`mirror_imitation.sim.BODIES` as
+photo background (a textured wall behind the robot, or composited off the
+robot with PyBullet's segmentation mask), lighting, camera jitter,
+occlusion and sensor noise. Registered in :data:`mirror_imitation.sim.BODIES` as
 ``pybullet-icub``.
 """
 
@@ -27,6 +28,7 @@ import numpy as np
 from mirror_imitation import fileio
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
+from mirror_imitation.sim.backdrop import default_wall, texture_file
 from mirror_imitation.sim.base import ClosesItself
 from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
 from mirror_imitation.sim.scenes import Scene, ScenePainter
@@ -123,7 +125,26 @@ class PyBulletICub(ClosesItself):
         self._joints = [index[n] for n in JOINT_NAMES]
         self._posture = REST_POSTURE.copy()
         self._view, self._projection = self._matrices(camera)
+        texture = None if self._painter is None else self._painter.wall_texture()
+        if texture is not None:
+            self._add_wall(texture)
         self.set_posture(REST_POSTURE)
+
+    def _add_wall(self, texture: np.ndarray) -> None:
+        """Put the scene's photo on a wall behind the robot (see :mod:`mirror_imitation.sim.backdrop`)."""
+        pb, cid = self._pb, self._client
+        corners = default_wall().corners.tolist()
+        shape = pb.createVisualShape(
+            pb.GEOM_MESH,
+            vertices=corners,
+            indices=[0, 2, 1, 0, 3, 2],  # wound so that the side facing the camera is drawn
+            uvs=[[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]],  # PyBullet's v runs up the image
+            normals=[[-1.0, 0.0, 0.0]] * 4,
+            physicsClientId=cid,
+        )
+        wall = pb.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, physicsClientId=cid)
+        image = pb.loadTexture(str(texture_file(texture)), physicsClientId=cid)
+        pb.changeVisualShape(wall, -1, textureUniqueId=image, rgbaColor=[1, 1, 1, 1], physicsClientId=cid)
 
     def _load(self, pb: object, path: Path) -> int:
         """Load the URDF; a cached recoloured file that PyBullet cannot read is written again once."""

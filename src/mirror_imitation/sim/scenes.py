@@ -4,7 +4,9 @@ A :class:`Scene` is a frozen, self-validating description of one look: the
 background (a colour, a photo that ships inside the scikit-image wheel by
 name, or any image file), the lighting (intensity, ambient share, direction,
 shadows), sensor noise, camera jitter (offset, roll, zoom), a partial
-occlusion and the cover colour. :data:`SCENES` names presets (``clean`` is
+occlusion, the cover colour and where a photo background is: a wall in the
+world (``backdrop=world``, the default: see :mod:`mirror_imitation.sim.backdrop`)
+or pasted in image space (``backdrop=paste``). :data:`SCENES` names presets (``clean`` is
 the look of every run before scenes existed: white background, the
 renderer's default light, nothing else); :func:`parse_scene` reads
 ``name[:key=value,...]`` (for example ``room:background=brick,light=0.6``).
@@ -28,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from mirror_imitation.sim.backdrop import WALL_VERSION, tile_size, wall_texture
 from mirror_imitation.sim.scene import Appearance, Camera, parse_color
 
 PHOTOS: tuple[str, ...] = (
@@ -65,6 +68,9 @@ RANGES: dict[str, tuple[float, float]] = {
     "occlusion": (0.0, 0.5),
 }
 """The allowed range of each numeric scene field (inclusive)."""
+
+BACKDROPS: tuple[str, ...] = ("world", "paste")
+"""Where a photo background is: a wall in the world (moves with the camera) or pasted in image space."""
 
 DEFAULT_AMBIENT = 0.6
 """PyBullet TinyRenderer's ambient coefficient; its diffuse and specular ones are below."""
@@ -162,7 +168,9 @@ class Scene:
     to this many metres); ``roll`` (degrees of camera roll jitter);
     ``zoom`` (relative field-of-view jitter); ``occlusion`` (fraction of the
     image hidden by a grey square); ``seed`` (draws the jitter, noise and
-    the occluder's place). The ranges are in :data:`RANGES`.
+    the occluder's place); ``backdrop`` (a photo or image-file background is
+    a wall in the world, ``"world"``, or pasted in image space, ``"paste"``;
+    one of :data:`BACKDROPS`). The ranges are in :data:`RANGES`.
     """
 
     background: str | None = None
@@ -178,6 +186,7 @@ class Scene:
     zoom: float = 0.0
     occlusion: float = 0.0
     seed: int = 0
+    backdrop: str = "world"
 
     def __post_init__(self) -> None:
         if self.background is not None:
@@ -203,6 +212,8 @@ class Scene:
             raise ValueError(f"scene shadow must be true or false, got {self.shadow!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"scene seed must be a whole number >= 0, got {self.seed!r}")
+        if self.backdrop not in BACKDROPS:
+            raise ValueError(f"scene backdrop must be one of {', '.join(BACKDROPS)}, got {self.backdrop!r}")
 
     @property
     def is_clean(self) -> bool:
@@ -226,6 +237,11 @@ class Scene:
         return self.background is not None and background_kind(self.background) != "color"
 
     @property
+    def world_backdrop(self) -> bool:
+        """Whether the background is a wall in the simulated world (a photo or image file, ``backdrop=world``)."""
+        return self.backdrop == "world" and self.image_background
+
+    @property
     def plain(self) -> bool:
         """Whether an appearance alone shows this scene: a colour background and no other effect."""
         return (
@@ -240,8 +256,17 @@ class Scene:
             _read_image_file(self.background.strip())
 
     def fingerprint(self) -> dict[str, Any]:
-        """Everything that decides this scene's pixels, JSON-ready (an image file adds its content hash)."""
+        """Everything that decides this scene's pixels, JSON-ready (an image file adds its content hash).
+
+        ``backdrop`` is in it only for a wall in the world (with the wall's
+        version): every other scene renders as before backdrops existed and
+        keeps its fingerprint.
+        """
         data = asdict(self)
+        if self.world_backdrop:
+            data["backdrop"] = f"world-{WALL_VERSION}"
+        else:
+            del data["backdrop"]
         if self.background is not None and background_kind(self.background) == "file":
             path = Path(self.background.strip()).expanduser()
             data["background_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
@@ -267,6 +292,8 @@ def _value(key: str, text: str) -> Any:
     """A scene field's value from its text in a spec."""
     if key in ("background", "color"):
         return None if text.lower() in ("", "none", "own") else text
+    if key == "backdrop":
+        return text.lower()
     if key == "shadow":
         if text.lower() in ("1", "true", "yes", "on"):
             return True
@@ -378,7 +405,8 @@ class ScenePainter:
         self.camera = camera
         size = camera.size
         self._colour = np.round(np.array(background) * 255).astype(np.uint8)
-        self._backdrop = backdrop(scene.background, size) if scene.background and scene.image_background else None
+        paste = scene.background and scene.image_background and not scene.world_backdrop
+        self._backdrop = backdrop(scene.background, size) if paste else None
         self._occluder: tuple[int, int, int, int] | None = None
         if scene.occlusion > 0:
             side = max(1, int(round(math.sqrt(scene.occlusion) * size)))
@@ -386,6 +414,12 @@ class ScenePainter:
             top = int(np.clip(round(place[0] - side / 2), 0, size - side))
             left = int(np.clip(round(place[1] - side / 2), 0, size - side))
             self._occluder = (top, top + side, left, left + side)
+
+    def wall_texture(self) -> np.ndarray | None:
+        """The texture of the scene's wall in the world (see :mod:`mirror_imitation.sim.backdrop`), or ``None``."""
+        if not self.scene.world_backdrop or self.scene.background is None:
+            return None
+        return wall_texture(backdrop(self.scene.background, tile_size(self.camera)))
 
     @property
     def jitters(self) -> bool:
@@ -437,7 +471,7 @@ class ScenePainter:
         return args
 
     def finish(self, image: np.ndarray, background: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """The final image from a raw render and its background mask: backdrop, mirror, occluder, noise.
+        """The final image from a raw render and its background mask: pasted backdrop, mirror, occluder, noise.
 
         ``rng`` must be the frame's generator after :meth:`view` drew from it.
         """
