@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from mirror_imitation.cli import build_parser
-from mirror_imitation.cli.options import add_config_options, config_overrides, given_config_flags
+from mirror_imitation.cli.options import add_config_options, config_overrides, flag_of, given_config_flags
 from mirror_imitation.experiment.config import SECTIONS
 from mirror_imitation.experiment.knobs import settings
 
@@ -96,6 +96,12 @@ def test_parsed_options_become_flat_overrides() -> None:
     assert config_overrides(args) == {"t": 7, "mirror": False, "camera_offset": (0.0, -0.1, 0.0), "twin_scene": "room"}
     assert given_config_flags(args) == ["--t", "--no-mirror", "--camera-offset", "--twin-scene"]
     assert config_overrides(parser.parse_args([])) == {}
+    assert (flag_of("postures_file"), flag_of("mirror"), flag_of("dataset_n"), flag_of("nope")) == (
+        "--postures",
+        "--no-mirror",
+        None,
+        None,
+    )
 
 
 def test_every_run_knob_is_in_the_options_page() -> None:

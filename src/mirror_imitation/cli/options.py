@@ -110,3 +110,9 @@ def config_overrides(args: argparse.Namespace, sections: Mapping[str, type] = SE
 def given_config_flags(args: argparse.Namespace, sections: Mapping[str, type] = SECTIONS) -> list[str]:
     """The flags of the knobs given on the command line (``["--t", "--no-mirror"]``), for messages."""
     return [str(s.knob.flag) for s in _given(args, sections)]
+
+
+def flag_of(name: str, sections: Mapping[str, type] = SECTIONS) -> str | None:
+    """The flag of the knob with flat name ``name`` (``postures_file`` -> ``--postures``), or None if it has none."""
+    found = [s.knob.flag for s in settings(sections) if s.name == name]
+    return found[0] if found else None
