@@ -55,6 +55,7 @@ def test_a_flat_version_1_config_still_loads() -> None:
         "cover_candidates",
         "scene",
         "twin_scene",
+        "focus",
     }
     assert set(FIELDS) == set(old) - {"preset", "package_version"} | later
     assert c.phase1.scene == c.phase2.scene == "clean"  # version 1 knew no scenes
