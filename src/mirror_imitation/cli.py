@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from mirror_imitation import __version__
+from mirror_imitation.apps.study.backends import BACKENDS
 from mirror_imitation.experiment.config import (
     CALIBRATIONS,
     FIELDS,
@@ -344,7 +345,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 def _cmd_study(args: argparse.Namespace) -> None:
     from mirror_imitation.apps.study.backends import make_backend
-    from mirror_imitation.apps.study.runner import STUDY_FILE, final_line, new_study_dir, run_study
+    from mirror_imitation.apps.study.runner import STUDY_FILE, final_line, load_saved, new_study_dir, run_study
     from mirror_imitation.apps.study.spec import StudySpec, inline_spec
 
     inline = args.grid or args.set or args.condition or args.preset or args.seeds is not None
@@ -353,12 +354,8 @@ def _cmd_study(args: argparse.Namespace) -> None:
             raise ValueError(
                 "--resume DIR continues the study saved in DIR; give no SPEC, --grid, --set, --preset or --out"
             )
-        from mirror_imitation.fileio import read_json
-
         out = Path(args.resume)
-        if not (out / STUDY_FILE).is_file():
-            raise FileNotFoundError(f"{out} holds no {STUDY_FILE}: not a study folder to resume")
-        spec = StudySpec.from_mapping(read_json(out / STUDY_FILE)["spec"])
+        spec, _ = load_saved(out)
     else:
         if args.spec and inline:
             raise ValueError(
@@ -376,8 +373,14 @@ def _cmd_study(args: argparse.Namespace) -> None:
         out = Path(args.out) if args.out else new_study_dir(spec.name)
     backend = make_backend(args.backend, workers=args.workers, address=args.address)
     try:
-        print(f"study {spec.name}: {len(spec.cells())} cells on {backend.name}; results: {out}", file=sys.stderr)
+        print(f"study {spec.name}: {spec.n_cells} cells on {backend.name}; results: {out}", file=sys.stderr)
         outcome = run_study(spec, out, backend, progress=not args.no_progress, resume=args.resume is not None)
+    except KeyboardInterrupt:
+        if (out / STUDY_FILE).is_file():
+            print(f"\ninterrupted; the finished cells are kept: mirror-imitation study --resume {out}", file=sys.stderr)
+        else:
+            print("\ninterrupted before the study folder was made", file=sys.stderr)
+        raise SystemExit(130) from None
     finally:
         backend.close()
     print(
@@ -571,7 +574,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--name", default="study", help="the study's name (inline studies)")
     p.add_argument("--out", default=None, help="results folder (default: a new one under studies/results/)")
     p.add_argument("--resume", default=None, help="finish an interrupted study in this folder")
-    p.add_argument("--backend", default="local", choices=("local", "ray"), help="where tasks run (default local)")
+    p.add_argument("--backend", default="local", choices=BACKENDS.names(), help="where tasks run (default local)")
     p.add_argument("--workers", type=int, default=None, help="worker processes or Ray CPUs (default: every core)")
     p.add_argument("--address", default=None, help="a Ray cluster's head host:port (with --backend ray)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

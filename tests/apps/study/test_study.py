@@ -117,9 +117,9 @@ def test_resume_skips_finished_cells(tmp_path: Path, monkeypatch: pytest.MonkeyP
     replayed: list[str] = []
     real = runner.stream_task
 
-    def counting(cells, frames):
+    def counting(cells, frames, key_dim):
         replayed.extend(cid for cid, _ in cells)
-        return real(cells, frames)
+        return real(cells, frames, key_dim)
 
     monkeypatch.setattr(runner, "stream_task", counting)
     second = run_study(spec, out, LocalBackend(1), progress=False, resume=True)

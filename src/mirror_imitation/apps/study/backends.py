@@ -3,7 +3,18 @@
 A backend runs picklable module-level functions on argument tuples and yields
 their results as they complete. Tasks talk to each other only through the
 content-addressed recording cache (atomic files), so the same study gives
-the same table on either backend.
+the same table on either backend. The backends are entries of
+:data:`BACKENDS` (a :class:`~mirror_imitation.registry.Registry`; a package
+adds one through the entry-point group ``mirror_imitation.study_backends``):
+each is a factory ``(workers, address) -> Backend``.
+
+Joining a Ray cluster: Ray 2.60 turns on token authentication, so a process
+joins a cluster only with its token. On the head node (where ``ray start
+--head`` ran, which saves the token in ``~/.ray/auth_token``) join with the
+address ``auto``; on another machine give the cluster's token (the
+``RAY_AUTH_TOKEN`` or ``RAY_AUTH_TOKEN_PATH`` environment variable, see Ray's
+token-authentication docs) and the head's ``host:port``, or, on a trusted
+network only, run the cluster and the study with ``RAY_AUTH_MODE=disabled``.
 """
 
 from __future__ import annotations
@@ -16,7 +27,9 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Protocol
 
+from mirror_imitation.apps.study.workers import init_worker
 from mirror_imitation.fileio import CACHE_ENV
+from mirror_imitation.registry import Registry
 
 log = logging.getLogger(__name__)
 
@@ -47,13 +60,23 @@ class LocalBackend:
         self._pool: ProcessPoolExecutor | None = None
 
     def run(self, fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]]) -> Iterator[Any]:
-        """Run the tasks; a worker that dies stops the study with an error naming the task's function."""
+        """Run the tasks; a worker that dies stops the study with an error naming the task's function.
+
+        The workers ignore Ctrl-C and die with this process (:mod:`~.workers`);
+        when anything stops the run (Ctrl-C, a failed task) they are stopped at
+        once, losing only the tasks still running.
+        """
         if self.workers == 1:
             for args in tasks:
                 yield fn(*args)
             return
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+            self._pool = ProcessPoolExecutor(
+                self.workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=init_worker,
+                initargs=(os.getpid(),),
+            )
         pending: set[Future[Any]] = {self._pool.submit(fn, *args) for args in tasks}
         try:
             while pending:
@@ -63,7 +86,17 @@ class LocalBackend:
         except BaseException:
             for future in pending:
                 future.cancel()
+            self._stop_workers()
             raise
+
+    def _stop_workers(self) -> None:
+        """End the worker processes now (the pool has no public way to; its ``_processes`` are the workers)."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
 
     def close(self) -> None:
         """Shut the worker processes down."""
@@ -113,8 +146,8 @@ class RayBackend:
                 options["num_cpus"] = num_cpus or os.cpu_count() or 1
             try:
                 ray.init(address=address, **options)
-            except (ConnectionError, RuntimeError, ValueError) as err:
-                raise ValueError(f"cannot start or join Ray at {address or 'a local instance'}: {err}") from err
+            except Exception as err:  # Ray raises ConnectionError, RuntimeError or its own AuthenticationError
+                raise ValueError(join_error(address, err)) from err
         self.name = f"ray ({address or 'local instance'})"
 
     def run(self, fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]]) -> Iterator[Any]:
@@ -131,12 +164,39 @@ class RayBackend:
             self._ray.shutdown()
 
 
+def join_error(address: str | None, err: BaseException) -> str:
+    """The message for Ray refusing to start or join: a token-authentication refusal says how to join."""
+    text = " ".join(str(err).split())
+    first = text[:200] + ("..." if len(text) > 200 else "")
+    where = address or "a local instance"
+    if "auth" not in text.lower():
+        return f"cannot start or join Ray at {where}: {first}"
+    return (
+        f"cannot join the Ray cluster at {where}: it uses token authentication and this process has no valid token "
+        f"({first}); on the head node join with the address auto; from another machine set the cluster's token "
+        "(RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH, see Ray's token-authentication docs), or on a trusted network "
+        "start the cluster and the study with RAY_AUTH_MODE=disabled"
+    )
+
+
+def _local(workers: int | None = None, address: str | None = None) -> Backend:
+    if address is not None:
+        raise ValueError("an address goes with the ray backend; the local backend runs on this machine")
+    return LocalBackend(workers)
+
+
+def _ray(workers: int | None = None, address: str | None = None) -> Backend:
+    return RayBackend(address, workers)
+
+
+BACKENDS: Registry[Callable[..., Backend]] = Registry("study backend", "mirror_imitation.study_backends")
+"""The study backends by name: factories ``(workers=None, address=None) -> Backend``."""
+BACKENDS.register("local", _local, doc="worker processes on this machine (workers: how many; default every core)")
+BACKENDS.register(
+    "ray", _ray, doc="Ray tasks: a local instance (workers: its CPUs), or the cluster at address host:port or auto"
+)
+
+
 def make_backend(name: str, *, workers: int | None = None, address: str | None = None) -> Backend:
-    """``local`` or ``ray``; the error lists the choices."""
-    if name == "local":
-        if address is not None:
-            raise ValueError("--address goes with --backend ray")
-        return LocalBackend(workers)
-    if name == "ray":
-        return RayBackend(address, workers)
-    raise ValueError(f"unknown backend {name!r}; backends: local, ray")
+    """The backend registered as ``name`` (see :data:`BACKENDS`); the error lists the choices."""
+    return BACKENDS.load(name)(workers=workers, address=address)

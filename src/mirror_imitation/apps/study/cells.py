@@ -21,6 +21,8 @@ from mirror_imitation.apps.study.recording import (
     TwinRecording,
     load_stream,
     load_twin,
+    record_stream,
+    record_twin,
     spec_hash,
     twin_spec,
 )
@@ -49,14 +51,14 @@ class CellContext:
     test_sets: dict[str, TestSets] = field(default_factory=dict)
     twins: dict[str, TwinRecording] = field(default_factory=dict)
 
-    def twin(self, config: ExperimentConfig) -> TwinRecording:
-        """The config's recorded twin keys (read once per twin spec; they must be recorded already)."""
+    def twin(self, config: ExperimentConfig, key_dim: int) -> TwinRecording:
+        """The config's recorded twin keys, ``key_dim`` wide (read once per twin spec; recorded here if the
+        cached file is missing or cannot serve the config's test sets)."""
         key = spec_hash(twin_spec(config))
         if key not in self.twins:
-            found = load_twin(config)
-            if found is None:
-                raise RuntimeError(f"the twin recording {key} is missing from the cache; record it first")
-            self.twins[key] = found
+            shown = {name: len(ts.shown) for name, ts in self.sets(config).items()}
+            found = load_twin(config, shown, key_dim)
+            self.twins[key] = found if found is not None else record_twin(config)
         return self.twins[key]
 
     def codec(self, config: ExperimentConfig) -> PostureCodec:
@@ -97,12 +99,13 @@ def replay_cell(
     return make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated)
 
 
-def run_cells(cells: list[tuple[str, dict[str, Any]]], stream_frames: int) -> list[Any]:
+def run_cells(cells: list[tuple[str, dict[str, Any]]], stream_frames: int, key_dim: int | None = None) -> list[Any]:
     """Replay cells that share one babbling stream (a worker task).
 
     Args:
         cells: (cell id, config as :meth:`ExperimentConfig.to_dict`) pairs.
         stream_frames: the length of their recorded stream.
+        key_dim: the width of their encoder's keys, if known (a recording of another width is not used).
 
     Returns:
         For each cell, ``(cell id, metrics, seconds)`` or a :class:`NeedsFrames`.
@@ -110,14 +113,12 @@ def run_cells(cells: list[tuple[str, dict[str, Any]]], stream_frames: int) -> li
     context = CellContext()
     out: list[Any] = []
     configs = [(cid, ExperimentConfig.from_dict(data)) for cid, data in cells]
-    stream = load_stream(configs[0][1], stream_frames)
+    stream = load_stream(configs[0][1], stream_frames, key_dim)
     if stream is None:
-        raise RuntimeError(
-            f"the recording of {stream_frames} frames for cell {configs[0][0]} is missing from the cache"
-        )
+        stream = record_stream(configs[0][1], stream_frames, key_dim=key_dim)
     for cid, config in configs:
         t0 = time.perf_counter()
-        result = replay_cell(config, stream, context.twin(config), context)
+        result = replay_cell(config, stream, context.twin(config, stream.keys.shape[1]), context)
         if result is None:
             out.append(NeedsFrames(cid, min(config.phase1.max_frames, 2 * len(stream))))
         else:

@@ -10,7 +10,11 @@ encoder, pooling, VAE, body).
 
 Each recording is named by the hash of everything that determines it
 (:func:`stream_spec`, :func:`twin_spec`) and written atomically as one
-``.npz`` under ``<cache>/recordings/``; a damaged file is recorded again.
+``.npz`` under ``<cache>/recordings/``. A file that cannot serve its cells
+(damaged, without an array it needs, arrays of the wrong shape, keys of
+another width than the encoder makes, a test set missing, or a stream whose
+postures no longer match the babbling) is named in a warning and recorded
+again.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import hashlib
 import json
 import logging
 import zipfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import __version__, fileio
+from mirror_imitation.core.joints import N_DOF
 from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig, without_later_defaults
 from mirror_imitation.experiment.phase1 import Frame, observe
 from mirror_imitation.experiment.phase2 import TwinSource
@@ -149,37 +155,90 @@ def _load(path: Path) -> dict[str, np.ndarray] | None:
         return None
 
 
-def load_stream(config: ExperimentConfig, at_least: int) -> StreamRecording | None:
-    """A cached stream recording of at least ``at_least`` frames, if there is one."""
-    data = _load(recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz")
+def _stale(path: Path, problem: str | None) -> bool:
+    """Report a recording that cannot be used (``problem`` says why); ``True`` if there is a problem."""
+    if problem is not None:
+        log.warning("the recording %s %s; recording it again", path, problem)
+    return problem is not None
+
+
+def _stream_problem(data: Mapping[str, np.ndarray], key_dim: int | None) -> str | None:
+    """What makes a loaded stream file unusable, or ``None``."""
+    missing = [k for k in ("postures", "values", "keys", "encoder") if k not in data]
+    if missing:
+        return f"lacks {', '.join(missing)}"
+    postures, values, keys = data["postures"], data["values"], data["keys"]
+    if postures.ndim != 2 or postures.shape[1] != N_DOF:
+        return f"holds postures of shape {postures.shape}, not (N, {N_DOF})"
+    n = len(postures)
+    for name, array in (("values", values), ("keys", keys)):
+        if array.ndim != 2 or len(array) != n:
+            return f"holds {name} of shape {array.shape} for {n} postures"
+    if key_dim is not None and keys.shape[1] != key_dim:
+        return f"holds keys of width {keys.shape[1]}, but its encoder makes keys of width {key_dim}"
+    return None
+
+
+def stream_path(config: ExperimentConfig) -> Path:
+    """The cache file of a config's babbling stream."""
+    return recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz"
+
+
+def twin_path(config: ExperimentConfig) -> Path:
+    """The cache file of a config's twin keys."""
+    return recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz"
+
+
+def _load_stream_file(config: ExperimentConfig, key_dim: int | None) -> dict[str, np.ndarray] | None:
+    path = stream_path(config)
+    data = _load(path)
+    if data is None or _stale(path, _stream_problem(data, key_dim)):
+        return None
+    return data
+
+
+def load_stream(config: ExperimentConfig, at_least: int, key_dim: int | None = None) -> StreamRecording | None:
+    """A cached stream recording of at least ``at_least`` frames (with keys ``key_dim`` wide, if given), if any."""
+    data = _load_stream_file(config, key_dim)
     if data is None or len(data["postures"]) < at_least:
         return None
     return StreamRecording(data["postures"], data["values"], data["keys"], str(data["encoder"]))
 
 
-def record_stream(config: ExperimentConfig, n_frames: int, pipe: Pipeline | None = None) -> StreamRecording:
+def record_stream(
+    config: ExperimentConfig, n_frames: int, pipe: Pipeline | None = None, key_dim: int | None = None
+) -> StreamRecording:
     """Record (or read from the cache) the first ``n_frames`` frames of a config's babbling stream.
 
     A shorter cached recording is extended, not made again: the postures it
     holds are passed through without rendering or encoding (they are cheap
     to regenerate and checked against the cache), and only the new frames
-    are rendered and encoded.
+    are rendered and encoded. A cached recording that does not match the
+    stream any more, or whose keys are not ``key_dim`` wide, is made again.
     """
-    cached = load_stream(config, n_frames)
-    if cached is not None:
+    if pipe is not None:
+        key_dim = pipe.encoder.dim
+    path = stream_path(config)
+    old = _load_stream_file(config, key_dim)
+    if old is not None and len(old["postures"]) >= n_frames:
         n = n_frames
-        return StreamRecording(cached.postures[:n], cached.values[:n], cached.keys[:n], cached.encoder)
-    path = recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz"
-    old = _load(path)
-    have = 0 if old is None else len(old["postures"])
+        return StreamRecording(old["postures"][:n], old["values"][:n], old["keys"][:n], str(old["encoder"]))
     pipe = pipe or build(config)
+    if old is not None and key_dim is None and _stale(path, _stream_problem(old, pipe.encoder.dim)):
+        old = None
+    flip = config.phase1.flip
     body = pipe.learner()
     try:
         stream = pipe.babble(body)
-        flip = config.phase1.flip
+        have = 0 if old is None else len(old["postures"])
         for i in range(0, have, 2 if flip else 1):
             if not np.array_equal(next(stream), old["postures"][i]):  # type: ignore[index]
-                raise RuntimeError(f"the cached recording {path} does not match its stream; delete it")
+                _stale(path, f"does not match its babbling stream from frame {i} on (made by another version?)")
+                old, have = None, 0
+                body.close()
+                body = pipe.learner()
+                stream = pipe.babble(body)
+                break
         more = n_frames - have + (flip and (n_frames - have) % 2)  # a flipped stream stays in whole pairs
         frames = list(observe(body, pipe.encoder, pipe.codec, stream, limit=more, flip=flip))
     finally:
@@ -203,21 +262,52 @@ def record_stream(config: ExperimentConfig, n_frames: int, pipe: Pipeline | None
     return rec
 
 
-def load_twin(config: ExperimentConfig) -> TwinRecording | None:
-    """The cached twin keys of a config's test sets, if recorded."""
-    data = _load(recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz")
+def _twin_problem(keys: Mapping[str, np.ndarray], shown: Mapping[str, int] | None, key_dim: int | None) -> str | None:
+    """What makes a loaded twin file unusable for test sets of ``shown`` postures each (by set key), or ``None``."""
+    if not keys:
+        return "holds no keys"
+    for name, array in keys.items():
+        if array.ndim != 2:
+            return f"holds keys/{name} of shape {array.shape}, not (N, width)"
+        if key_dim is not None and array.shape[1] != key_dim:
+            return f"holds keys/{name} of width {array.shape[1]}, but its encoder makes keys of width {key_dim}"
+    widths = {array.shape[1] for array in keys.values()}
+    if len(widths) > 1:
+        return f"holds keys of several widths {sorted(widths)}"
+    for name, n in (shown or {}).items():
+        if name not in keys:
+            return f"lacks the keys of the test set {name!r}"
+        if len(keys[name]) != n:
+            return f"holds {len(keys[name])} keys for the test set {name!r} of {n} postures"
+    return None
+
+
+def load_twin(
+    config: ExperimentConfig, shown: Mapping[str, int] | None = None, key_dim: int | None = None
+) -> TwinRecording | None:
+    """The cached twin keys of a config's test sets, if recorded (and, when given, for test sets of
+    ``shown`` postures each, by set key, with keys ``key_dim`` wide)."""
+    path = twin_path(config)
+    data = _load(path)
     if data is None:
         return None
-    return TwinRecording({k.removeprefix("keys/"): v for k, v in data.items() if k.startswith("keys/")})
+    keys = {k.removeprefix("keys/"): v for k, v in data.items() if k.startswith("keys/")}
+    if _stale(path, _twin_problem(keys, shown, key_dim)):
+        return None
+    return TwinRecording(keys)
+
+
+def shown_counts(pipe: Pipeline) -> dict[str, int]:
+    """How many postures the twin shows per test set of a pipeline (what its twin recording must hold)."""
+    return {key: len(ts.shown) for key, ts in pipe.test_sets.items()}
 
 
 def record_twin(config: ExperimentConfig, pipe: Pipeline | None = None) -> TwinRecording:
     """Record (or read from the cache) the twin's keys for every test set of a config."""
-    cached = load_twin(config)
+    pipe = pipe or build(config)
+    cached = load_twin(config, shown_counts(pipe), pipe.encoder.dim)
     if cached is not None:
         return cached
-    path = recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz"
-    pipe = pipe or build(config)
     twin = pipe.twin()
     try:
         keys = {
@@ -226,7 +316,7 @@ def record_twin(config: ExperimentConfig, pipe: Pipeline | None = None) -> TwinR
     finally:
         twin.close()
     arrays = {f"keys/{k}": v for k, v in keys.items()}
-    fileio.write_npz(path, spec=np.array(json.dumps(twin_spec(config), sort_keys=True)), **arrays)
+    fileio.write_npz(twin_path(config), spec=np.array(json.dumps(twin_spec(config), sort_keys=True)), **arrays)
     return TwinRecording(keys)
 
 

@@ -35,7 +35,7 @@ from mirror_imitation.apps.study.recording import (
     twin_spec,
 )
 from mirror_imitation.apps.study.spec import Cell, StudySpec
-from mirror_imitation.apps.study.table import row, summarize, write_rows
+from mirror_imitation.apps.study.table import SUMMARY_METRICS, row, summarize, write_rows
 from mirror_imitation.experiment.config import ExperimentConfig
 
 log = logging.getLogger(__name__)
@@ -86,15 +86,67 @@ def _bar(enabled: bool, total: int, desc: str, unit: str) -> Any:
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, disable=not enabled, leave=True)
 
 
+def _cell_problem(data: object) -> str | None:
+    """What is wrong with a cell file's content, or ``None`` if it holds a finished cell's metrics."""
+    if not isinstance(data, dict):
+        return f"it holds a JSON {type(data).__name__}, not a cell's record"
+    metrics = data.get("metrics")
+    if not isinstance(metrics, dict):
+        return "it has no metrics"
+    for name in ("nmae_percent", "key_dim"):
+        if name not in metrics:
+            return f"its metrics lack {name!r}"
+    for name in (*SUMMARY_METRICS, "key_dim"):
+        value = metrics.get(name)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            return f"its metric {name!r} is {value!r}, not a number"
+    if not isinstance(metrics["key_dim"], int):
+        return f"its key_dim is {metrics['key_dim']!r}, not a whole number"
+    seconds = data.get("replay_seconds", 0.0)
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)):
+        return f"its replay_seconds is {seconds!r}, not a number"
+    return None
+
+
 def _finished(out: Path) -> dict[str, dict[str, Any]]:
+    """The finished cells in ``out/cells`` by id; a damaged or truncated file is reported and its cell runs again."""
     done = {}
     for path in sorted((out / CELLS_DIR).glob("*.json")):
         try:
             data = fileio.read_json(path)
-            done[path.stem] = data
         except ValueError as err:
             log.warning("ignoring a damaged cell file %s (%s); the cell runs again", path, err)
+            continue
+        problem = _cell_problem(data)
+        if problem is not None:
+            log.warning("ignoring a damaged cell file %s (%s); the cell runs again", path, problem)
+            continue
+        done[path.stem] = data
     return done
+
+
+def load_saved(out: str | Path) -> tuple[StudySpec, dict[str, Any]]:
+    """The spec and the cell configs (by id) that a study folder's ``study.json`` holds.
+
+    Raises:
+        FileNotFoundError: ``out`` holds no ``study.json``.
+        ValueError: ``study.json`` is damaged or replaced (the message says what it holds instead).
+    """
+    path = Path(out) / STUDY_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{out} holds no {STUDY_FILE}: not a study folder to resume")
+    data = fileio.read_json(path)
+    if not isinstance(data, dict) or not isinstance(data.get("spec"), dict) or not isinstance(data.get("cells"), dict):
+        got = f"a JSON {type(data).__name__}" + (f" with keys {sorted(data)}" if isinstance(data, dict) else "")
+        raise ValueError(
+            f"{path} is not a study's record (it should be an object with 'spec' and 'cells'; it is {got}); "
+            "restore it, or run the study's spec again into a new folder (the cells/ files stay as they are)"
+        )
+    try:
+        spec = StudySpec.from_mapping(data["spec"])
+    except ValueError as err:
+        raise ValueError(f"{path} holds a spec that is no longer valid: {err}") from err
+    return spec, data["cells"]
 
 
 def prepare(spec: StudySpec, out: Path, resume: bool) -> list[Cell]:
@@ -111,12 +163,17 @@ def prepare(spec: StudySpec, out: Path, resume: bool) -> list[Cell]:
             cell.config.check_files()
             checked.add(key)
     if resume:
-        saved = fileio.read_json(out / STUDY_FILE) if (out / STUDY_FILE).is_file() else None
-        if saved is None:
-            raise FileNotFoundError(f"{out} holds no {STUDY_FILE} to resume")
-        if saved["spec"] != json.loads(json.dumps(spec.to_dict())):
+        saved, saved_cells = load_saved(out)
+        if json.loads(json.dumps(saved.to_dict())) != json.loads(json.dumps(spec.to_dict())):
             raise ValueError(
-                f"{out} holds another study ({saved['spec']['name']}); resume it with its own spec or choose another --out"
+                f"{out} holds another study ({saved.name}); resume it with its own spec or choose another folder"
+            )
+        ids = {c.id for c in cells}
+        if ids != set(saved_cells):
+            raise ValueError(
+                f"the spec in {out / STUDY_FILE} makes {len(ids)} cells, {len(ids - set(saved_cells))} of them not "
+                f"among the {len(saved_cells)} the study started with (was the spec edited, or the package updated?); "
+                "a study resumes only with the spec it started with: restore it, or run the new spec into a new folder"
             )
     else:
         check_new_out(out)
@@ -128,15 +185,35 @@ def prepare(spec: StudySpec, out: Path, resume: bool) -> list[Cell]:
     return cells
 
 
-def _warm_cache(cells: list[Cell]) -> None:
-    """Make what every worker would otherwise make at once: the babbling datasets and the encoders' model files."""
+def _encoder_key(config: ExperimentConfig) -> tuple[str, str, bool]:
+    return config.perception.encoder, config.perception.pooling, config.memory.per_arm
+
+
+def _warm_cache(cells: list[Cell]) -> dict[tuple[str, str, bool], int]:
+    """Make what every worker would otherwise make at once: the babbling datasets and the encoders' model files.
+
+    Returns the width of the keys each encoder makes, by :func:`_encoder_key` (a recording of another
+    width is made again).
+    """
     from mirror_imitation.experiment.pipeline import build_encoder
     from mirror_imitation.posture.babbling import load_or_build
 
     for dataset in {c.config.dataset_config() for c in cells if c.config.phase2.postures_file is None}:
         load_or_build(dataset)
-    for config in {(c.config.perception.encoder, c.config.perception.pooling): c.config for c in cells}.values():
-        build_encoder(config)
+    return {key: build_encoder(config).dim for key, config in {_encoder_key(c.config): c.config for c in cells}.items()}
+
+
+def _twin_jobs(cells: list[Cell], key_dims: dict[tuple[str, str, bool], int]) -> list[tuple[str, dict[str, Any], int]]:
+    """A recording task for every twin the cells need that the cache does not hold (or holds unusable)."""
+    from mirror_imitation.experiment.pipeline import load_codec, load_test_sets
+
+    twins = {spec_hash(twin_spec(c.config)): c.config for c in cells}
+    jobs = []
+    for config in twins.values():
+        shown = {key: len(ts.shown) for key, ts in load_test_sets(config, load_codec(config)).items()}
+        if load_twin(config, shown, key_dims[_encoder_key(config)]) is None:
+            jobs.append(("twin", config.to_dict(), 0))
+    return jobs
 
 
 def _record(backend: Backend, jobs: list[tuple[str, dict[str, Any], int]], progress: bool) -> None:
@@ -147,14 +224,15 @@ def _record(backend: Backend, jobs: list[tuple[str, dict[str, Any], int]], progr
             bar.update(1)
 
 
-def stream_task(cells: list[tuple[str, dict[str, Any]]], frames: int) -> tuple[float, list[Any]]:
-    """A worker task: record (or extend) one babbling stream, then replay every cell that shares it.
+def stream_task(cells: list[tuple[str, dict[str, Any]]], frames: int, key_dim: int) -> tuple[float, list[Any]]:
+    """A worker task: record (or extend) one babbling stream of keys ``key_dim`` wide, then replay every cell
+    that shares it.
 
     Returns the seconds spent recording and, per cell, ``(id, metrics, seconds)`` or a :class:`NeedsFrames`.
     """
     t0 = time.perf_counter()
-    record_stream(ExperimentConfig.from_dict(cells[0][1]), frames)
-    return time.perf_counter() - t0, run_cells(cells, frames)
+    record_stream(ExperimentConfig.from_dict(cells[0][1]), frames, key_dim=key_dim)
+    return time.perf_counter() - t0, run_cells(cells, frames, key_dim)
 
 
 def run_study(
@@ -171,7 +249,8 @@ def run_study(
     cells = prepare(spec, out, resume)
     t_start = time.perf_counter()
     with locked(out):
-        results = {cid: data["metrics"] for cid, data in _finished(out).items()}
+        ids = {c.id for c in cells}
+        results = {cid: data["metrics"] for cid, data in _finished(out).items() if cid in ids}
         todo = [c for c in cells if c.id not in results]
         by_id = {c.id: c for c in todo}
         pending: dict[str, list[Cell]] = {}
@@ -181,16 +260,17 @@ def run_study(
             h: min(max(c.config.phase1.max_frames for c in cs), max(MIN_FRAMES, 2 * max(c.config.memory.t for c in cs)))
             for h, cs in pending.items()
         }
-        twins = {spec_hash(twin_spec(c.config)): c.config for c in todo}
-        jobs = [("twin", cfg.to_dict(), 0) for cfg in twins.values() if load_twin(cfg) is None]
-        if todo:
-            _warm_cache(todo)
+        key_dims = _warm_cache(todo) if todo else {}
+        jobs = _twin_jobs(todo, key_dims)
         t0 = time.perf_counter()
         _record(backend, jobs, progress)
         seconds_recording, seconds_cells = time.perf_counter() - t0, 0.0
         with _bar(progress, len(todo), "cells", "cell") as cell_bar:
             while pending:
-                tasks = [([(c.id, c.config.to_dict()) for c in cs], want[h]) for h, cs in pending.items()]
+                tasks = [
+                    ([(c.id, c.config.to_dict()) for c in cs], want[h], key_dims[_encoder_key(cs[0].config)])
+                    for h, cs in pending.items()
+                ]
                 more: dict[str, list[Cell]] = {}
                 with _bar(progress, len(tasks), "streams", "stream") as stream_bar:
                     for recorded, answers in backend.run(stream_task, tasks):

@@ -22,6 +22,7 @@ fails at once, naming the cell.
 from __future__ import annotations
 
 import itertools
+import math
 import re
 import sys
 from collections.abc import Mapping, Sequence
@@ -37,30 +38,61 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 SEED_RANGE = re.compile(r"^\s*(\d+)\s*-\s*(\d+)\s*$")
+MAX_SEEDS = 1000
+"""The most seeds a study may give (a range is checked before it is expanded)."""
+MAX_CELLS = 10_000
+"""The most cells a study may have (presets x conditions x grid points x seeds), checked before any is made."""
+SEEDS_HELP = "'A-B', 'a,b,c' or a non-empty list of whole numbers >= 0"
 
 
 def parse_seeds(value: object) -> tuple[int, ...]:
-    """Seeds from ``"0-4"``, ``"0,2,5"``, a list of ints or one int; the error says what to give."""
+    """Seeds from ``"0-4"``, ``"0,2,5"``, a list of ints or one int; the error names ``seeds`` and says what to give."""
     if isinstance(value, bool):
-        raise ValueError(f"seeds must be 'A-B', 'a,b,c' or a list of whole numbers, got {value!r}")
+        raise ValueError(f"seeds must be {SEEDS_HELP}, got {value!r}")
     if isinstance(value, int):
-        return (value,)
+        return parse_seeds([value])
     if isinstance(value, str):
         match = SEED_RANGE.match(value)
         if match:
             lo, hi = int(match.group(1)), int(match.group(2))
             if hi < lo:
                 raise ValueError(f"seed range {value!r} runs backwards; write it low-high, e.g. {hi}-{lo}")
+            if hi - lo + 1 > MAX_SEEDS:
+                raise ValueError(
+                    f"seeds {value!r} gives {hi - lo + 1} seeds; a study takes at most {MAX_SEEDS}: give a shorter range"
+                )
             return tuple(range(lo, hi + 1))
         try:
-            return parse_seeds([int(v) for v in value.split(",") if v.strip()])
+            numbers = [int(v) for v in value.split(",") if v.strip()]
         except ValueError as err:
-            raise ValueError(f"seeds must be 'A-B', 'a,b,c' or a list of whole numbers, got {value!r}") from err
+            raise ValueError(f"seeds must be {SEEDS_HELP}, got {value!r}") from err
+        return parse_seeds(numbers)
     if isinstance(value, Sequence) and value and all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+        negative = [v for v in value if v < 0]
+        if negative:
+            raise ValueError(f"seeds must be whole numbers >= 0, got {negative[0]}; e.g. seeds = [0, 1, 2]")
         if len(set(value)) != len(value):
             raise ValueError(f"seeds repeat: {list(value)}")
+        if len(value) > MAX_SEEDS:
+            raise ValueError(f"seeds gives {len(value)} seeds; a study takes at most {MAX_SEEDS}")
         return tuple(value)
-    raise ValueError(f"seeds must be 'A-B', 'a,b,c' or a non-empty list of whole numbers, got {value!r}")
+    raise ValueError(f"seeds must be {SEEDS_HELP}, got {value!r}")
+
+
+def _kind(value: object) -> str:
+    """How a message names a value's type: ``a list``, ``an int``, ..."""
+    name = {list: "list", tuple: "list", dict: "table", str: "string", int: "whole number", float: "number"}.get(
+        type(value), type(value).__name__
+    )
+    return f"{'an' if name[0] in 'aeiou' else 'a'} {name} ({value!r})"
+
+
+def _table(data: Mapping[str, Any], key: str, expected: str) -> Mapping[str, Any]:
+    """``data[key]`` (empty if absent), which must be a table; the error names the field and what it expects."""
+    value = data.get(key, {})
+    if not isinstance(value, Mapping):
+        raise ValueError(f"study field {key!r} must be {expected}; got {_kind(value)}")
+    return value
 
 
 def parse_value(text: str) -> Any:
@@ -135,31 +167,59 @@ class StudySpec:
                 raise ValueError(f"the grid gives {knob!r} no values; give at least one")
         if not self.conditions:
             raise ValueError("conditions, when given, need at least one entry")
+        n_cells = self.n_cells
+        if n_cells > MAX_CELLS:
+            raise ValueError(
+                f"the study has {n_cells} cells (presets x conditions x grid points x seeds); "
+                f"a study takes at most {MAX_CELLS}: give fewer values or seeds"
+            )
+
+    @property
+    def n_cells(self) -> int:
+        """How many cells the spec makes (counted, not built)."""
+        return (
+            len(self.presets) * len(self.conditions) * math.prod(len(v) for v in self.grid.values()) * len(self.seeds)
+        )
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], name: str = "study") -> StudySpec:
-        """A spec from parsed TOML (or the same built inline)."""
+        """A spec from parsed TOML (or the same built inline); a field of the wrong type is named with its type."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"a study spec is a table of keys (name, presets, seeds, grid, ...), got {_kind(data)}")
         known = {"name", "presets", "preset", "seeds", "grid", "conditions", "fixed"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"unknown study key(s) {unknown}; keys: {', '.join(sorted(known))}")
-        presets = data.get("presets", data.get("preset", "paper"))
-        presets = (presets,) if isinstance(presets, str) else tuple(presets)
-        grid_raw = data.get("grid", {})
-        if not isinstance(grid_raw, Mapping):
-            raise ValueError("[grid] must be a table of knob = [values]")
+        key = "presets" if "presets" in data else "preset"
+        presets = data.get(key, "paper")
+        if isinstance(presets, str):
+            presets = [presets]
+        if not isinstance(presets, (list, tuple)) or not all(isinstance(p, str) for p in presets):
+            raise ValueError(
+                f'study field {key!r} must be a preset name or a list of them, e.g. ["paper"], got {presets!r}'
+            )
+        grid_raw = _table(data, "grid", "a table of knob = [values], e.g. [grid] t = [10, 25]")
         grid = {k: tuple(v) if isinstance(v, (list, tuple)) else (v,) for k, v in grid_raw.items()}
-        conditions_raw = data.get("conditions", {"default": {}})
-        if not isinstance(conditions_raw, Mapping) or not all(isinstance(v, Mapping) for v in conditions_raw.values()):
-            raise ValueError("[conditions] must be tables of overrides, e.g. [conditions.blue] color = 'blue'")
-        conditions = {k: dict(v) for k, v in conditions_raw.items()}
+        conditions_raw = _table(data, "conditions", "tables of overrides, e.g. [conditions.blue] color = 'blue'")
+        if not all(isinstance(v, Mapping) for v in conditions_raw.values()):
+            raise ValueError(
+                "study field 'conditions' must be tables of overrides, e.g. [conditions.blue] color = 'blue'"
+            )
+        conditions = {k: dict(v) for k, v in conditions_raw.items()} if "conditions" in data else {"default": {}}
+        study_name = data.get("name", name)
+        if not isinstance(study_name, str):
+            raise ValueError(f"study field 'name' must be a string, got {study_name!r}")
+        try:
+            seeds = parse_seeds(data.get("seeds", 0))
+        except ValueError as err:
+            raise ValueError(f"study field 'seeds': {err}") from err
         return cls(
-            name=str(data.get("name", name)),
-            presets=presets,
-            seeds=parse_seeds(data.get("seeds", 0)),
+            name=study_name,
+            presets=tuple(presets),
+            seeds=seeds,
             grid=grid,
             conditions=conditions,
-            fixed=dict(data.get("fixed", {})),
+            fixed=dict(_table(data, "fixed", "a table of knob = value, e.g. [fixed] split = 'test'")),
         )
 
     @classmethod
