@@ -345,6 +345,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 
 def _cmd_study(args: argparse.Namespace) -> None:
+    from mirror_imitation.apps.runfolder import resume_command
     from mirror_imitation.apps.study.backends import make_backend
     from mirror_imitation.apps.study.runner import STUDY_FILE, final_line, load_saved, new_study_dir, run_study
     from mirror_imitation.apps.study.spec import StudySpec, inline_spec
@@ -378,7 +379,7 @@ def _cmd_study(args: argparse.Namespace) -> None:
         outcome = run_study(spec, out, backend, progress=not args.no_progress, resume=args.resume is not None)
     except KeyboardInterrupt:
         if (out / STUDY_FILE).is_file():
-            print(f"\ninterrupted; the finished cells are kept: mirror-imitation study --resume {out}", file=sys.stderr)
+            print(f"\ninterrupted; the finished cells are kept: {resume_command('study', out)}", file=sys.stderr)
         else:
             print("\ninterrupted before the study folder was made", file=sys.stderr)
         raise SystemExit(130) from None

@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Protocol
 
-from mirror_imitation.apps.study.workers import init_worker
+from mirror_imitation.apps.study.workers import init_worker, sigint_ignored
 from mirror_imitation.fileio import CACHE_ENV
 from mirror_imitation.registry import Registry
 
@@ -70,14 +70,15 @@ class LocalBackend:
             for args in tasks:
                 yield fn(*args)
             return
-        if self._pool is None:
-            self._pool = ProcessPoolExecutor(
-                self.workers,
-                mp_context=multiprocessing.get_context("spawn"),
-                initializer=init_worker,
-                initargs=(os.getpid(),),
-            )
-        pending: set[Future[Any]] = {self._pool.submit(fn, *args) for args in tasks}
+        with sigint_ignored():  # the pool starts its workers as tasks are submitted
+            if self._pool is None:
+                self._pool = ProcessPoolExecutor(
+                    self.workers,
+                    mp_context=multiprocessing.get_context("spawn"),
+                    initializer=init_worker,
+                    initargs=(os.getpid(),),
+                )
+            pending: set[Future[Any]] = {self._pool.submit(fn, *args) for args in tasks}
         try:
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)

@@ -86,10 +86,18 @@ def _bar(enabled: bool, total: int, desc: str, unit: str) -> Any:
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, disable=not enabled, leave=True)
 
 
+def _json_kind(data: object) -> str:
+    """How a message names parsed JSON: ``an empty object``, ``an object``, ``an array``, ``a string``, ..."""
+    if isinstance(data, dict):
+        return "an object" if data else "an empty object"
+    kinds = {list: "an array", str: "a string", bool: "a boolean", int: "a number", float: "a number"}
+    return kinds.get(type(data), "null")
+
+
 def _cell_problem(data: object) -> str | None:
     """What is wrong with a cell file's content, or ``None`` if it holds a finished cell's metrics."""
     if not isinstance(data, dict):
-        return f"it holds a JSON {type(data).__name__}, not a cell's record"
+        return f"it holds {_json_kind(data)}, not a cell's record"
     metrics = data.get("metrics")
     if not isinstance(metrics, dict):
         return "it has no metrics"
@@ -130,22 +138,32 @@ def load_saved(out: str | Path) -> tuple[StudySpec, dict[str, Any]]:
 
     Raises:
         FileNotFoundError: ``out`` holds no ``study.json``.
-        ValueError: ``study.json`` is damaged or replaced (the message says what it holds instead).
+        ValueError: ``study.json`` is damaged or replaced (the message says what it holds instead), or its
+            spec was edited: it no longer makes the cells the study started with (a study resumes only
+            with its own spec, so the cells it announces are the cells it ends with).
     """
     path = Path(out) / STUDY_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{out} holds no {STUDY_FILE}: not a study folder to resume")
     data = fileio.read_json(path)
     if not isinstance(data, dict) or not isinstance(data.get("spec"), dict) or not isinstance(data.get("cells"), dict):
-        got = f"a JSON {type(data).__name__}" + (f" with keys {sorted(data)}" if isinstance(data, dict) else "")
+        got = _json_kind(data) + (f" with keys {sorted(data)}" if isinstance(data, dict) and data else "")
         raise ValueError(
             f"{path} is not a study's record (it should be an object with 'spec' and 'cells'; it is {got}); "
             "restore it, or run the study's spec again into a new folder (the cells/ files stay as they are)"
         )
     try:
         spec = StudySpec.from_mapping(data["spec"])
+        ids = {c.id for c in spec.cells()}
     except ValueError as err:
         raise ValueError(f"{path} holds a spec that is no longer valid: {err}") from err
+    started = set(data["cells"])
+    if ids != started:
+        raise ValueError(
+            f"the spec in {path} is not the one the study started with: it makes {len(ids)} cells, the study "
+            f"started with {len(started)} ({len(ids & started)} in common; was the spec edited, or the package "
+            "updated?); a study resumes only with its own spec: restore it, or run the changed spec into a new folder"
+        )
     return spec, data["cells"]
 
 
@@ -163,17 +181,10 @@ def prepare(spec: StudySpec, out: Path, resume: bool) -> list[Cell]:
             cell.config.check_files()
             checked.add(key)
     if resume:
-        saved, saved_cells = load_saved(out)
+        saved, _ = load_saved(out)
         if json.loads(json.dumps(saved.to_dict())) != json.loads(json.dumps(spec.to_dict())):
             raise ValueError(
                 f"{out} holds another study ({saved.name}); resume it with its own spec or choose another folder"
-            )
-        ids = {c.id for c in cells}
-        if ids != set(saved_cells):
-            raise ValueError(
-                f"the spec in {out / STUDY_FILE} makes {len(ids)} cells, {len(ids - set(saved_cells))} of them not "
-                f"among the {len(saved_cells)} the study started with (was the spec edited, or the package updated?); "
-                "a study resumes only with the spec it started with: restore it, or run the new spec into a new folder"
             )
     else:
         check_new_out(out, "study")

@@ -2,7 +2,9 @@
 
 A terminal's Ctrl-C reaches every process of the group; a worker ignores it,
 so only the parent reports the interruption (and stops the workers), and no
-worker prints a traceback. If the parent dies without cleaning up (``kill -9``),
+worker prints a traceback. The parent starts its workers with Ctrl-C ignored
+(:func:`sigint_ignored`), which a new process inherits, so a worker is deaf
+to it even while it imports the package, before its initializer runs. If the parent dies without cleaning up (``kill -9``),
 each worker exits too: on Linux the kernel sends it SIGKILL when its parent
 dies (``prctl(PR_SET_PDEATHSIG)``); elsewhere a daemon thread polls the
 parent's pid. With the workers gone, multiprocessing's resource tracker sees
@@ -17,6 +19,8 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 PR_SET_PDEATHSIG = 1
 """The ``prctl`` option that asks the kernel for a signal when the parent dies (linux/prctl.h)."""
@@ -57,3 +61,19 @@ def init_worker(parent: int) -> None:
     """The initializer of a study worker: ignore Ctrl-C (the parent handles it) and die with ``parent``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     watch_parent(parent)
+
+
+@contextmanager
+def sigint_ignored() -> Iterator[None]:
+    """Ignore Ctrl-C in this process while the block starts child processes (they inherit the setting).
+
+    Only the main thread may change signal handling; elsewhere the block runs unchanged.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)

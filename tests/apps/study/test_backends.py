@@ -1,0 +1,105 @@
+"""Study backends: the registry, workers that leave Ctrl-C to the study and die with it, Ray's join errors."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mirror_imitation.apps.study.backends import BACKENDS, LocalBackend, join_error, make_backend
+from mirror_imitation.fileio import CACHE_ENV
+
+STUDY = ["study", "--preset", "best", "--grid", "t=3,6", "--seeds", "0-3", "--workers", "2", "--no-progress"]
+SMALL = ["--set", "encoder=pixels:8", "--set", "n_test=3", "--set", "dataset_n=240", "--set", "step_deg=6"]
+
+
+def test_the_backends_are_a_registry_with_docs() -> None:
+    assert {"local", "ray"} <= set(BACKENDS.names())
+    assert all(BACKENDS.get(name).doc for name in BACKENDS.names())
+    assert isinstance(make_backend("local", workers=1), LocalBackend)
+    with pytest.raises(ValueError, match="unknown study backend 'dask'; known: local, ray"):
+        make_backend("dask")
+    with pytest.raises(ValueError, match="an address goes with the ray backend"):
+        make_backend("local", address="127.0.0.1:6379")
+
+
+def test_a_ray_token_refusal_says_how_to_join() -> None:
+    refusal = ConnectionError("InvalidAuthToken: Authentication token is missing or incorrect. Failed to connect")
+    message = join_error("127.0.0.1:6379", refusal)
+    assert "token authentication" in message and "address auto" in message
+    assert "RAY_AUTH_TOKEN" in message and "RAY_AUTH_MODE=disabled" in message and "\n" not in message
+    other = join_error(None, RuntimeError("no\nspace left"))
+    assert other == "cannot start or join Ray at a local instance: no space left"
+
+
+def _children(pid: int) -> list[int]:
+    """The pids whose parent is ``pid`` (read from /proc)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _study_with_workers(tmp_path: Path) -> tuple[subprocess.Popen, list[int], Path]:
+    """A real 2-worker study in its own process group (a fresh cache, so its workers stay busy a while),
+    once its two workers and the resource tracker have started."""
+    cache = tmp_path / "cache"
+    err = tmp_path / "stderr.txt"
+    env = {**os.environ, CACHE_ENV: str(cache), "PYTHONPATH": os.pathsep.join(sys.path)}
+    argv = [sys.executable, "-m", "mirror_imitation.cli", *STUDY, "--out", str(tmp_path / "s"), *SMALL]
+    process = subprocess.Popen(argv, env=env, start_new_session=True, stderr=err.open("w"), stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 180
+    while len(_children(process.pid)) < 3 and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.2)
+    time.sleep(1.0)  # the workers are importing or recording now
+    children = _children(process.pid)
+    assert len(children) >= 3, err.read_text()
+    return process, children, err
+
+
+def _gone(pids: list[int], within_s: float) -> list[int]:
+    deadline = time.monotonic() + within_s
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = [p for p in pids if _alive(p)]
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    return left
+
+
+@pytest.mark.e2e
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_workers_and_the_resource_tracker_die_with_a_killed_study(tmp_path: Path) -> None:
+    process, children, _ = _study_with_workers(tmp_path)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert _gone(children, 10.0) == [], "workers outlived the study's kill -9"
+    shutil.rmtree(tmp_path / "cache", ignore_errors=True)
+
+
+@pytest.mark.e2e
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_stops_the_study_with_its_resume_command_and_no_worker_traceback(tmp_path: Path) -> None:
+    process, children, err = _study_with_workers(tmp_path)
+    os.killpg(process.pid, signal.SIGINT)  # a terminal's Ctrl-C reaches the whole process group
+    assert process.wait(timeout=60) == 130
+    assert _gone(children, 10.0) == []
+    text = err.read_text()
+    assert f"mirror-imitation study --resume {tmp_path / 's'}" in text and "Traceback" not in text, text

@@ -1,0 +1,44 @@
+"""Study specs: a field of the wrong type, a negative seed or too many seeds or cells fail at once, named."""
+
+import pytest
+
+from mirror_imitation.apps.study.spec import MAX_CELLS, MAX_SEEDS, StudySpec, parse_seeds
+
+
+@pytest.mark.parametrize(
+    "data, pattern",
+    [
+        ({"presets": 5}, r"study field 'presets' must be a preset name or a list of them.*got 5"),
+        ({"presets": ["paper", 3]}, r"study field 'presets'"),
+        ({"fixed": 3}, r"study field 'fixed' must be a table of knob = value.*got a whole number \(3\)"),
+        ({"grid": [1, 2]}, r"study field 'grid' must be a table of knob = \[values\].*got a list"),
+        ({"conditions": "blue"}, r"study field 'conditions' must be tables of overrides.*got a string"),
+        ({"conditions": {"blue": 1}}, r"study field 'conditions' must be tables of overrides"),
+        ({"name": 7}, r"study field 'name' must be a string, got 7"),
+        ({"seeds": [-1]}, r"study field 'seeds': seeds must be whole numbers >= 0, got -1"),
+        ({"seeds": -3}, r"study field 'seeds': seeds must be whole numbers >= 0, got -3"),
+        ({"seeds": "0-100000000"}, rf"study field 'seeds'.*100000001 seeds; a study takes at most {MAX_SEEDS}"),
+        ({"seeds": 1.5}, r"study field 'seeds': seeds must be 'A-B'"),
+    ],
+)
+def test_a_bad_field_is_one_error_that_names_it(data: dict, pattern: str) -> None:
+    with pytest.raises(ValueError, match=pattern):
+        StudySpec.from_mapping(data)
+
+
+def test_a_spec_that_is_no_table_is_refused() -> None:
+    with pytest.raises(ValueError, match="a study spec is a table of keys"):
+        StudySpec.from_mapping([1, 2])  # type: ignore[arg-type]
+
+
+def test_too_many_cells_are_refused_before_any_is_made() -> None:
+    grid = {"t": list(range(1, 101)), "d": [0.1 * i for i in range(1, 12)]}
+    with pytest.raises(ValueError, match=rf"11000 cells .*at most {MAX_CELLS}"):
+        StudySpec.from_mapping({"grid": grid, "seeds": "0-9"})
+    spec = StudySpec.from_mapping({"presets": ["paper", "best"], "grid": {"t": [3, 5, 7]}, "seeds": "0-1"})
+    assert spec.n_cells == 12 == len(spec.cells())
+
+
+def test_seeds_keep_their_forms() -> None:
+    assert parse_seeds("0-4") == (0, 1, 2, 3, 4) and parse_seeds(7) == (7,) and parse_seeds("2, 5") == (2, 5)
+    assert len(parse_seeds(f"0-{MAX_SEEDS - 1}")) == MAX_SEEDS
