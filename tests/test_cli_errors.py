@@ -174,3 +174,28 @@ def test_a_background_file_that_is_no_image_fails_before_the_folder_is_made(
     assert not out.exists()
     _fails(["render", f"--posture={NEG}", "--scene", "nope", "--out", str(tmp_path / "r.png")], capsys, "unknown scene")
     assert not (tmp_path / "r.png").exists()
+
+
+@pytest.mark.parametrize(
+    "toml, pattern",
+    [
+        ("seeds = [-1]\n[grid]\nt = [3]\n", r"study field 'seeds': seeds must be whole numbers >= 0, got -1"),
+        ("presets = 5\n", r"study field 'presets' must be a preset name or a list of them"),
+        ("fixed = 3\n", r"study field 'fixed' must be a table of knob = value"),
+        ('seeds = "0-100000000"\n', r"100000001 seeds; a study takes at most 1000"),
+    ],
+)
+def test_a_bad_study_file_fails_before_the_folder_is_made(tmp_path: Path, capsys, toml: str, pattern: str) -> None:
+    spec = tmp_path / "bad.toml"
+    spec.write_text(toml)
+    out = tmp_path / "study"
+    err = _fails(["study", str(spec), "--out", str(out), "--no-progress"], capsys, pattern)
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.parametrize("content", ["{}", "[]"])
+def test_resuming_a_replaced_study_file_is_a_clear_error(tmp_path: Path, capsys, content: str) -> None:
+    (tmp_path / "study.json").write_text(content)
+    (tmp_path / "cells").mkdir()
+    _fails(["study", "--resume", str(tmp_path)], capsys, r"study\.json is not a study's record.*restore it")
+    assert (tmp_path / "study.json").read_text() == content and list(tmp_path.iterdir()) != []

@@ -84,7 +84,9 @@ def test_a_stale_stream_is_recorded_again_not_extended(cache: Path, caplog: pyte
     _rewrite(stream_path(CONFIG), change)
     with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
         grown = record_stream(CONFIG, 6)
-    assert "does not match its babbling stream from frame 1 on" in caplog.text and str(stream_path(CONFIG)) in caplog.text
+    assert (
+        "does not match its babbling stream from frame 1 on" in caplog.text and str(stream_path(CONFIG)) in caplog.text
+    )
     (cache / "recordings" / stream_path(CONFIG).name).unlink()
     _same(grown, record_stream(CONFIG, 6))
 

@@ -16,7 +16,7 @@ TIMING = ("seconds_phase1", "seconds_phase2")
 SPEC = {
     "name": "damaged",
     "presets": ["best"],
-    "seeds": "0-1",
+    "seeds": "0-2",
     "grid": {"t": [3, 6]},
     "fixed": {"n_test": 3, "dataset_n": 240, "max_frames": 300, "step_deg": 6.0, "encoder": "pixels:8"},
 }
@@ -52,7 +52,8 @@ def test_damaged_cell_files_run_again(
     (out / "cells").mkdir()
     files = sorted((source / "cells").glob("*.json"))
     damaged = []
-    for path, (name, damage) in zip(files, DAMAGES.items(), strict=False):
+    assert len(files) > len(DAMAGES)
+    for path, damage in zip(files, DAMAGES.values(), strict=False):
         (out / "cells" / path.name).write_text(json.dumps(damage(json.loads(path.read_text()))))
         damaged.append(path.name)
     with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
@@ -78,10 +79,12 @@ def test_an_edited_spec_is_refused_so_the_cells_announced_are_the_cells_finished
     source, results = finished
     saved = json.loads((source / STUDY_FILE).read_text())
     spec, cells = load_saved(source)
-    assert spec.n_cells == len(cells) == len(results) == 4
+    assert spec.n_cells == len(cells) == len(results) == 6
     saved["spec"]["grid"]["t"] = [3, 6, 9]
     (tmp_path / STUDY_FILE).write_text(json.dumps(saved))
-    with pytest.raises(ValueError, match=r"not the one the study started with: it makes 6 cells, .* with 4 \(4 in common"):
+    with pytest.raises(
+        ValueError, match=r"not the one the study started with: it makes 9 cells, .* with 6 \(6 in common"
+    ):
         load_saved(tmp_path)
     with pytest.raises(ValueError, match="not the one the study started with"):
         run_study(StudySpec.from_mapping(saved["spec"]), tmp_path, LocalBackend(1), progress=False, resume=True)
