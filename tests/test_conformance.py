@@ -32,7 +32,7 @@ def test_every_rule_conforms(name: str) -> None:
 @pytest.mark.parametrize("name", POOLINGS.names())
 def test_every_pooling_gives_one_vector_per_image(name: str) -> None:
     tokens = np.random.default_rng(0).normal(size=(3, 1 + 16, 5)).astype(np.float32)
-    spec = f"{name}:2" if "arg" in POOLINGS.get(name).accepts else name
+    spec = f"{name}:2" if POOLINGS.get(name).accepts.arg is not None else name
     out = pool_tokens(tokens, spec)
     assert out.ndim == 2 and out.shape[0] == 3 and np.isfinite(out).all()
 

@@ -7,13 +7,13 @@ from pathlib import Path
 import pytest
 
 from mirror_imitation.core.rules import RULES, Rule
-from mirror_imitation.registry import Registry, load_target
+from mirror_imitation.registry import Accepts, Registry, load_target
 
 
 def test_register_get_and_list() -> None:
     reg: Registry[int] = Registry("widget", "mirror_imitation.test-widgets")
-    reg.register("one", 1, accepts={"size": (1, 2)}, doc="the first")
-    assert reg.load("one") == 1 and reg.get("one").accepts["size"] == (1, 2) and "one" in reg
+    reg.register("one", 1, accepts=Accepts(arg="N"), doc="the first")
+    assert reg.load("one") == 1 and reg.get("one").accepts.arg == "N" and "one" in reg
     assert reg.names() == ["one"] and len(reg) == 1 and list(reg) == ["one"]
     with pytest.raises(ValueError, match="widget 'one' is already registered"):
         reg.register("one", 2)
@@ -76,3 +76,26 @@ def test_a_third_party_package_adds_a_rule_through_an_entry_point(
     finally:
         RULES.unregister("absdot")
         sys.modules.pop("softrules", None)
+
+
+def test_accepts_is_typed_and_checked() -> None:
+    reg: Registry[int] = Registry("gadget", "mirror_imitation.test-gadgets")
+    reg.register("plain", 1)
+    reg.register("sized", 2, accepts=Accepts(arg="S", check_arg=lambda a: int(a or "1")))
+    reg.register("path", 3, accepts={"arg": "PATH", "needs_arg": True})  # a mapping, as older plugins give
+    assert reg.get("path").accepts == Accepts(arg="PATH", needs_arg=True)
+    assert reg.resolve("sized:4", example="sized:4")[1] == "4" and reg.resolve("plain", example="plain")[1] is None
+    with pytest.raises(ValueError, match="gadget 'plain' takes no ':arg'"):
+        reg.resolve("plain:3", example="plain")
+    with pytest.raises(ValueError, match="gadget 'path' needs path:PATH"):
+        reg.resolve("path", example="path:x")
+    with pytest.raises(ValueError, match="invalid literal"):
+        reg.resolve("sized:big", example="sized:4")
+    with pytest.raises(ValueError, match=r"unknown accepts field\(s\) \['size'\]"):
+        reg.register("bad", 4, accepts={"size": (1, 2)})
+    with pytest.raises(ValueError, match="needs arg"):
+        Accepts(needs_arg=True)
+    with pytest.raises(ValueError, match="'tokens' or a tuple"):
+        Accepts(poolings="cls")
+    with pytest.raises(AttributeError):
+        Accepts().arg = "x"  # type: ignore[misc]

@@ -29,7 +29,7 @@ from mirror_imitation.experiment.config import (
     ExperimentConfig,
     parse_d,
 )
-from mirror_imitation.posture.codec import CODECS
+from mirror_imitation.posture.models import POSTURE_MODELS
 
 VALUE_OPTIONS = ("--posture", "--camera-offset")
 """Options whose value may start with '-' (a negative first number): joined to it as --opt=VALUE."""
@@ -238,7 +238,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--posture-model",
         default=None,
-        choices=CODECS,
+        choices=POSTURE_MODELS.names(),
         help="vae (default) or identity: the joint angles themselves, the control that shows what the VAE costs",
     )
     p.add_argument(

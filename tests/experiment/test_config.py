@@ -90,7 +90,7 @@ def test_a_flat_version_1_config_still_loads() -> None:
         ({"latent_dim": 0}, r"latent dimension k \(--latent-dim\) must be a whole number from 1 to 10"),
         ({"latent_dim": 11}, "from 1 to 10, got 11"),
         ({"latent_dim": 3, "vae_per_arm": True}, "must be even"),
-        ({"posture_model": "pca"}, r"posture\.model must be one of vae, identity"),
+        ({"posture_model": "pca"}, r"posture\.model must be one of identity, vae"),
         ({"posture_model": "identity", "latent_dim": 4}, "the identity posture model has its own latent"),
         ({"vae_dir": "some/vae", "latent_dim": 4}, "brings its own latent dimension"),
         ({"per_arm": True}, "needs a posture model with one block per arm"),

@@ -101,5 +101,5 @@ def test_the_identity_codec_is_the_moving_joints_scaled() -> None:
 def test_make_codec_names_the_models() -> None:
     assert isinstance(make_codec("identity"), IdentityCodec)
     assert make_codec("vae").latent_dim == 2
-    with pytest.raises(ValueError, match="models: vae, identity"):
+    with pytest.raises(ValueError, match="unknown posture model 'pca'; known: identity, vae"):
         make_codec("pca")

@@ -26,7 +26,7 @@ def _silhouette(image: np.ndarray) -> np.ndarray:
 
 
 def test_mujoco_is_registered() -> None:
-    assert "mujoco-icub" in BODIES and BODIES.get("mujoco-icub").accepts["extra"] == "mujoco"
+    assert "mujoco-icub" in BODIES and BODIES.get("mujoco-icub").accepts.extra == "mujoco"
 
 
 def test_a_missing_extra_gives_one_line_naming_it(monkeypatch: pytest.MonkeyPatch, capsys, tmp_path) -> None:

@@ -38,7 +38,8 @@ from mirror_imitation import __version__
 from mirror_imitation.core.memory import resolve_scale
 from mirror_imitation.core.rules import RULES
 from mirror_imitation.perception import check_encoder_spec
-from mirror_imitation.posture.codec import CODECS, check_latent_dim
+from mirror_imitation.posture.codec import check_latent_dim
+from mirror_imitation.posture.models import POSTURE_MODELS
 from mirror_imitation.sim import BODIES
 from mirror_imitation.sim.motion import check_step
 from mirror_imitation.sim.scene import parse_color
@@ -321,7 +322,7 @@ class PostureConfig:
         n = _int("posture", "dataset_n", self.dataset_n, 24)
         if n % 4:
             raise ValueError(f"posture.dataset_n must be a multiple of 4 and >= 24, got {n}")
-        _choice("posture", "model", self.model, CODECS)
+        _choice("posture", "model", self.model, tuple(POSTURE_MODELS.names()))
         _bool("posture", "vae_per_arm", self.vae_per_arm)
         check_latent_dim(self.latent_dim, self.vae_per_arm)
         default_shape = self.latent_dim == 2 and not self.vae_per_arm

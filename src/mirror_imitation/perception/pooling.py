@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mirror_imitation.registry import Registry
+from mirror_imitation.registry import Accepts, Registry
 
 PoolingFn = Callable[[np.ndarray, "str | None"], np.ndarray]
 
@@ -71,7 +71,7 @@ POOLINGS.register("mean", pool_mean, doc="the mean patch token")
 POOLINGS.register(
     "grid",
     pool_grid,
-    accepts={"arg": "G: the grid side", "check_arg": grid_size},
+    accepts=Accepts(arg="G: the grid side", check_arg=grid_size),
     doc="patch tokens averaged on a GxG grid",
 )
 POOLINGS.register("cls+mean", pool_cls_mean, doc="CLS and the mean patch token")
@@ -79,10 +79,7 @@ POOLINGS.register("cls+mean", pool_cls_mean, doc="CLS and the mean patch token")
 
 def check_pooling_spec(pooling: object) -> str:
     """``pooling`` as a valid spec string ``name[:arg]`` (the name must be registered)."""
-    entry, arg = POOLINGS.resolve(pooling, example="grid:4")
-    accepts = entry.accepts
-    if "check_arg" in accepts:
-        accepts["check_arg"](arg)
+    POOLINGS.resolve(pooling, example="grid:4")  # checks the arg with the entry's Accepts.check_arg
     return str(pooling)
 
 

@@ -1,6 +1,10 @@
 """The posture model of a config: the packaged VAE, a VAE folder, a cached VAE of another shape, or the identity.
 
-:func:`make_codec` builds the codec a run asks for. VAEs of a latent
+The posture models are entries of :data:`POSTURE_MODELS` (a
+:class:`~mirror_imitation.registry.Registry`; a package adds one through the
+entry-point group ``mirror_imitation.posture_models``): each is a factory
+``(vae_dir, latent_dim, per_arm) -> PostureCodec``. :func:`make_codec` builds
+the codec a run asks for. VAEs of a latent
 dimension k other than the packaged one's (k = 2), or with one latent block
 per arm, are trained with ``train-vae``'s defaults (seed 0, the default
 babbling dataset) the first time they are asked for and cached under the
@@ -14,12 +18,12 @@ import hashlib
 import json
 import logging
 import shutil
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
 from mirror_imitation import fileio
 from mirror_imitation.posture.codec import (
-    CODECS,
     DECODER_FILE,
     ENCODER_FILE,
     IdentityCodec,
@@ -28,6 +32,7 @@ from mirror_imitation.posture.codec import (
     check_latent_dim,
     default_vae_dir,
 )
+from mirror_imitation.registry import Registry
 
 _log = logging.getLogger(__name__)
 
@@ -67,15 +72,30 @@ def shaped_vae(latent_dim: int, per_arm: bool) -> Path:
     return folder
 
 
+def vae_codec(vae_dir: str | Path | None = None, latent_dim: int = 2, per_arm: bool = False) -> PostureCodec:
+    """The VAE in ``vae_dir``, or else the VAE of ``latent_dim`` and ``per_arm`` (:func:`shaped_vae`)."""
+    return VAECodec(vae_dir if vae_dir else shaped_vae(latent_dim, per_arm))
+
+
+def identity_codec(vae_dir: str | Path | None = None, latent_dim: int = 2, per_arm: bool = False) -> PostureCodec:
+    """The identity posture model (its latent is the 8 moving joints; the VAE settings do not apply)."""
+    return IdentityCodec()
+
+
+PostureModelFactory = Callable[..., PostureCodec]
+"""``factory(vae_dir=None, latent_dim=2, per_arm=False) -> PostureCodec``."""
+
+POSTURE_MODELS: Registry[PostureModelFactory] = Registry("posture model", "mirror_imitation.posture_models")
+"""The posture models a config may name (``posture.model``), by name."""
+POSTURE_MODELS.register(
+    "vae", vae_codec, doc="the VAE: the packaged one (k = 2), posture.vae_dir, or one of another shape (trained once)"
+)
+POSTURE_MODELS.register("identity", identity_codec, doc="the joint angles scaled to [-1, 1]: 8 moving joints")
+
+
 def make_codec(
     model: str = "vae", vae_dir: str | Path | None = None, latent_dim: int = 2, per_arm: bool = False
 ) -> PostureCodec:
-    """The codec named ``model`` (one of :data:`~mirror_imitation.posture.codec.CODECS`).
-
-    ``vae`` reads ``vae_dir``, or else the VAE of ``latent_dim`` and ``per_arm`` (:func:`shaped_vae`).
-    """
-    if model not in CODECS:
-        raise ValueError(f"unknown posture model {model!r}; models: {', '.join(CODECS)}")
-    if model == "identity":
-        return IdentityCodec()
-    return VAECodec(vae_dir if vae_dir else shaped_vae(latent_dim, per_arm))
+    """The codec of the posture model ``model`` (an entry of :data:`POSTURE_MODELS`); the error lists the models."""
+    factory = POSTURE_MODELS.load(model)
+    return factory(vae_dir=vae_dir, latent_dim=latent_dim, per_arm=per_arm)
