@@ -1,4 +1,4 @@
-"""The posture models are a registry: each entry has a doc, make_codec builds any of them, CODECS still imports."""
+"""The posture models are a registry: each entry has a doc, make_codec builds any of them, a config may name them."""
 
 import pytest
 
@@ -10,9 +10,6 @@ from mirror_imitation.posture.models import POSTURE_MODELS, make_codec
 def test_the_posture_models_are_a_registry_with_docs() -> None:
     assert {"vae", "identity"} <= set(POSTURE_MODELS.names())
     assert all(POSTURE_MODELS.get(name).doc for name in POSTURE_MODELS.names())
-    from mirror_imitation.posture.codec import CODECS  # the older name: the registry's names
-
-    assert CODECS == tuple(POSTURE_MODELS.names())
 
 
 def test_a_registered_posture_model_is_a_config_choice() -> None:

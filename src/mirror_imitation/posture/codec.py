@@ -222,12 +222,3 @@ def choose_showcase(codec: PostureCodec, candidates: np.ndarray, n: int = N_SHOW
         picked.append(int(np.argmax(nearest)))
         nearest = np.minimum(nearest, np.abs(postures - postures[picked[-1]]).sum(axis=1))
     return z[picked]
-
-
-def __getattr__(name: str) -> object:
-    """``CODECS``, kept for older imports: the names of :data:`~mirror_imitation.posture.models.POSTURE_MODELS`."""
-    if name == "CODECS":
-        from mirror_imitation.posture.models import POSTURE_MODELS
-
-        return tuple(POSTURE_MODELS.names())
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
