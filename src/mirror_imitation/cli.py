@@ -469,7 +469,11 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--still-frames", type=int, default=None, help="game: frames the person must hold still (default 3)")
     p.add_argument("--serve", action="store_true", help="show the run on a dashboard in the browser")
-    p.add_argument("--host", default="127.0.0.1", help="address of the dashboard (default 127.0.0.1: this machine)")
+    p.add_argument(
+        "--host",
+        default=None,
+        help="address of the dashboard (default 127.0.0.1: this machine, and only localhost names in the Host header)",
+    )
     p.add_argument("--port", type=int, default=8765, help="port of the dashboard (default 8765)")
     p.add_argument(
         "--exit-when-done", action="store_true", help="with --serve, stop the dashboard when the run is over"

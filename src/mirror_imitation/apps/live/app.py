@@ -48,11 +48,22 @@ PROGRESS_S = 10.0
 
 @dataclass(frozen=True)
 class ServeOptions:
-    """Where the dashboard listens (127.0.0.1 by default) and whether it stays up after the run."""
+    """Where the dashboard listens and whether it stays up after the run.
 
-    host: str = "127.0.0.1"
+    ``host`` None listens on 127.0.0.1 and answers only requests whose Host
+    header names this machine (localhost, 127.0.0.1, ::1), against DNS
+    rebinding; a given ``host`` is also accepted in the header (a wildcard
+    address such as 0.0.0.0 accepts any name).
+    """
+
+    host: str | None = None
     port: int = 8765
     stay: bool = True
+
+    @property
+    def address(self) -> str:
+        """The address the socket binds."""
+        return "127.0.0.1" if self.host is None else self.host
 
 
 @dataclass
@@ -108,7 +119,7 @@ def run_live(
         if serve is not None:
             from mirror_imitation.apps.live.server import bind
 
-            sock = bind(serve.host, serve.port)
+            sock = bind(serve.address, serve.port)
         out.mkdir(parents=True, exist_ok=True)
         with locked(out):
             fileio.write_json(out / CONFIG_FILE, pipe.config.to_dict())
@@ -148,7 +159,7 @@ def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None,
         if sock is not None and serve is not None:
             from mirror_imitation.apps.live.server import Dashboard, DashboardServer
 
-            server = DashboardServer(sock)
+            server = DashboardServer(sock, serve.host)
             dashboard = Dashboard(session)
             server.start(dashboard)
             tell(f"dashboard: {server.url}")

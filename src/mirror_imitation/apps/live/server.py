@@ -47,6 +47,9 @@ log = logging.getLogger(__name__)
 
 TICK_S = 0.25
 """Seconds between two messages to a browser."""
+LOCAL_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
+"""The Host header names accepted by default: this machine only (no DNS rebinding)."""
+WILDCARDS = frozenset({"", "0.0.0.0", "::"})
 IMAGES = {"mirror": MIRROR_FRAME, "twin": TWIN_FRAME, "imitator": IMITATOR_FRAME}
 
 
@@ -76,6 +79,52 @@ def bind(host: str, port: int) -> socket.socket:
             "address is not this machine's: choose another --port"
         ) from None
     return sock
+
+
+def allowed_hosts(host: str | None) -> frozenset[str] | None:
+    """The Host header names the dashboard answers when started with ``--host host`` (None: not given).
+
+    Not given: :data:`LOCAL_NAMES`; a wildcard address: any name (None); else the localhost names and ``host``.
+    """
+    if host is None:
+        return LOCAL_NAMES
+    name = host.strip().strip("[]").lower()
+    return None if name in WILDCARDS else LOCAL_NAMES | {name}
+
+
+def host_name(header: str | None) -> str | None:
+    """The name in a Host header (``name``, ``name:port``, ``[v6]:port``), lower case; None if malformed."""
+    if not header:
+        return None
+    text = header.strip().lower()
+    if text.startswith("["):
+        name, sep, rest = text[1:].partition("]")
+        port = rest[1:] if rest.startswith(":") else rest
+        return name if sep and (not port or port.isdigit()) else None
+    name, _, port = text.partition(":")
+    return name if name and (not port or port.isdigit()) and ":" not in port else None
+
+
+class HostGuard:
+    """ASGI middleware: a request whose Host header is not among ``allowed`` gets 400 and one line."""
+
+    def __init__(self, app: Any, allowed: frozenset[str] | None) -> None:
+        self.app, self.allowed = app, allowed
+
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
+        if self.allowed is not None and scope["type"] == "http":
+            header = dict(scope.get("headers") or []).get(b"host", b"").decode("latin-1")
+            name = host_name(header)
+            if name not in self.allowed:
+                from starlette.responses import PlainTextResponse
+
+                text = (
+                    f"error: this dashboard answers only for {', '.join(sorted(self.allowed))}, not Host {header!r}; "
+                    "open it by one of those names, or start live with --host NAME"
+                )
+                await PlainTextResponse(text, status_code=400)(scope, receive, send)
+                return
+        await self.app(scope, receive, send)
 
 
 @dataclass
@@ -174,8 +223,8 @@ class Dashboard:
         }
 
 
-def make_app(dashboard: Dashboard) -> Any:
-    """The Starlette app of the dashboard."""
+def make_app(dashboard: Dashboard, allowed: frozenset[str] | None = LOCAL_NAMES) -> Any:
+    """The Starlette app of the dashboard, answering only Host names in ``allowed`` (None: any)."""
     from starlette.applications import Starlette
     from starlette.requests import Request
     from starlette.responses import HTMLResponse, JSONResponse, StreamingResponse
@@ -200,14 +249,16 @@ def make_app(dashboard: Dashboard) -> Any:
 
         return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
 
-    return Starlette(routes=[Route("/", index), Route("/state", state), Route("/events", events)])
+    app = Starlette(routes=[Route("/", index), Route("/state", state), Route("/events", events)])
+    return HostGuard(app, allowed)
 
 
 class DashboardServer:
     """uvicorn serving a :class:`Dashboard` in a background thread, on an already bound socket."""
 
-    def __init__(self, sock: socket.socket) -> None:
+    def __init__(self, sock: socket.socket, host: str | None = None) -> None:
         self.sock = sock
+        self.allowed = allowed_hosts(host)
         host, port = sock.getsockname()[:2]
         self.url = f"http://{host if ':' not in host else f'[{host}]'}:{port}/"
         self._server: Any = None
@@ -220,7 +271,11 @@ class DashboardServer:
 
         self.dashboard = dashboard
         config = uvicorn.Config(
-            make_app(dashboard), log_level="warning", timeout_graceful_shutdown=2, lifespan="off", access_log=False
+            make_app(dashboard, self.allowed),
+            log_level="warning",
+            timeout_graceful_shutdown=2,
+            lifespan="off",
+            access_log=False,
         )
         self._server = uvicorn.Server(config)
         self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [self.sock]}, name="dashboard")
