@@ -41,8 +41,10 @@ from mirror_imitation.apps.live.topics import (
     PHASE2_RESULT,
     TWIN,
     TWIN_DONE,
+    USER_TWIN,
     BodyTopics,
 )
+from mirror_imitation.apps.live.why import thumbnail
 from mirror_imitation.core.joints import REST_POSTURE, as_posture, mirror_posture, nmae_per_posture
 from mirror_imitation.experiment.phase1 import Frame, Phase1Step, latent_path
 from mirror_imitation.perception import ImageEncoder
@@ -167,6 +169,7 @@ class AssociationAgent(Agent):
 
     Phase 1 is the shared :class:`~mirror_imitation.experiment.phase1.Phase1Step`;
     it ends (``phase`` = 2) when the memory holds its pairs or after ``max_frames`` frames.
+    It keeps a small thumbnail of each kept frame (:attr:`thumbnails`, in memory order) for the dashboard.
     """
 
     name = "association"
@@ -180,6 +183,7 @@ class AssociationAgent(Agent):
         self.cost = cost
         self.frames = 0
         self.frames_per_goal: dict[int, int] = {}
+        self.thumbnails: list[np.ndarray] = []
 
     def trigger_for(self, phase: int) -> str | None:
         """Every percept."""
@@ -207,6 +211,8 @@ class AssociationAgent(Agent):
         event = self.phase1(Frame(self.frames, frame.posture, value, percept.key))
         self.frames += 1
         self.frames_per_goal[frame.goal_seq] = self.frames_per_goal.get(frame.goal_seq, 0) + 1
+        if event.kept:
+            self.thumbnails.append(thumbnail(frame.image))
         out: dict[str, Any] = {
             PAIRS: event.pairs,
             PHASE1_EVENT: {"value": value.tolist(), "kept": event.kept, "pairs": event.pairs},
@@ -282,7 +288,10 @@ class TwinDriver(Agent):
 
     At the end of each hold it keeps the imitator's posture and the memory's
     latest answer; every step it samples the twin's target and the
-    imitator's posture (the imitation error over time and the lag).
+    imitator's posture (the imitation error over time and the lag). With
+    ``user`` (a dashboard that drives the twin) it shows nothing while
+    ``user.twin`` says the user holds the twin, and shows the interrupted
+    posture again once the user lets go.
     """
 
     name = "twin-driver"
@@ -290,8 +299,11 @@ class TwinDriver(Agent):
     reads = frozenset({TWIN.posture, TWIN.goal, TWIN.arrived, LEARNER.posture, ANSWER})
     writes = frozenset({PHASE2_ERROR, TWIN.goal, PHASE2_RESULT, TWIN_DONE})
 
-    def __init__(self, shows: list[Shown], hold_s: float, period: float, mirror: bool) -> None:
+    def __init__(self, shows: list[Shown], hold_s: float, period: float, mirror: bool, user: bool = False) -> None:
         self.shows = shows
+        self.user = user
+        if user:
+            self.reads = self.reads | {USER_TWIN}
         self.hold_s, self.period, self.mirror = hold_s, period, mirror
         self.cost = 0.0
         self.i = 0
@@ -319,6 +331,9 @@ class TwinDriver(Agent):
             target = mirror_posture(twin.posture) if self.mirror else twin.posture
             self.trace.append((now, target, learner.posture))
             out[PHASE2_ERROR] = float(nmae_per_posture(learner.posture, target)[0])
+        if self.user and board.value(USER_TWIN, {}).get("held"):
+            self.sent, self.hold_until = False, None
+            return out
         show = self.shows[self.i]
         if not self.sent:
             self.sent = True

@@ -31,6 +31,7 @@ from mirror_imitation.apps.live.outcome import LiveOutcome, score
 from mirror_imitation.apps.live.session import LiveConfig, LiveSession, load_memory
 from mirror_imitation.apps.live.sources import SourceSpec
 from mirror_imitation.apps.live.topics import PHASE
+from mirror_imitation.apps.live.why import THUMBNAILS_FILE, save_thumbnails
 from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -211,6 +212,8 @@ def write_results(out: Path, pipe: Pipeline, outcome: LiveOutcome) -> dict[str, 
     record = outcome.record
     if len(outcome.memory):
         outcome.memory.save(out / MEMORY_FILE)
+        if len(outcome.thumbnails) == len(outcome.memory):
+            save_thumbnails(out / THUMBNAILS_FILE, outcome.thumbnails)
     record.save(out / PHASE1_FILE)
     error = nmae_per_posture(outcome.trace_imitator, outcome.trace_target) if len(outcome.trace_t) else np.zeros(0)
     fileio.write_npz(

@@ -41,6 +41,7 @@ class LiveOutcome:
     source_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     source_postures: np.ndarray = field(default_factory=lambda: np.zeros((0, 10)))
     source_latents: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    thumbnails: list[np.ndarray] = field(default_factory=list)
 
     @property
     def complete(self) -> bool:

@@ -7,7 +7,15 @@ green, the paper's Fig. 1 right), the imitation results and running NMAE of
 phase 2, each agent's rate and latency, the agents' failures, and the
 newest mirror, twin and imitator images (JPEG, only when they changed).
 Every connection keeps its own cursor, so a reload or a second tab gets the
-whole story from the start. ``GET /state`` is the same message as JSON.
+whole story from the start. ``GET /state`` is the same message as JSON. The
+message also holds both robots' postures, the imitation error over time,
+what the user set on the twin and, in phase 2, why the memory answered
+what it did (:mod:`.why`: the top stored pairs by attention weight with
+thumbnails of their frames).
+
+``POST /command`` takes the page's commands (:mod:`.commands`) for the
+``user`` agent (:mod:`.user`), only with the page's per-session token and
+origin (:mod:`.guard`); every route answers only this machine's Host names.
 
 :class:`DashboardServer` runs uvicorn in a thread on a socket bound before
 the run starts (so a busy port is an error before anything is written), and
@@ -21,6 +29,7 @@ import base64
 import io
 import json
 import logging
+import secrets
 import socket
 import threading
 from collections.abc import AsyncIterator
@@ -30,26 +39,33 @@ from typing import Any
 
 import numpy as np
 
+from mirror_imitation.apps.live.commands import CommandError, parse_command
+from mirror_imitation.apps.live.guard import LOCAL_NAMES, HostGuard, allowed_hosts, check_command_request, read_body
 from mirror_imitation.apps.live.session import LiveSession
 from mirror_imitation.apps.live.topics import (
     ERRORS,
     IMITATOR_FRAME,
+    LEARNER,
     MIRROR_FRAME,
     PAIRS,
+    PERCEPT,
     PHASE,
     PHASE1_EVENT,
     PHASE2_ERROR,
     PHASE2_RESULT,
+    TWIN,
     TWIN_FRAME,
+    USER_TWIN,
 )
+from mirror_imitation.apps.live.why import explain
+from mirror_imitation.core.joints import JOINT_NAMES, MOVING_DOF, PAPER_RANGES_DEG, REST_POSTURE
+from mirror_imitation.sim.scenes import PHOTOS
 
 log = logging.getLogger(__name__)
 
 TICK_S = 0.25
 """Seconds between two messages to a browser."""
-LOCAL_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
-"""The Host header names accepted by default: this machine only (no DNS rebinding)."""
-WILDCARDS = frozenset({"", "0.0.0.0", "::"})
+
 IMAGES = {"mirror": MIRROR_FRAME, "twin": TWIN_FRAME, "imitator": IMITATOR_FRAME}
 
 
@@ -81,52 +97,6 @@ def bind(host: str, port: int) -> socket.socket:
     return sock
 
 
-def allowed_hosts(host: str | None) -> frozenset[str] | None:
-    """The Host header names the dashboard answers when started with ``--host host`` (None: not given).
-
-    Not given: :data:`LOCAL_NAMES`; a wildcard address: any name (None); else the localhost names and ``host``.
-    """
-    if host is None:
-        return LOCAL_NAMES
-    name = host.strip().strip("[]").lower()
-    return None if name in WILDCARDS else LOCAL_NAMES | {name}
-
-
-def host_name(header: str | None) -> str | None:
-    """The name in a Host header (``name``, ``name:port``, ``[v6]:port``), lower case; None if malformed."""
-    if not header:
-        return None
-    text = header.strip().lower()
-    if text.startswith("["):
-        name, sep, rest = text[1:].partition("]")
-        port = rest[1:] if rest.startswith(":") else rest
-        return name if sep and (not port or port.isdigit()) else None
-    name, _, port = text.partition(":")
-    return name if name and (not port or port.isdigit()) and ":" not in port else None
-
-
-class HostGuard:
-    """ASGI middleware: a request whose Host header is not among ``allowed`` gets 400 and one line."""
-
-    def __init__(self, app: Any, allowed: frozenset[str] | None) -> None:
-        self.app, self.allowed = app, allowed
-
-    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
-        if self.allowed is not None and scope["type"] == "http":
-            header = dict(scope.get("headers") or []).get(b"host", b"").decode("latin-1")
-            name = host_name(header)
-            if name not in self.allowed:
-                from starlette.responses import PlainTextResponse
-
-                text = (
-                    f"error: this dashboard answers only for {', '.join(sorted(self.allowed))}, not Host {header!r}; "
-                    "open it by one of those names, or start live with --host NAME"
-                )
-                await PlainTextResponse(text, status_code=400)(scope, receive, send)
-                return
-        await self.app(scope, receive, send)
-
-
 @dataclass
 class _Story:
     """What happened so far, in order (shared by every browser)."""
@@ -135,10 +105,19 @@ class _Story:
     results: list[dict[str, Any]] = field(default_factory=list)
     errors: list[dict[str, str]] = field(default_factory=list)
     error_now: float | None = None
+    error_series: list[list[float]] = field(default_factory=list)
+
+
+def _jpeg(pixels: np.ndarray, quality: int = 80) -> str:
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(pixels)).save(buffer, format="JPEG", quality=quality)
+    return "data:image/jpeg;base64," + base64.b64encode(buffer.getvalue()).decode()
 
 
 class Dashboard:
-    """The state a browser is shown, read from a live session's blackboard."""
+    """The state a browser is shown, read from a live session's blackboard, and the page's commands."""
 
     def __init__(self, session: LiveSession) -> None:
         self.session = session
@@ -148,6 +127,12 @@ class Dashboard:
             self._story.points = [[round(float(v[0]), 4), round(float(v[1]), 4), 1] for v in session.memory.values]
         self._lock = threading.Lock()
         self._jpeg: dict[str, tuple[int, str]] = {}
+        self._why: tuple[int, list[dict[str, Any]]] | None = None
+        self._pair_postures: np.ndarray | None = None
+        self._thumbs: dict[int, str] = {}
+        self.token = secrets.token_urlsafe(24)
+        self._rng = np.random.default_rng(session.pipe.config.phase2.test_seed)
+        self.showcase = session.pipe.test_sets["showcase"].shown
         self.status = "running"
         self.closing = False
 
@@ -161,6 +146,7 @@ class Dashboard:
                     self._story.results.append(entry.value)
                 elif entry.name == PHASE2_ERROR:
                     self._story.error_now = entry.value
+                    self._story.error_series.append([round(entry.time, 3), round(entry.value, 3)])
                 elif entry.name == ERRORS:
                     self._story.errors = list(entry.value)
 
@@ -172,29 +158,76 @@ class Dashboard:
             cached = self._jpeg.get(name)
             if cached is not None and cached[0] == entry.seq:
                 return cached
-        from PIL import Image
-
         try:
             pixels = entry.value.image
         except Exception as err:  # noqa: BLE001 - a frame that cannot be rendered any more keeps the last image
             log.debug("no image for %s: %s", name, err)
             return cached
-        buffer = io.BytesIO()
-        Image.fromarray(np.ascontiguousarray(pixels)).save(buffer, format="JPEG", quality=80)
-        encoded = (entry.seq, "data:image/jpeg;base64," + base64.b64encode(buffer.getvalue()).decode())
+        encoded = (entry.seq, _jpeg(pixels))
         with self._lock:
             self._jpeg[name] = encoded
         return encoded
+
+    def why(self) -> tuple[int, list[dict[str, Any]]] | None:
+        """The newest twin percept's explanation (see :func:`~.why.explain`) and its seq; None before phase 2."""
+        session = self.session
+        entry = session.board.read(PERCEPT)
+        if session.board.value(PHASE, 1) != 2 or entry is None or entry.value.frame.source != TWIN_FRAME:
+            return None
+        memory = session.memory
+        if len(memory) == 0:
+            return None
+        with self._lock:
+            if self._why is not None and self._why[0] == entry.seq:
+                return self._why
+            if self._pair_postures is None or len(self._pair_postures) != len(memory):
+                self._pair_postures = np.asarray(session.pipe.codec.decode(memory.values)).reshape(len(memory), -1)
+            postures = self._pair_postures
+        blocks = explain(memory, entry.value.key, postures)
+        thumbs = session.association.thumbnails
+        for block in blocks:
+            for pair in block["pairs"]:  # type: ignore[union-attr]
+                i = pair["index"]
+                if i < len(thumbs) and i not in self._thumbs:
+                    self._thumbs[i] = _jpeg(thumbs[i], quality=85)
+                pair["thumb"] = self._thumbs.get(i)
+        result = (entry.seq, blocks)
+        with self._lock:
+            self._why = result
+        return result
+
+    def command(self, body: bytes) -> dict[str, Any]:
+        """Check a command from the page and hand it to the user agent; what the page is told.
+
+        Raises:
+            CommandError: the run cannot take it now (409) or it is malformed (400, 413).
+        """
+        session = self.session
+        user = session.user
+        if user is None:
+            raise CommandError(409, "there is no twin to drive: the imitator watches a video or a webcam")
+        if session.board.closed:
+            raise CommandError(409, "the run is over; start another live run to drive the twin")
+        if session.board.value(PHASE, 1) != 2:
+            raise CommandError(409, "the twin appears in phase 2: wait until the memory is full")
+        state = session.board.value(TWIN.posture)
+        base = user.posture if user.held and user.posture is not None else state.posture if state else REST_POSTURE
+        command = parse_command(body, base=base, showcase=self.showcase, rng=self._rng)
+        user.submit(command)
+        return command.answer()
 
     def message(self, cursor: dict[str, Any]) -> dict[str, Any]:
         """The next message for a browser whose ``cursor`` tells what it already has (updated in place)."""
         self._update()
         session = self.session
+        board = session.board
         with self._lock:
             points = self._story.points[cursor.get("points", 0) :]
             results = self._story.results[cursor.get("results", 0) :]
+            series = self._story.error_series[cursor.get("series", 0) :]
             cursor["points"] = len(self._story.points)
             cursor["results"] = len(self._story.results)
+            cursor["series"] = len(self._story.error_series)
             errors = list(self._story.errors)
             nmae = [r["nmae"] for r in self._story.results]
             error_now = self._story.error_now
@@ -204,12 +237,19 @@ class Dashboard:
             if got is not None and cursor.get(name) != got[0]:
                 images[name] = got[1]
                 cursor[name] = got[0]
+        why = self.why()
+        if why is not None and cursor.get("why") != why[0]:
+            cursor["why"] = why[0]
+        else:
+            why = None
+        twin, learner = board.value(TWIN.posture), board.value(LEARNER.posture)
+        phase = board.value(PHASE, 1)
         return {
             "status": self.status if not errors else "failed",
             "clock": session.live.clock,
-            "phase": session.board.value(PHASE, 1),
+            "phase": phase,
             "time_s": round(session.runner.now(), 2),
-            "pairs": session.board.value(PAIRS, len(session.memory)),
+            "pairs": board.value(PAIRS, len(session.memory)),
             "capacity": session.memory.capacity,
             "points": points,
             "results": results,
@@ -217,26 +257,57 @@ class Dashboard:
             "to_show": session.sets.n_shown,
             "nmae_running": round(float(np.mean(nmae)), 3) if nmae else None,
             "error_now": None if error_now is None else round(error_now, 3),
+            "error_series": series,
             "agents": session.runner.agent_summary(),
             "errors": errors,
             "images": images,
+            "twin": None if twin is None else [round(float(a), 2) for a in twin.posture],
+            "imitator": None if learner is None else [round(float(a), 2) for a in learner.posture],
+            "user": board.value(USER_TWIN),
+            "drivable": session.user is not None and phase == 2 and not board.closed,
+            "why": None if why is None else why[1],
         }
+
+
+def _controls(dashboard: Dashboard) -> str:
+    """What the page needs to draw its controls: the token, the joints and their ranges, the showcase, photos."""
+    return json.dumps(
+        {
+            "token": dashboard.token,
+            "joints": [
+                {"name": JOINT_NAMES[i], "lo": float(PAPER_RANGES_DEG[i, 0]), "hi": float(PAPER_RANGES_DEG[i, 1])}
+                for i in MOVING_DOF
+            ],
+            "names": list(JOINT_NAMES),
+            "showcase": len(dashboard.showcase),
+            "photos": sorted(PHOTOS),
+        }
+    ).replace("<", "\\u003c")
 
 
 def make_app(dashboard: Dashboard, allowed: frozenset[str] | None = LOCAL_NAMES) -> Any:
     """The Starlette app of the dashboard, answering only Host names in ``allowed`` (None: any)."""
     from starlette.applications import Starlette
     from starlette.requests import Request
-    from starlette.responses import HTMLResponse, JSONResponse, StreamingResponse
+    from starlette.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response, StreamingResponse
     from starlette.routing import Route
 
     page = resources.files("mirror_imitation.apps.live").joinpath("static/index.html").read_text(encoding="utf-8")
+    page = page.replace("__CONTROLS__", _controls(dashboard))
 
     async def index(request: Request) -> HTMLResponse:
-        return HTMLResponse(page)
+        return HTMLResponse(page, headers={"Cache-Control": "no-store"})
 
     async def state(request: Request) -> JSONResponse:
         return JSONResponse(dashboard.message({}))
+
+    async def command(request: Request) -> Response:
+        try:
+            check_command_request(request.headers, dashboard.token)
+            body = await read_body(request.headers.get("content-length"), request.stream())
+            return JSONResponse(dashboard.command(body))
+        except CommandError as err:
+            return PlainTextResponse(f"error: {err}", status_code=err.status)
 
     async def events(request: Request) -> StreamingResponse:
         async def stream() -> AsyncIterator[str]:
@@ -249,8 +320,13 @@ def make_app(dashboard: Dashboard, allowed: frozenset[str] | None = LOCAL_NAMES)
 
         return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
 
-    app = Starlette(routes=[Route("/", index), Route("/state", state), Route("/events", events)])
-    return HostGuard(app, allowed)
+    routes = [
+        Route("/", index),
+        Route("/state", state),
+        Route("/events", events),
+        Route("/command", command, methods=["POST"]),
+    ]
+    return HostGuard(Starlette(routes=routes), allowed)
 
 
 class DashboardServer:

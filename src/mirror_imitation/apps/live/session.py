@@ -46,6 +46,8 @@ from mirror_imitation.apps.live.messages import BodyView
 from mirror_imitation.apps.live.outcome import LiveOutcome
 from mirror_imitation.apps.live.sources import FrameSource
 from mirror_imitation.apps.live.topics import IMITATOR_FRAME, LEARNER, MIRROR_FRAME, PHASE, TWIN, TWIN_DONE, TWIN_FRAME
+from mirror_imitation.apps.live.user import TwinLook, UserAgent
+from mirror_imitation.apps.live.why import THUMBNAILS_FILE, load_thumbnails
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Phase1Step
@@ -137,7 +139,8 @@ class LiveSession:
         pipe: the experiment's parts (encoder, codec, test sets).
         live: the live knobs.
         memory: a saved memory: phase 1 is skipped.
-        display: also render the imitator for a dashboard (phase 2).
+        display: also render the imitator for a dashboard (phase 2), and let the dashboard's user
+            drive the twin (:attr:`user`).
     """
 
     def __init__(
@@ -157,13 +160,16 @@ class LiveSession:
         self.recorder = Phase1Recorder()
         self.eager = live.clock == "wall"
         self.learner = pipe.learner()
-        self.twin = pipe.twin() if source is None else None
+        self.twin = TwinLook(pipe, self.eager and live.render_process) if source is None else None
+        self.user = UserAgent(self.twin, live.driver_period_s) if display and self.twin is not None else None
         self._processes: list[Any] = []
         p1 = pipe.config.phase1
         self.association = AssociationAgent(
             Phase1Step(self.memory, [self.recorder]), pipe.codec, p1.max_frames, live.association_s
         )
-        self.driver = TwinDriver(self._shows(), live.hold_s, live.driver_period_s, p1.mirror)
+        self.driver = TwinDriver(
+            self._shows(), live.hold_s, live.driver_period_s, p1.mirror, user=self.user is not None
+        )
         if live.game and source is None:
             raise ValueError("the game needs a person to watch: give --source webcam[:N] or --source video FILE")
         self.perception = PerceptionAgent(
@@ -179,6 +185,8 @@ class LiveSession:
             self.association,
             *self._phase2_agents(),
         ]
+        if self.user is not None:
+            self.agents.append(self.user)
         if display:
             self.agents.append(
                 CameraAgent(
@@ -195,6 +203,9 @@ class LiveSession:
         self.goals = self.board.subscribe([LEARNER.goal, PHASE])
         if self.learned:
             self.board.write(PHASE, 2, time=0.0)
+            if live.memory is not None:
+                beside = Path(live.memory).parent / THUMBNAILS_FILE
+                self.association.thumbnails = load_thumbnails(beside, len(self.memory))
         self.runner: Runner = self._runner()
         self.status = "running"
 
@@ -257,7 +268,7 @@ class LiveSession:
         assert self.twin is not None
         camera = CameraAgent(
             "twin-camera",
-            self._render(BodyView(self.twin)),
+            self.twin.render,
             TWIN.posture,
             TWIN_FRAME,
             period=live.camera_s,
@@ -363,6 +374,7 @@ class LiveSession:
             source_index=np.array([g.frame_index for g in source_goals], dtype=int),
             source_postures=np.array([g.posture for g in source_goals]).reshape(-1, 10),
             source_latents=np.array([g.latent for g in source_goals]).reshape(-1, 2),
+            thumbnails=list(self.association.thumbnails),
         )
 
     def _source_agent_frames(self) -> int:

@@ -60,6 +60,7 @@ PHASE2_RESULT = "phase2.result"
 PHASE2_ERROR = "phase2.error"
 TWIN_DONE = "twin.done"
 BABBLING_MOVEMENTS = "babbling.movements"
+USER_TWIN = "user.twin"
 
 TOPICS: dict[str, str] = {
     PHASE: "the current phase, 1 (mirror) or 2 (imitation)",
@@ -75,6 +76,7 @@ TOPICS: dict[str, str] = {
     PHASE2_ERROR: "the imitation error now, NMAE in percent",
     TWIN_DONE: "the twin showed every posture (or the video ended)",
     BABBLING_MOVEMENTS: "how many babbling movements were started",
+    USER_TWIN: "what the dashboard's user set on the twin: {held, posture, clamped, scene, applied}",
     LEARNER.goal: "where the learner should go (Goal)",
     LEARNER.posture: "where the learner is (BodyState)",
     LEARNER.arrived: "the seq of the learner's goal it reached last",

@@ -1,10 +1,10 @@
-"""The dashboard's server without a run: which Host headers it answers (DNS rebinding)."""
+"""Who may talk to the dashboard: Host names (DNS rebinding), the page's token and origin, body size."""
 
 import asyncio
 
 import pytest
 
-from mirror_imitation.apps.live.server import LOCAL_NAMES, HostGuard, allowed_hosts, host_name
+from mirror_imitation.apps.live.guard import LOCAL_NAMES, HostGuard, allowed_hosts, host_name
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,159 @@
+"""The user at the dashboard as one more agent: the twin takes what the page sets, through the blackboard.
+
+The server checks a command (:mod:`.commands`) and hands it to
+:meth:`UserAgent.submit`, which queues it; the agent's next step publishes it
+like any other agent's output: the twin's goal and ``user.twin`` (the posture
+set, the joints that were clamped, the scene). While ``user.twin`` says the
+user holds the twin, the :class:`~.agents.TwinDriver` shows no test posture;
+``release`` hands the twin back. A step with nothing queued writes nothing,
+so the simulated clock stays repeatable when nobody touches the page.
+
+:class:`TwinLook` renders the twin (in a child process with the wall clock)
+and rebuilds it when the page changes its colour, backdrop or camera offset.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation.apps.live.blackboard import Entry, Reader
+from mirror_imitation.apps.live.clock import Agent
+from mirror_imitation.apps.live.commands import Command, CommandError
+from mirror_imitation.apps.live.messages import BodyView, Goal
+from mirror_imitation.apps.live.topics import TWIN, USER_TWIN
+from mirror_imitation.experiment.pipeline import Pipeline
+from mirror_imitation.sim.scenes import background_kind
+
+
+class TwinLook:
+    """The twin's body and its renderer; :meth:`change` rebuilds it with another look (thread-safe).
+
+    Args:
+        pipe: builds the twin from ``pipe.config.phase2``.
+        process: render in a child process (the wall clock: PyBullet holds the GIL while it renders).
+    """
+
+    def __init__(self, pipe: Pipeline, process: bool) -> None:
+        self.pipe, self.process = pipe, process
+        self._lock = threading.Lock()
+        self._body, self._render, self._close = self._build(pipe)
+
+    def _build(self, pipe: Pipeline) -> tuple[Any, Callable[[np.ndarray], np.ndarray], Callable[[], None]]:
+        body = pipe.twin()
+        if not self.process:
+            return body, BodyView(body).render, body.close
+        from mirror_imitation.apps.live.render import RenderProcess
+
+        try:
+            proc = RenderProcess(pipe.config.body.backend, body.appearance, body.camera, getattr(body, "scene", None))
+        except BaseException:
+            body.close()
+            raise
+
+        def close() -> None:
+            proc.close()
+            body.close()
+
+        return body, proc.render, close
+
+    @property
+    def body(self) -> Any:
+        """The twin's body now."""
+        return self._body
+
+    def render(self, posture: np.ndarray) -> np.ndarray:
+        """The imitator's camera's image of the twin in ``posture`` (never with a renderer being replaced)."""
+        with self._lock:
+            return self._render(posture)
+
+    def check(self, changes: Mapping[str, Any]) -> None:
+        """Refuse look ``changes`` (phase-2 config fields) the twin cannot take, before anything changes.
+
+        Raises:
+            CommandError: an invalid colour or offset, or a background that names a file (the page reads no files).
+        """
+        background = changes.get("phase2.background")
+        try:
+            if background is not None and background_kind(background) == "file":
+                raise ValueError(f"background {background!r}: the page may choose a colour or a photo, not a file")
+            self.pipe.config.override(dict(changes))
+        except ValueError as err:
+            raise CommandError(400, str(err)) from None
+
+    def change(self, changes: Mapping[str, Any]) -> None:
+        """Rebuild the twin with the phase-2 config ``changes`` (checked with :meth:`check`)."""
+        pipe = replace(self.pipe, config=self.pipe.config.override(dict(changes)))
+        built = self._build(pipe)
+        with self._lock:
+            old = self._close
+            self.pipe, (self._body, self._render, self._close) = pipe, built
+        old()
+
+    def close(self) -> None:
+        """Close the body and its render process."""
+        with self._lock:
+            close = self._close
+        close()
+
+
+class UserAgent(Agent):
+    """Publishes what the page sets on the twin; ``submit`` is called by the server's thread."""
+
+    name = "user"
+    phases = frozenset({2})
+    writes = frozenset({TWIN.goal, USER_TWIN})
+
+    def __init__(self, look: TwinLook | None, period: float) -> None:
+        self.look = look
+        self.period = period
+        self.cost = 0.0
+        self._lock = threading.Lock()
+        self._queue: list[Command] = []
+        self.held = False
+        self.posture: np.ndarray | None = None
+        self.scene: dict[str, Any] = {}
+        self.applied = 0
+
+    def submit(self, command: Command) -> None:
+        """Queue a checked command for the next step (a scene change is checked here, before it is queued)."""
+        if command.kind == "scene":
+            if self.look is None:
+                raise CommandError(409, "there is no twin to restyle: the imitator watches a video or a webcam")
+            self.look.check(command.scene)
+        with self._lock:
+            self._queue.append(command)
+
+    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
+        """Publish the queued commands (nothing when none came)."""
+        with self._lock:
+            queue, self._queue = self._queue, []
+        if not queue:
+            return None
+        out: dict[str, Any] = {}
+        clamped: tuple[str, ...] = ()
+        for command in queue:
+            if command.kind == "release":
+                self.held, self.posture = False, None
+                out.pop(TWIN.goal, None)
+            elif command.kind == "scene":
+                assert self.look is not None
+                self.look.change(command.scene)
+                self.scene.update(command.scene)
+                clamped = command.clamped
+            else:
+                self.held, self.posture, clamped = True, command.posture, command.clamped
+                out[TWIN.goal] = Goal.to(command.posture)
+            self.applied += 1
+        out[USER_TWIN] = {
+            "held": self.held,
+            "posture": None if self.posture is None else self.posture.tolist(),
+            "clamped": list(clamped),
+            "scene": {k: list(v) if isinstance(v, tuple) else v for k, v in self.scene.items()},
+            "applied": self.applied,
+        }
+        return out
