@@ -283,6 +283,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         default=0,
         help="processes that render phase 1 while the main one encodes (same results; default 0)",
     )
+    p.add_argument(
+        "--rerun",
+        default=None,
+        metavar="FILE.rrd",
+        help="also write a Rerun recording (frames, joints, pairs, answers, errors); needs the viz extra",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
@@ -337,7 +343,12 @@ def _cmd_run(args: argparse.Namespace) -> None:
     if args.render_workers < 0:
         raise ValueError(f"--render-workers must be 0 or more, got {args.render_workers}")
     result = run_experiment(
-        config, out, progress=not args.no_progress, resume=args.resume is not None, render_workers=args.render_workers
+        config,
+        out,
+        progress=not args.no_progress,
+        resume=args.resume is not None,
+        render_workers=args.render_workers,
+        rerun=args.rerun,
     )
     print(detail_line(result, out))
     print(summary_line(result, config))
@@ -414,7 +425,7 @@ def _cmd_live(args: argparse.Namespace) -> None:
     out = Path(args.out) if args.out is not None else new_run_dir("runs", f"live-{config.preset}")
     serve = ServeOptions(host=args.host, port=args.port, stay=not args.exit_when_done) if args.serve else None
     print(f"results: {out}", file=sys.stderr)
-    report = run_live(config, live, out, serve=serve, source=source)
+    report = run_live(config, live, out, serve=serve, source=source, rerun=args.rerun)
     print(summary_line(report))
     if report.outcome.status == "interrupted":
         print(f"interrupted: what the run had is in {out}", file=sys.stderr)

@@ -126,6 +126,7 @@ def run_experiment(
     progress: bool = True,
     resume: bool = False,
     render_workers: int = 0,
+    rerun: str | Path | None = None,
 ) -> RunResult:
     """Run both phases into folder ``out``; return the result (also written to ``metrics.json``).
 
@@ -136,21 +137,29 @@ def run_experiment(
         resume: ``out`` holds this config from an interrupted run; reuse its phase 1 if saved.
         render_workers: processes that render phase 1's frames while this one encodes
             (0: render here); the results are the same bit for bit.
+        rerun: also write a Rerun recording of the run to this ``.rrd`` file
+            (:mod:`~mirror_imitation.apps.recording`; checked before anything is written).
 
     Raises:
         RunInterrupted: Ctrl-C; the folder can be resumed.
     """
+    if rerun is not None:
+        from mirror_imitation.apps.recording import check_recording
+
+        rerun = check_recording(rerun)
     out = Path(out) if resume else check_new_out(out, "run")
     pipe = build(config)
     out.mkdir(parents=True, exist_ok=True)
     with locked(out):
         try:
-            return _run(pipe, out, progress, resume, render_workers)
+            return _run(pipe, out, progress, resume, render_workers, rerun)
         except KeyboardInterrupt:
             raise RunInterrupted(out) from None
 
 
-def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers: int) -> RunResult:
+def _run(
+    pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers: int, rerun: Path | None = None
+) -> RunResult:
     config = pipe.config
     if not resume:
         fileio.write_json(out / CONFIG_FILE, config.to_dict())
@@ -183,6 +192,13 @@ def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers
         result = pipe.score(memory, record, imitations, seconds2, calibrated)
         _figures(out, pipe, memory, record, imitations)
         fileio.write_json(out / METRICS_FILE, result.metrics())
+        if rerun is not None:
+            from mirror_imitation.apps.recording import shown_of, write_recording
+
+            write_recording(
+                rerun, learner=learner, twin=twin, record=record, shown=shown_of(pipe.test_sets, imitations)
+            )
+            log.info("Rerun recording: %s (open it with: rerun %s)", rerun, rerun)
         return result
     finally:
         twin.close()

@@ -12,6 +12,8 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.error
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -44,8 +46,7 @@ def _wait_for_line(proc: subprocess.Popen, needle: str, timeout: float) -> str:
     raise AssertionError(f"{needle!r} not printed within {timeout} s; stderr: {''.join(seen)}")
 
 
-@pytest.fixture
-def served(tmp_path):
+def _serve(tmp_path, extra: list[str]):
     if CHROMIUM is None:
         pytest.skip("no chromium on this machine: apt-get install -y chromium (see .ci/run)")
     pytest.importorskip("playwright.sync_api", reason="the playwright package is missing: pip install playwright")
@@ -53,8 +54,7 @@ def served(tmp_path):
     port = _free_port()
     out = tmp_path / "run"
     argv = [sys.executable, "-m", "mirror_imitation.cli", "live", "--serve", "--port", str(port), "--out", str(out)]
-    argv += ["--encoder", "pixels:16", "--t", "60", "--n-test", "2", "--no-showcase", "--joint-speed", "60"]
-    argv += ["--hold", "0.5"]
+    argv += extra
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     try:
         line = _wait_for_line(proc, "dashboard: http://127.0.0.1:", timeout=60)
@@ -63,6 +63,18 @@ def served(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait(10)
+
+
+@pytest.fixture
+def served(tmp_path):
+    extra = ["--encoder", "pixels:16", "--t", "60", "--n-test", "2", "--no-showcase", "--joint-speed", "60"]
+    yield from _serve(tmp_path, [*extra, "--hold", "0.5"])
+
+
+@pytest.fixture
+def drivable(tmp_path):
+    extra = ["--preset", "best", "--t", "40", "--n-test", "4", "--no-showcase", "--joint-speed", "90"]
+    yield from _serve(tmp_path, [*extra, "--hold", "0.5"])
 
 
 def test_the_dashboard_shows_the_robot_learning(served, tmp_path) -> None:
@@ -105,8 +117,6 @@ def test_the_dashboard_shows_the_robot_learning(served, tmp_path) -> None:
         page.screenshot(path=str(shot), full_page=True)
         browser.close()
     assert shot.stat().st_size > 10_000
-    if os.environ.get(SCREENSHOT_COPY):
-        shutil.copyfile(shot, Path(os.environ[SCREENSHOT_COPY]))
     # Ctrl-C stops the server cleanly; the results folder is whole.
     proc.send_signal(signal.SIGINT)
     assert proc.wait(20) == 0
@@ -114,3 +124,95 @@ def test_the_dashboard_shows_the_robot_learning(served, tmp_path) -> None:
     assert metrics["pairs"] == 60 and metrics["live"]["status"] == "done" and metrics["live"]["complete"]
     with socket.socket() as s:
         s.bind(("127.0.0.1", int(url.rsplit(":", 1)[1].strip("/"))))
+
+
+def _post(url: str, body: bytes, headers: dict[str, str]) -> tuple[int, str]:
+    request = urllib.request.Request(url, data=body, headers=headers, method="POST")
+    try:
+        with urllib.request.urlopen(request, timeout=10) as response:
+            return response.status, response.read().decode()
+    except urllib.error.HTTPError as err:
+        return err.code, err.read().decode()
+
+
+def _elbow(page, robot: str) -> float:
+    return json.loads(page.evaluate(f"document.body.dataset.{robot}"))[3]
+
+
+def test_the_user_drives_the_twin_and_sees_why_the_imitator_answers(drivable, tmp_path) -> None:
+    from playwright.sync_api import sync_playwright
+
+    proc, url, out = drivable
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1280, "height": 1400})
+        page.goto(url)
+        token = page.evaluate("CONTROLS.token")
+        # Forged commands: without the token (even from the page itself), from another origin, another Host name.
+        assert (
+            page.evaluate("fetch('command', {method: 'POST', body: '{\"cmd\": \"random\"}'}).then(r => r.status)")
+            == 403
+        )
+        status, text = _post(url + "command", b'{"cmd": "random"}', {"Origin": "http://evil.example"})
+        assert status == 403 and text.startswith("error: ") and text.count("\n") == 0
+        status, _ = _post(
+            url + "command", b'{"cmd": "random"}', {"X-Dashboard-Token": token, "Origin": "http://evil.example"}
+        )
+        assert status == 403
+        status, text = _post(
+            url + "command", b'{"cmd": "random"}', {"Host": "evil.example:80", "X-Dashboard-Token": token}
+        )
+        assert status == 400 and "--host" in text
+        # Phase 2: the controls come alive; a value beyond the paper's range is clamped and shown clamped.
+        page.wait_for_function("!document.getElementById('drive').disabled", timeout=90_000)
+        answer = page.evaluate("send({cmd: 'joints', degrees: {r_shoulder_roll: 999}})")
+        assert answer["clamped"] == ["r_shoulder_roll"] and answer["degrees"]["r_shoulder_roll"] == pytest.approx(160.8)
+        assert page.get_attribute("#value-r_shoulder_roll", "class") == "clamped"
+        assert page.inner_text("#value-r_shoulder_roll") == "160.8"
+        status, text = _post(
+            url + "command", b'{"cmd": "dance"}', {"X-Dashboard-Token": token, "Origin": url.rstrip("/")}
+        )
+        assert status == 400 and "unknown command" in text
+        status, _ = _post(url + "command", b"[" * 5000, {"X-Dashboard-Token": token, "Origin": url.rstrip("/")})
+        assert status == 413
+        # Drag the twin's right elbow to the top of its range.
+        page.wait_for_function("document.body.dataset.imitator !== undefined", timeout=10_000)
+        page.wait_for_timeout(1500)
+        imitator_before = _elbow(page, "imitator")
+        box = page.locator("#slider-r_elbow").bounding_box()
+        y = box["y"] + box["height"] / 2
+        page.mouse.move(box["x"] + box["width"] * 0.3, y)
+        page.mouse.down()
+        page.mouse.move(box["x"] + box["width"] * 0.99, y, steps=12)
+        page.mouse.up()
+        wanted = float(page.input_value("#slider-r_elbow"))
+        assert wanted > 95
+        page.wait_for_function(f"Math.abs(JSON.parse(document.body.dataset.twin)[3] - {wanted}) < 0.5", timeout=10_000)
+        page.wait_for_function(
+            f"Math.abs(JSON.parse(document.body.dataset.imitator)[3] - {imitator_before}) > 2", timeout=30_000
+        )
+        assert abs(_elbow(page, "imitator") - wanted) < abs(imitator_before - wanted)
+        # Why: the top pairs with thumbnails of their frames; their weights sum to at most 1.
+        page.wait_for_function("Number(document.getElementById('why').dataset.shown) > 0", timeout=10_000)
+        weights = page.eval_on_selector_all("#why .pair", "cells => cells.map(c => Number(c.dataset.weight))")
+        assert weights and all(w >= 0 for w in weights) and 0 < sum(weights) <= 1 + 1e-9
+        thumbs = page.eval_on_selector_all("#why .pair img", "imgs => imgs.map(i => i.src.slice(0, 15))")
+        assert thumbs and all(t == "data:image/jpeg" for t in thumbs)
+        assert "entropy" in page.inner_text("#why")
+        assert int(page.get_attribute("#plot-error", "data-points")) > 10
+        page.wait_for_timeout(1000)
+        shot = tmp_path / "live-dashboard.png"
+        page.screenshot(path=str(shot), full_page=True)
+        # Hand the twin back: the test postures go on and the run ends.
+        page.click("#release")
+        page.wait_for_function("document.getElementById('status').textContent.startsWith('done')", timeout=90_000)
+        assert page.inner_text("#errors") == ""
+        browser.close()
+    assert shot.stat().st_size > 10_000
+    if os.environ.get(SCREENSHOT_COPY):
+        shutil.copyfile(shot, Path(os.environ[SCREENSHOT_COPY]))
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(20) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["live"]["status"] == "done" and metrics["live"]["complete"] and metrics["n_postures"] == 4
+    assert (out / "thumbnails.npz").is_file()

@@ -101,3 +101,21 @@ def test_a_live_run_with_the_default_vit(tmp_path) -> None:
     agents = {a["agent"]: a for a in report.metrics["live"]["agents"]}
     assert agents["perception"]["latency_ms"] == pytest.approx(100.0)
     assert report.metrics["live"]["dropped_frames"] > 0
+
+
+def test_a_live_run_writes_a_rerun_recording(tmp_path) -> None:
+    pytest.importorskip("rerun", reason="the viz extra is missing: pip install -e '.[viz]'")
+    from rerun.chunk import RrdReader
+
+    config = ExperimentConfig.from_preset("paper", encoder="pixels:16", **SMALL)
+    rrd = tmp_path / "live.rrd"
+    report = run_live(config, LIVE, tmp_path / "r", announce=lambda text: None, rerun=rrd)
+    rows: dict[str, int] = {}
+    for chunk in RrdReader(rrd).stream():
+        if not chunk.is_static:
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    with np.load(tmp_path / "r" / "timeline.npz") as z:
+        samples = len(z["t"])
+    assert rows["/mirror/image"] == report.metrics["frames"]
+    assert rows["/twin/image"] == rows["/imitation/nmae"] == report.metrics["n_postures"]
+    assert rows["/clock/nmae"] == rows["/clock/imitator/r_elbow"] == samples > 10

@@ -95,13 +95,19 @@ def run_live(
     serve: ServeOptions | None = None,
     source: SourceSpec | None = None,
     announce: Any = None,
+    rerun: str | Path | None = None,
 ) -> LiveReport:
     """Run the live mode into folder ``out`` (new or empty); serve the dashboard if ``serve`` is given.
 
     ``source`` (a webcam or a video) replaces the twin in phase 2. ``announce(text)``
-    is told the dashboard's address and when the run is over.
+    is told the dashboard's address and when the run is over. ``rerun`` also
+    writes a Rerun recording of the run to that ``.rrd`` file (checked first).
     """
     tell = announce or (lambda text: print(text, file=sys.stderr))
+    if rerun is not None:
+        from mirror_imitation.apps.recording import check_recording
+
+        rerun = check_recording(rerun)
     if live.game and (source is None or source.kind == "twin"):
         raise ValueError("--game needs a person to watch: give --source webcam[:N] or --source video FILE")
     out = check_new_out(out, "live")
@@ -128,7 +134,7 @@ def run_live(
             session = LiveSession(pipe, live, memory, display=serve is not None, source=frames)
             frames = None
             with interrupts():
-                return _run(session, out, sock, serve, tell)
+                return _run(session, out, sock, serve, tell, rerun)
     finally:
         if sock is not None:
             sock.close()
@@ -152,7 +158,9 @@ def _progress(session: LiveSession, every_s: float, stop: threading.Event) -> No
             log.info("phase 2 (t = %.1f s): %d of %d postures shown", session.runner.now(), shown, session.sets.n_shown)
 
 
-def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None, tell: Any) -> LiveReport:
+def _run(
+    session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None, tell: Any, rerun: Path | None = None
+) -> LiveReport:
     server = None
     stop = threading.Event()
     threading.Thread(target=_progress, args=(session, PROGRESS_S, stop), name="live-progress", daemon=True).start()
@@ -166,6 +174,9 @@ def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None,
             tell(f"dashboard: {server.url}")
         outcome = session.run()
         metrics = write_results(out, session.pipe, outcome)
+        if rerun is not None:
+            _record(rerun, session, outcome)
+            tell(f"Rerun recording: {rerun} (open it with: rerun {rerun})")
         if server is not None:
             server.dashboard.status = f"{outcome.status}: results in {out}"  # type: ignore[union-attr]
             if serve is not None and serve.stay and outcome.status != "interrupted":
@@ -177,6 +188,21 @@ def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None,
         if server is not None:
             server.stop()
         session.close()
+
+
+def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> None:
+    """Write the Rerun recording of a finished live run (its bodies render the frames again)."""
+    from mirror_imitation.apps.recording import Trace, shown_of, write_recording
+
+    write_recording(
+        path,
+        learner=session.learner,
+        twin=None if session.twin is None else session.twin.body,
+        record=outcome.record,
+        shown=shown_of(outcome.sets, outcome.imitations),
+        trace=Trace(outcome.trace_t, outcome.trace_target, outcome.trace_imitator),
+        application="mirror-imitation-live",
+    )
 
 
 def _wait_for_interrupt() -> None:

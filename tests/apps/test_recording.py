@@ -1,0 +1,60 @@
+"""Rerun recordings of a run: bad paths fail before anything is written; a small run's file reads back."""
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from mirror_imitation.apps import recording
+from mirror_imitation.apps.recording import check_recording
+from mirror_imitation.core.joints import JOINT_NAMES
+
+
+def test_a_bad_recording_path_is_one_line_before_anything_is_written(tmp_path) -> None:
+    pytest.importorskip("rerun", reason="the viz extra is missing: pip install -e '.[viz]'")
+    with pytest.raises(ValueError, match="does not exist; create it"):
+        check_recording(tmp_path / "missing" / "run.rrd")
+    with pytest.raises(ValueError, match="is a folder; name a file"):
+        check_recording(tmp_path)
+    with pytest.raises(ValueError, match=r"is a \.rrd file"):
+        check_recording(tmp_path / "run.txt")
+    assert check_recording(tmp_path / "run.rrd") == tmp_path / "run.rrd"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_without_rerun_sdk_the_error_says_how_to_install_it(tmp_path, monkeypatch) -> None:
+    real = recording.importlib.util.find_spec
+    monkeypatch.setattr(recording.importlib.util, "find_spec", lambda name: None if name == "rerun" else real(name))
+    with pytest.raises(ModuleNotFoundError, match=r"pip install -e '\.\[viz\]'"):
+        check_recording(tmp_path / "run.rrd")
+
+
+def _rows(path: Path) -> Counter:
+    from rerun.chunk import RrdReader
+
+    rows: Counter = Counter()
+    for chunk in RrdReader(path).stream():
+        if not chunk.is_static:
+            rows[chunk.entity_path] += chunk.num_rows
+    return rows
+
+
+@pytest.mark.e2e
+def test_a_small_run_writes_a_recording_the_rerun_sdk_reads_back(tmp_path) -> None:
+    pytest.importorskip("rerun", reason="the viz extra is missing: pip install -e '.[viz]'")
+    from mirror_imitation.apps.run import run_experiment
+    from mirror_imitation.experiment.config import ExperimentConfig
+
+    config = ExperimentConfig.from_preset("paper", encoder="pixels:16", t=5, n_test=2, dataset_n=240)
+    rrd = tmp_path / "run.rrd"
+    run_experiment(config, tmp_path / "out", progress=False, rerun=rrd)
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    rows = _rows(rrd)
+    frames, shown = metrics["frames"], 8 + 2
+    assert rows["/mirror/image"] == frames and rows["/memory/pairs"] == frames
+    assert all(rows[f"/learner/joints/{j}"] == frames for j in JOINT_NAMES)
+    for entity in ("/twin/image", "/imitator/image", "/imitation/nmae", "/imitator/answer/0", "/imitator/answer/1"):
+        assert rows[entity] == shown, entity
+    assert all(rows[f"/{robot}/joints/{j}"] == shown for robot in ("twin", "imitator") for j in JOINT_NAMES)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
