@@ -280,6 +280,7 @@ def _controls(dashboard: Dashboard) -> str:
             ],
             "names": list(JOINT_NAMES),
             "showcase": len(dashboard.showcase),
+            "mirror": bool(dashboard.session.pipe.config.phase1.mirror),
             "photos": sorted(PHOTOS),
         }
     ).replace("<", "\\u003c")
