@@ -24,7 +24,7 @@ def test_host_names_are_read_from_the_header(header, name) -> None:
 
 
 def test_only_localhost_names_unless_a_host_was_given() -> None:
-    assert allowed_hosts(None) == LOCAL_NAMES
+    assert allowed_hosts() == allowed_hosts("127.0.0.1") == allowed_hosts("localhost") == LOCAL_NAMES
     assert allowed_hosts("robot.lab") == LOCAL_NAMES | {"robot.lab"}
     assert allowed_hosts("0.0.0.0") is None and allowed_hosts("[::]") is None
 
@@ -48,9 +48,9 @@ def _ask(allowed, header: str) -> tuple[int, bytes]:
 
 
 def test_a_rebound_host_name_is_refused_with_one_line() -> None:
-    assert _ask(allowed_hosts(None), "127.0.0.1:8765") == (200, b"ok")
-    assert _ask(allowed_hosts(None), "localhost:8765") == (200, b"ok")
-    status, body = _ask(allowed_hosts(None), "attacker.example:8765")
+    assert _ask(allowed_hosts(), "127.0.0.1:8765") == (200, b"ok")
+    assert _ask(allowed_hosts(), "localhost:8765") == (200, b"ok")
+    status, body = _ask(allowed_hosts(), "attacker.example:8765")
     assert status == 400 and body.startswith(b"error: ") and b"--host" in body and body.count(b"\n") == 0
     assert _ask(allowed_hosts("robot.lab"), "robot.lab:8765")[0] == 200
     assert _ask(allowed_hosts("0.0.0.0"), "attacker.example")[0] == 200

@@ -51,20 +51,15 @@ PROGRESS_S = 10.0
 class ServeOptions:
     """Where the dashboard listens and whether it stays up after the run.
 
-    ``host`` None listens on 127.0.0.1 and answers only requests whose Host
-    header names this machine (localhost, 127.0.0.1, ::1), against DNS
-    rebinding; a given ``host`` is also accepted in the header (a wildcard
-    address such as 0.0.0.0 accepts any name).
+    The default ``host`` 127.0.0.1 answers only requests whose Host header
+    names this machine (localhost, 127.0.0.1, ::1), against DNS rebinding;
+    another ``host`` is also accepted in the header (a wildcard address such
+    as 0.0.0.0 accepts any name).
     """
 
-    host: str | None = None
+    host: str = "127.0.0.1"
     port: int = 8765
     stay: bool = True
-
-    @property
-    def address(self) -> str:
-        """The address the socket binds."""
-        return "127.0.0.1" if self.host is None else self.host
 
 
 @dataclass
@@ -126,7 +121,7 @@ def run_live(
         if serve is not None:
             from mirror_imitation.apps.live.server import bind
 
-            sock = bind(serve.address, serve.port)
+            sock = bind(serve.host, serve.port)
         out.mkdir(parents=True, exist_ok=True)
         with locked(out):
             fileio.write_json(out / CONFIG_FILE, pipe.config.to_dict())

@@ -21,13 +21,11 @@ LOCAL_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
 WILDCARDS = frozenset({"", "0.0.0.0", "::"})
 
 
-def allowed_hosts(host: str | None) -> frozenset[str] | None:
-    """The Host header names the dashboard answers when started with ``--host host`` (None: not given).
+def allowed_hosts(host: str = "127.0.0.1") -> frozenset[str] | None:
+    """The Host header names the dashboard answers when it listens on ``host``.
 
-    Not given: :data:`LOCAL_NAMES`; a wildcard address: any name (None); else the localhost names and ``host``.
+    A wildcard address: any name (None); else :data:`LOCAL_NAMES` and ``host`` (the default adds nothing).
     """
-    if host is None:
-        return LOCAL_NAMES
     name = host.strip().strip("[]").lower()
     return None if name in WILDCARDS else LOCAL_NAMES | {name}
 

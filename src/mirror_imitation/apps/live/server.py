@@ -333,7 +333,7 @@ def make_app(dashboard: Dashboard, allowed: frozenset[str] | None = LOCAL_NAMES)
 class DashboardServer:
     """uvicorn serving a :class:`Dashboard` in a background thread, on an already bound socket."""
 
-    def __init__(self, sock: socket.socket, host: str | None = None) -> None:
+    def __init__(self, sock: socket.socket, host: str = "127.0.0.1") -> None:
         self.sock = sock
         self.allowed = allowed_hosts(host)
         host, port = sock.getsockname()[:2]
