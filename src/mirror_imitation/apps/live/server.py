@@ -281,6 +281,7 @@ def _controls(dashboard: Dashboard) -> str:
             "names": list(JOINT_NAMES),
             "showcase": len(dashboard.showcase),
             "mirror": bool(dashboard.session.pipe.config.phase1.mirror),
+            "value_dim": int(dashboard.session.memory.value_dim),
             "photos": sorted(PHOTOS),
         }
     ).replace("<", "\\u003c")
