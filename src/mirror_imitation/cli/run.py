@@ -28,6 +28,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         default=0,
         help="processes that render phase 1 while the main one encodes (same results; default: %(default)s)",
     )
+    p.add_argument(
+        "--rerun",
+        default=None,
+        metavar="FILE.rrd",
+        help="also write a Rerun recording (frames, joints, pairs, answers, errors); needs the viz extra",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
@@ -74,7 +80,12 @@ def cmd_run(args: argparse.Namespace) -> None:
     if args.render_workers < 0:
         raise ValueError(f"--render-workers must be 0 or more, got {args.render_workers}")
     result = run_experiment(
-        config, out, progress=not args.no_progress, resume=args.resume is not None, render_workers=args.render_workers
+        config,
+        out,
+        progress=not args.no_progress,
+        resume=args.resume is not None,
+        render_workers=args.render_workers,
+        rerun=args.rerun,
     )
     print(detail_line(result, out))
     print(summary_line(result, config))
