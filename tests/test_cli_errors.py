@@ -74,6 +74,33 @@ def test_an_infinite_step_fails_at_once_instead_of_hanging(tmp_path: Path, capsy
 
 
 @pytest.mark.parametrize(
+    "command, extra, pattern",
+    [
+        ("run", ["--step-deg", "1e-300"], r"step_deg \(--step-deg\) must be in \[0\.01, 360\] degrees"),
+        ("live", ["--clock", "sim", "--joint-speed", "1e-300"], r"--joint-speed must be at least 0\.1 deg/s"),
+        ("run", ["--seed", "-1"], r"phase1\.seed \(--seed\) must be >= 0, got -1"),
+        ("run", ["--test-seed", "-1"], r"phase2\.test_seed \(--test-seed\) must be >= 0"),
+    ],
+)
+def test_a_crawling_step_or_a_negative_seed_names_its_option_before_the_folder_is_made(
+    command: str, extra: list[str], pattern: str, tmp_path: Path, capsys, postures: Path
+) -> None:
+    out = tmp_path / "o"
+    argv = [command, "--postures", str(postures), "--out", str(out), *FAST, *extra]
+    _fails(argv, capsys, pattern)
+    assert not out.exists()
+
+
+def test_the_frame_cap_bounds_the_finest_step(tmp_path: Path, capsys, postures: Path) -> None:
+    """0.01 degree a frame: a movement is thousands of postures, but only the 30 frames allowed are made."""
+    out = tmp_path / "fine"
+    argv = ["run", "--postures", str(postures), "--out", str(out), *FAST[:-2], "--step-deg", "0.01"]
+    assert main([*argv, "--max-frames", "30", "--t", "5"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["frames"] == 30
+    assert "safety cap of 30 frames" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
     "extra, pattern",
     [
         (["--pooling", "grid:0"], "grid:G"),

@@ -285,8 +285,37 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+_FLAG_NAMES = {"postures_file": "postures", "vae_dir": "vae", "config_file": "config", "mirror": "no-mirror"}
+"""Flat config fields (or ``run`` dests) whose option is not ``--`` + the name with dashes."""
+
+
+def option_of(name: str) -> str:
+    """The ``run`` option of flat config field (or argparse dest) ``name``: ``step_deg`` -> ``--step-deg``."""
+    return "--" + _FLAG_NAMES.get(name, name).replace("_", "-")
+
+
+def name_the_option(err: ValueError) -> ValueError:
+    """``err`` with the option beside the config field it starts with (``phase1.seed (--seed) must ...``)."""
+    text = str(err)
+    for alias, (section, name) in FIELDS.items():
+        for key in (f"{section}.{name}", alias):
+            if text.startswith(f"{key} ") and not text.startswith(f"{key} ("):
+                return ValueError(f"{key} ({option_of(alias)}){text[len(key) :]}")
+    return err
+
+
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
-    """The resolved config of ``run`` options: a saved config (``--config``) or a preset, then the options."""
+    """The resolved config of ``run`` options: a saved config (``--config``) or a preset, then the options.
+
+    A value out of range is reported with its option (:func:`name_the_option`).
+    """
+    try:
+        return _config_from_args(args)
+    except ValueError as err:
+        raise name_the_option(err) from err
+
+
+def _config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     overrides = {name: getattr(args, name) for name in FIELDS if getattr(args, name, None) is not None}
     for name in ("d", "d_phase1"):
         if name in overrides:
@@ -306,13 +335,7 @@ def _given_run_options(args: argparse.Namespace) -> list[str]:
     """The ``run`` options given on the command line (besides --resume and the output switches)."""
     given = [name for name in FIELDS if getattr(args, name, None) is not None]
     given += [name for name in ("preset", "out", "config_file") if getattr(args, name, None) is not None]
-    return [
-        "--"
-        + {"postures_file": "postures", "vae_dir": "vae", "config_file": "config", "mirror": "no-mirror"}.get(
-            n, n
-        ).replace("_", "-")
-        for n in given
-    ]
+    return [option_of(n) for n in given]
 
 
 def _cmd_run(args: argparse.Namespace) -> None:

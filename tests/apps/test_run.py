@@ -93,6 +93,24 @@ def test_resume_refuses_a_config_edited_after_phase_1(first_run, tmp_path) -> No
         run_experiment(edited, broken, progress=False, resume=True)
 
 
+@pytest.mark.parametrize("settings_saved", [True, False], ids=["config-in-phase1", "older-phase1-file"])
+def test_resume_refuses_an_encoder_edited_after_phase_1(first_run, tmp_path, settings_saved: bool) -> None:
+    """An edited encoder is an edit like eps or t: refused, and the saved phase 1 is left as it was."""
+    config, out, _ = first_run
+    broken = tmp_path / "enc"
+    shutil.copytree(out, broken)
+    (broken / "metrics.json").unlink()
+    if not settings_saved:
+        with np.load(broken / "phase1.npz", allow_pickle=False) as z:
+            arrays = {k: np.array(z[k]) for k in z.files if k != "config"}
+        np.savez_compressed(broken / "phase1.npz", **arrays)
+    saved = {name: (broken / name).read_bytes() for name in ("memory.npz", "phase1.npz")}
+    pattern = r"changed after phase 1 ran .*perception\.encoder" if settings_saved else r"encoder=pixels:8"
+    with pytest.raises(ValueError, match=pattern):
+        run_experiment(config.override({"encoder": "pixels:8"}), broken, progress=False, resume=True)
+    assert {name: (broken / name).read_bytes() for name in saved} == saved
+
+
 def test_resume_runs_phase_1_again_when_its_files_are_damaged(first_run, tmp_path) -> None:
     config, out, metrics = first_run
     broken = tmp_path / "d"

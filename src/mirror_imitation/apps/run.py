@@ -97,9 +97,7 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
                 np.array(z["keys"]) if "keys" in z.files else None,
             )
             saved = json.loads(str(z["config"])) if "config" in z.files else None
-        memory = AssociativeMemory.load(
-            out / MEMORY_FILE, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.encoder.name
-        )
+        memory = AssociativeMemory.load(out / MEMORY_FILE)
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
         log.warning("the saved phase 1 in %s is damaged (%s); running phase 1 again", out, err)
         return None
@@ -109,12 +107,13 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
             f"{out / CONFIG_FILE} was changed after phase 1 ran ({changes}); restore it, or repeat the run with "
             f"--config {out / CONFIG_FILE} --out NEW"
         )
-    m = config.memory
-    same = (memory.rule, memory.d, memory.eps, memory.capacity) == (m.rule, m.d, m.eps, m.t)
-    if not same or int(record.kept.sum()) != len(memory):
+    m, enc = config.memory, pipe.encoder
+    saved_as = (memory.rule, memory.d, memory.eps, memory.capacity, memory.encoder, memory.key_dim)
+    if saved_as != (m.rule, m.d, m.eps, m.t, enc.name, enc.dim) or int(record.kept.sum()) != len(memory):
         raise ValueError(
-            f"the saved memory of {out} (rule={memory.rule}, d={memory.d}, eps={memory.eps}, t={memory.capacity}) does not "
-            f"match {CONFIG_FILE} (rule={m.rule}, d={m.d}, eps={m.eps}, t={m.t}); restore the config or start a new run"
+            f"the saved memory of {out} (rule={memory.rule}, d={memory.d}, eps={memory.eps}, t={memory.capacity}, "
+            f"encoder={memory.encoder}) does not match {CONFIG_FILE} (rule={m.rule}, d={m.d}, eps={m.eps}, t={m.t}, "
+            f"encoder={enc.name}); restore the config or start a new run"
         )
     return memory, record
 

@@ -236,7 +236,7 @@ class Phase1Config:
 
     def __post_init__(self) -> None:
         check_scene_spec(self.scene, "phase1.scene (--scene)")
-        _int("phase1", "seed", self.seed)
+        _int("phase1", "seed", self.seed, 0)
         _choice("phase1", "goals", self.goals, GOALS)
         _bool("phase1", "flip", self.flip)
         _int("phase1", "cover_candidates", self.cover_candidates, 2)
@@ -287,7 +287,7 @@ class Phase2Config:
         if len(numbers) != 3:
             raise ValueError(f"phase2.camera_offset must be 3 finite numbers x,y,z in metres, got {offset!r}")
         object.__setattr__(self, "camera_offset", tuple(float(v) for v in numbers))
-        _int("phase2", "test_seed", self.test_seed)
+        _int("phase2", "test_seed", self.test_seed, 0)
         _int("phase2", "n_test", self.n_test, 1)
         _choice("phase2", "split", self.split, SPLITS)
         if self.postures_file is not None and (not isinstance(self.postures_file, str) or not self.postures_file):
@@ -317,7 +317,7 @@ class PostureConfig:
     def __post_init__(self) -> None:
         if self.vae_dir is not None and (not isinstance(self.vae_dir, str) or not self.vae_dir):
             raise ValueError(f"posture.vae_dir must be a folder name or null, got {self.vae_dir!r}")
-        _int("posture", "dataset_seed", self.dataset_seed)
+        _int("posture", "dataset_seed", self.dataset_seed, 0)
         n = _int("posture", "dataset_n", self.dataset_n, 24)
         if n % 4:
             raise ValueError(f"posture.dataset_n must be a multiple of 4 and >= 24, got {n}")

@@ -30,7 +30,7 @@ from mirror_imitation.experiment.frames import Frame, encode_frames
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import DEFAULT_BODY, Body
-from mirror_imitation.sim.motion import joint_path
+from mirror_imitation.sim.motion import joint_steps
 
 ENCODE_CHUNK = 8
 """Frames rendered before they are encoded together (does not change any result)."""
@@ -155,7 +155,7 @@ def babbling_postures(
     10) are given, to one of them drawn at random (the robot's own motor
     repertoire); ``first`` (latent points) are visited before the random
     ones. ``path="joint"`` moves along a straight line in joint space (the
-    robot's motor control, see :func:`~mirror_imitation.sim.motion.joint_path`);
+    robot's motor control, see :func:`~mirror_imitation.sim.motion.joint_steps`);
     ``path="latent"`` along a straight line in the latent space, taking G(z)
     at each step, so every posture passed lies on the codec's manifold (the
     first movement, from the rest pose, is always a joint-space one). A
@@ -187,10 +187,12 @@ def babbling_postures(
         if path == "latent" and here is not None:
             postures = latent_path(codec, here, z, step_deg)
         else:
-            postures = joint_path(body.posture, codec.decode(z) if goal is None else goal, step_deg)
+            postures = joint_steps(body.posture, codec.decode(z) if goal is None else goal, step_deg)
+        moved = False
         for posture in postures:
+            moved = True
             yield body.set_posture(posture)
-        if len(postures) == 0:
+        if not moved:
             yield body.posture
         here = z
 

@@ -51,6 +51,8 @@ class BabblingConfig:
     batch: int = 20_000
 
     def __post_init__(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"the dataset seed must be a whole number >= 0, got {self.seed!r}")
         if self.n < 4 or self.n % 4:
             raise ValueError(f"n must be a positive multiple of 4 (the four modes equally often), got {self.n}")
         if not 0 <= self.n_test < self.n:

@@ -45,7 +45,7 @@ from mirror_imitation.core.joints import REST_POSTURE, as_posture, mirror_postur
 from mirror_imitation.experiment.phase1 import Frame, Phase1Step, latent_path
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
-from mirror_imitation.sim.motion import steps_at_speed
+from mirror_imitation.sim.motion import step_at_speed
 
 
 class BodyAgent(Agent):
@@ -79,11 +79,9 @@ class BodyAgent(Agent):
                     f"{self.prefix}.arrived": 0,
                 }
             return None
-        path = steps_at_speed(self.posture, self.waypoints[0], self.speed, dt)
-        if len(path) <= 1:
-            self.posture = as_posture(self.waypoints.pop(0))
-        else:
-            self.posture = path[0]
+        self.posture, arrived = step_at_speed(self.posture, self.waypoints[0], self.speed, dt)
+        if arrived:
+            self.waypoints.pop(0)
         out: dict[str, Any] = {f"{self.prefix}.posture": BodyState(self.posture.copy(), self.goal_seq, True)}
         if not self.waypoints:
             out[f"{self.prefix}.posture"] = BodyState(self.posture.copy(), self.goal_seq, False)

@@ -56,6 +56,8 @@ from mirror_imitation.experiment.testsets import TestSets
 log = logging.getLogger(__name__)
 
 DEFAULT_JOINT_SPEED = 45.0
+MIN_JOINT_SPEED = 0.1
+"""The slowest joint speed a live run may ask for (deg/s): a slower one never gets anywhere."""
 """Degrees per second of the fastest joint of a movement (the default)."""
 
 
@@ -107,6 +109,8 @@ class LiveConfig:
         object.__setattr__(
             self, "joint_speed", _positive("--joint-speed (deg/s of the fastest joint)", self.joint_speed)
         )
+        if self.joint_speed < MIN_JOINT_SPEED:
+            raise ValueError(f"--joint-speed must be at least {MIN_JOINT_SPEED:g} deg/s, got {self.joint_speed!r}")
         if self.clock not in CLOCKS:
             raise ValueError(f"--clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
         _positive("--duration (seconds)", self.duration)
