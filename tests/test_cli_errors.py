@@ -1,7 +1,11 @@
 """Bad input as a new user types it: each gives one clear ``error:`` line, loses nothing, and hangs never."""
 
 import json
+import os
 import re
+import shutil
+import subprocess
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +26,25 @@ def postures(tmp_path: Path) -> Path:
     path = tmp_path / "p.json"
     path.write_text(json.dumps([[-60, 90, 0, 50, 0, -30, 30, 0, 45, 0]]))
     return path
+
+
+@pytest.fixture
+def read_only(tmp_path: Path) -> Iterator[Path]:
+    """An empty folder that cannot be written: chmod for a user, a read-only tmpfs for root (who ignores modes)."""
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    if os.geteuid() != 0:
+        folder.chmod(0o555)
+        yield folder
+        folder.chmod(0o755)
+        return
+    mount = ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(folder)]
+    if shutil.which("mount") is None or subprocess.run(mount, capture_output=True).returncode != 0:
+        pytest.skip("running as root without mount: no way to make a read-only folder")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", str(folder)], check=True)
 
 
 def _fails(argv: list[str], capsys: pytest.CaptureFixture[str], pattern: str) -> str:
@@ -201,3 +224,23 @@ def test_a_background_file_that_is_no_image_fails_before_the_folder_is_made(
     assert not out.exists()
     _fails(["render", f"--posture={NEG}", "--scene", "nope", "--out", str(tmp_path / "r.png")], capsys, "unknown scene")
     assert not (tmp_path / "r.png").exists()
+
+
+def test_a_read_only_cache_or_out_is_refused_before_any_work(
+    tmp_path: Path, capsys, read_only: Path, monkeypatch
+) -> None:
+    _fails(
+        ["dataset", "--out", str(read_only / "d.npz"), "--n", "240"], capsys, rf"cannot write into {read_only} .*--out"
+    )
+    monkeypatch.setenv("MIRROR_IMITATION_CACHE", str(read_only))
+    config = tmp_path / "c.json"
+    config.write_text(
+        json.dumps(ExperimentConfig.from_preset("paper", encoder="pixels:8", t=3, dataset_n=240).to_dict())
+    )
+    err = _fails(
+        ["run", "--config", str(config), "--out", str(tmp_path / "o"), "--no-progress"],
+        capsys,
+        rf"cannot write the babbling dataset into the cache folder {read_only} .*set MIRROR_IMITATION_CACHE",
+    )
+    assert "building the babbling dataset" not in err, "the cache is checked before the dataset is built"
+    assert not (tmp_path / "o").exists()

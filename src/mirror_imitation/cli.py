@@ -96,6 +96,14 @@ def _cmd_render(args: argparse.Namespace) -> None:
     print(f"wrote {out} (posture {', '.join(f'{a:g}' for a in taken)})")
 
 
+def _check_writable(folder: Path) -> None:
+    """Refuse an ``--out`` whose folder cannot be written, before any work."""
+    from mirror_imitation.fileio import writable
+
+    if not writable(folder):
+        raise PermissionError(f"cannot write into {folder} (read-only or not yours); choose another --out")
+
+
 def _cmd_dataset(args: argparse.Namespace) -> None:
     from mirror_imitation.posture.babbling import BabblingConfig, build_dataset
 
@@ -105,6 +113,7 @@ def _cmd_dataset(args: argparse.Namespace) -> None:
         raise ValueError(f"--out {out} is a folder; name a .npz file")
     if out.exists() and not args.force:
         raise FileExistsError(f"{out} exists; choose another --out or add --force to replace it")
+    _check_writable(out.parent)
     data = build_dataset(config, log=print)
     data.save(out)
     s = data.stats
@@ -124,6 +133,7 @@ def _cmd_train_vae(args: argparse.Namespace) -> None:
         raise FileExistsError(f"{out} is a file, not a folder; choose another --out")
     if out.exists() and any(out.iterdir()) and not args.force:
         raise FileExistsError(f"{out} exists and is not empty; choose another --out or add --force")
+    _check_writable(out)
     data = BabblingDataset.load(args.postures) if args.postures else None
     names = ("epochs", "batch_size", "lr", "kl_weight", "noise_std", "cycle_weight", "seed", "latent_dim", "hidden")
     knobs = {k: getattr(args, k) for k in names}

@@ -30,6 +30,28 @@ def cache_dir() -> Path:
     return path
 
 
+def writable(path: str | os.PathLike[str]) -> bool:
+    """Whether a file can be created in folder ``path`` (or, if it does not exist yet, its nearest existing parent)."""
+    probe = Path(path)
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    return os.access(probe, os.W_OK)
+
+
+def check_cache_writable(path: str | os.PathLike[str], what: str) -> None:
+    """Refuse, before any work, to make ``what`` for ``path`` in the cache if its folder cannot be written.
+
+    Raises:
+        PermissionError: one line naming the folder and :data:`CACHE_ENV`.
+    """
+    folder = Path(path).parent
+    if not writable(folder):
+        raise PermissionError(
+            f"cannot write {what} into the cache folder {folder} (read-only or not yours); "
+            f"set {CACHE_ENV} to a writable folder"
+        )
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.

@@ -89,14 +89,18 @@ def test_colours_parse_and_fail_clearly() -> None:
         parse_color([1.0, 2.0])
 
 
-def test_a_damaged_recoloured_urdf_is_written_again(tmp_path, monkeypatch, caplog) -> None:
+@pytest.mark.parametrize("damage", ["cut", "middle"])
+def test_a_damaged_recoloured_urdf_is_written_again(tmp_path, monkeypatch, caplog, damage: str) -> None:
+    """Cut short, or damaged in the middle but still ending in </robot>: rebuilt before PyBullet reads it."""
     monkeypatch.setenv("MIRROR_IMITATION_CACHE", str(tmp_path))
     blue = Appearance(color=parse_color("blue"))
     with Robot(blue) as r:
         r.set_posture(POSE)
         expected = r.render()
     (urdf,) = (tmp_path / "urdf").glob("*.urdf")
-    urdf.write_bytes(urdf.read_bytes()[:5000])
+    data = urdf.read_bytes()
+    half = len(data) // 2
+    urdf.write_bytes(data[:5000] if damage == "cut" else data[:half] + data[half + 5000 :])
     with caplog.at_level("WARNING", logger="mirror_imitation"), Robot(blue) as r:
         r.set_posture(POSE)
         np.testing.assert_array_equal(r.render(), expected)

@@ -10,11 +10,12 @@ another folder instead).
 from __future__ import annotations
 
 import errno
-import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import datetime
 from pathlib import Path
+
+from mirror_imitation.fileio import writable
 
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.json"
@@ -47,14 +48,6 @@ def new_run_dir(root: str | Path = "runs", preset: str = "paper") -> Path:
         n += 1
         path = Path(root) / f"{stamp}-{preset}-{n}"
     return path
-
-
-def writable(path: Path) -> bool:
-    """Whether a file can be created in folder ``path`` (or its nearest existing parent)."""
-    probe = path
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    return os.access(probe, os.W_OK)
 
 
 def check_new_out(out: str | Path, app: str = "run") -> Path:

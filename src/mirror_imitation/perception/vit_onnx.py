@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.fileio import atomic_path, cache_dir
+from mirror_imitation.fileio import atomic_path, cache_dir, check_cache_writable
 from mirror_imitation.perception.images import as_image_batch, resize_images
 from mirror_imitation.perception.pooling import check_pooling_spec, pool_tokens
 
@@ -85,6 +85,7 @@ def _cached_model(dest: Path, make: Callable[[Path], None]) -> Path:
         log.warning("the cached model %s is damaged; making it again", dest)
         dest.unlink()
     if not dest.is_file():
+        check_cache_writable(dest, f"the model {dest.name}")
         with atomic_path(dest, suffix=".onnx") as tmp:
             make(tmp)
     return dest

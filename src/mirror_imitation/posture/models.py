@@ -56,6 +56,7 @@ def shaped_vae(latent_dim: int, per_arm: bool) -> Path:
             f"a VAE with k={latent_dim}{' per arm' if per_arm else ''} is not cached yet and training it needs "
             "PyTorch: pip install 'mirror-imitation[train]'"
         ) from err
+    fileio.check_cache_writable(folder, f"the VAE with k={latent_dim}")
     _log.info("training the VAE with k=%d%s once (cached in %s)", latent_dim, " per arm" if per_arm else "", folder)
     scratch = folder.with_name(folder.name + ".partial")
     shutil.rmtree(scratch, ignore_errors=True)

@@ -52,11 +52,12 @@ def _quiet_fds() -> Iterator[None]:
             os.close(fd)
 
 
-def _colored_urdf(color: tuple[float, float, float], *, rebuild: bool = False) -> Path:
+def _colored_urdf(color: tuple[float, float, float]) -> Path:
     """The iCub URDF with its red cover material recoloured, cached by colour.
 
-    A cached file that is not a whole URDF (a crash or a full disk cut it) is
-    written again; ``rebuild`` forces that.
+    The cached file is compared with what it must hold, byte for byte, before
+    PyBullet reads it: one damaged anywhere (a crash, a full disk, an edit) is
+    written again first.
     """
     src = urdf_path()
     if np.allclose(color, ICUB_RED, atol=1e-4):
@@ -64,25 +65,24 @@ def _colored_urdf(color: tuple[float, float, float], *, rebuild: bool = False) -
     rgba = 'rgba="{:.4f} {:.4f} {:.4f} 1"'.format(*color)
     tag = hashlib.sha256(f"{src}|{rgba}".encode()).hexdigest()[:10]
     dest = fileio.cache_dir() / "urdf" / f"icub-{tag}.urdf"
-    if dest.is_file() and not rebuild and not _whole_urdf(dest):
+    text = src.read_text(encoding="utf-8")
+    if _RED_RGBA_TEXT not in text:
+        raise RuntimeError(f"{src} has no red cover material to recolour; is icub-models==3.2.0 installed?")
+    # PyBullet resolves package:// only next to the URDF, so point the meshes at their absolute path.
+    data = text.replace(_RED_RGBA_TEXT, rgba).replace("package://", src.parents[3].as_posix() + "/").encode("utf-8")
+    if _holds(dest, data):
+        return dest
+    if dest.exists():
         log.warning("the cached recoloured URDF %s is damaged; writing it again", dest)
-        rebuild = True
-    if rebuild or not dest.is_file():
-        text = src.read_text(encoding="utf-8")
-        if _RED_RGBA_TEXT not in text:
-            raise RuntimeError(f"{src} has no red cover material to recolour; is icub-models==3.2.0 installed?")
-        # PyBullet resolves package:// only next to the URDF, so point the meshes at their absolute path.
-        text = text.replace(_RED_RGBA_TEXT, rgba).replace("package://", src.parents[3].as_posix() + "/")
-        fileio.write_bytes(dest, text.encode("utf-8"))
+    fileio.check_cache_writable(dest, "the recoloured iCub URDF")
+    fileio.write_bytes(dest, data)
     return dest
 
 
-def _whole_urdf(path: Path) -> bool:
-    """Whether ``path`` ends with the closing ``</robot>`` tag of a URDF."""
+def _holds(path: Path, data: bytes) -> bool:
+    """Whether file ``path`` holds exactly ``data``."""
     try:
-        with path.open("rb") as f:
-            f.seek(max(0, path.stat().st_size - 64))
-            return f.read().rstrip().endswith(b"</robot>")
+        return path.is_file() and path.stat().st_size == len(data) and path.read_bytes() == data
     except OSError:
         return False
 
@@ -126,20 +126,15 @@ class PyBulletICub(ClosesItself):
         self.set_posture(REST_POSTURE)
 
     def _load(self, pb: object, path: Path) -> int:
-        """Load the URDF; a cached recoloured file that PyBullet cannot read is written again once."""
+        """Load the URDF (a recoloured one was checked whole by :func:`_colored_urdf`)."""
         flags = self._pb.URDF_MERGE_FIXED_LINKS
         try:
             with _quiet_fds():
                 return int(self._pb.loadURDF(str(path), useFixedBase=True, flags=flags, physicsClientId=self._client))
         except self._pb.error as err:
-            if path == urdf_path():
-                raise RuntimeError(
-                    f"PyBullet cannot load the iCub URDF {path} ({err}); reinstall icub-models==3.2.0"
-                ) from err
-            log.warning("PyBullet cannot load the cached URDF %s (%s); writing it again", path, err)
-            fresh = _colored_urdf(self.appearance.color, rebuild=True)
-            with _quiet_fds():
-                return int(self._pb.loadURDF(str(fresh), useFixedBase=True, flags=flags, physicsClientId=self._client))
+            raise RuntimeError(
+                f"PyBullet cannot load the iCub URDF {path} ({err}); reinstall icub-models==3.2.0"
+            ) from err
 
     def _matrices(self, cam: Camera) -> tuple[list[float], list[float]]:
         eye = np.add(cam.eye, cam.offset).tolist()
