@@ -13,7 +13,7 @@ import logging
 import re
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from pathlib import Path
 
 from mirror_imitation import __version__
@@ -304,10 +304,15 @@ def option_of(name: str) -> str:
     return "--" + _FLAG_NAMES.get(name, name).replace("_", "-")
 
 
-def name_the_option(err: ValueError) -> ValueError:
-    """``err`` with the option beside the config field it starts with (``phase1.seed (--seed) must ...``)."""
+def name_the_option(err: ValueError, given: Collection[str]) -> ValueError:
+    """``err`` with the option beside the config field it starts with (``phase1.seed (--seed) must ...``).
+
+    Only fields in ``given`` (those set by an option) are named: a bad value read from a file names no option.
+    """
     text = str(err)
     for alias, (section, name) in FIELDS.items():
+        if alias not in given:
+            continue
         for key in (f"{section}.{name}", alias):
             if text.startswith(f"{key} ") and not text.startswith(f"{key} ("):
                 return ValueError(f"{key} ({option_of(alias)}){text[len(key) :]}")
@@ -322,7 +327,7 @@ def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     try:
         return _config_from_args(args)
     except ValueError as err:
-        raise name_the_option(err) from err
+        raise name_the_option(err, [name for name in FIELDS if getattr(args, name, None) is not None]) from err
 
 
 def _config_from_args(args: argparse.Namespace) -> ExperimentConfig:

@@ -96,6 +96,8 @@ def read_json(path: str | os.PathLike[str]) -> Any:
         return json.loads(p.read_text(encoding="utf-8"))
     except json.JSONDecodeError as err:
         raise ValueError(f"{p} is not valid JSON ({err}); fix or delete the file") from err
+    except RecursionError as err:
+        raise ValueError(f"{p} is not valid JSON (nested too deeply to read); fix or delete the file") from err
 
 
 def write_npz(path: str | os.PathLike[str], **arrays: np.ndarray) -> None:

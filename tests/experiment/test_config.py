@@ -116,6 +116,11 @@ def test_bad_values_fail_clearly(changes: dict, message: str) -> None:
         ({"format_version": 9}, "format_version 9 is not known"),
         ({"colour": "red"}, "unknown config field 'colour' in a version-1 config"),
         ({"format_version": 2, "phase1": {"mirror": "no"}}, "phase1.mirror must be true or false"),
+        (
+            {k: v for k, v in ExperimentConfig.from_preset("best").to_dict().items() if k != "memory"},
+            r"the config lacks memory: .*restore it \(no defaults",
+        ),
+        ({"format_version": 2}, r"lacks preset, memory, perception, body, phase1, phase2, posture"),
     ],
 )
 def test_hand_edited_files_fail_clearly(data: object, message: str) -> None:

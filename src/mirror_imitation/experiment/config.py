@@ -454,7 +454,11 @@ class ExperimentConfig:
         if unknown:
             raise ValueError(f"unknown config section(s) {unknown}; sections: preset, {', '.join(SECTIONS)}")
         built: dict[str, Any] = {"preset": values.get("preset", "paper")}
+        missing = [] if version == 1 or "preset" in values else ["preset"]
         for name, section in SECTIONS.items():
+            if name not in values and version != 1:
+                missing.append(name)
+                continue
             raw = values.get(name, {})
             if not isinstance(raw, Mapping):
                 raise ValueError(f"config section {name!r} must be a JSON object, got {raw!r}")
@@ -468,6 +472,12 @@ class ExperimentConfig:
             if name == "phase2" and isinstance(items.get("camera_offset"), list):
                 items["camera_offset"] = tuple(items["camera_offset"])
             built[name] = section(**items)
+        if missing:
+            raise ValueError(
+                f"the config lacks {', '.join(missing)}: a config of format version {FORMAT_VERSION} holds the preset "
+                f"and every section ({', '.join(SECTIONS)}); restore {'it' if len(missing) == 1 else 'them'} "
+                "(no defaults are taken in their place)"
+            )
         return cls(**built)
 
     def check_files(self) -> None:
