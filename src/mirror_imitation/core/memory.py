@@ -297,6 +297,8 @@ class AssociativeMemory:
             with np.load(p, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"][0]))
                 keys, values = np.array(data["keys"]), np.array(data["values"])
+            if not isinstance(meta, dict):
+                raise ValueError(f"its metadata is a JSON {type(meta).__name__}, not an object")
             if meta.get("format") != FORMAT:
                 raise ValueError(f"format is {meta.get('format')!r}, not {FORMAT!r}")
             memory = cls(
@@ -310,7 +312,7 @@ class AssociativeMemory:
                 value_blocks=None if meta.get("value_blocks") is None else tuple(meta["value_blocks"]),
                 d_phase1=meta.get("d_phase1"),
             )
-        except (OSError, ValueError, KeyError, IndexError, TypeError, zipfile.BadZipFile) as err:
+        except (OSError, ValueError, KeyError, IndexError, TypeError, RecursionError, zipfile.BadZipFile) as err:
             raise ValueError(
                 f"{p} is not a valid memory file ({err}); re-create it with AssociativeMemory.save"
             ) from err

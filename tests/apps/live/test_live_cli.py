@@ -59,6 +59,16 @@ def test_a_memory_of_another_key_dimension_is_refused(tmp_path, capsys) -> None:
     assert not out.exists()
 
 
+@pytest.mark.parametrize("meta", ["[1, 2]", '"text"', "[" * 100_000])
+def test_a_memory_whose_metadata_is_no_object_is_refused(tmp_path, capsys, meta: str) -> None:
+    path = tmp_path / "m.npz"
+    np.savez(path, keys=np.zeros((1, 768), np.float32), values=np.zeros((1, 2)), meta=np.array([meta]))
+    out = tmp_path / "out"
+    assert main(["live", *SMALL, "--out", str(out), "--memory", str(path)]) == 2
+    assert "m.npz is not a valid memory file" in _error(capsys)
+    assert not out.exists()
+
+
 def test_an_existing_folder_is_never_overwritten(tmp_path, capsys) -> None:
     out = tmp_path / "out"
     out.mkdir()

@@ -21,7 +21,8 @@ def test_source_words_are_parsed() -> None:
     assert parse_source(["webcam"]) == SourceSpec("webcam", 0)
     assert parse_source(["webcam:2"]) == SourceSpec("webcam", 2)
     assert parse_source(["video", "a.mp4"]) == SourceSpec("video", "a.mp4")
-    for bad in (["webcam:x"], ["video"], ["radio"], ["twin", "x"]):
+    too_big = ["webcam:99999999999999999999"]
+    for bad in (["webcam:x"], too_big, ["webcam:256"], ["webcam:²"], ["video"], ["radio"], ["twin", "x"]):
         with pytest.raises(ValueError, match="--source"):
             parse_source(bad)
 
@@ -38,6 +39,7 @@ def test_frames_are_cropped_to_the_centre_square_and_resized() -> None:
     [
         (["video", "missing.avi"], "video file not found"),
         (["webcam:7"], "no webcam answers at index 7"),
+        (["webcam:99999999999999999999"], "a camera index N from 0 to 255"),
     ],
 )
 def test_an_unusable_source_is_one_error_line_and_no_folder(tmp_path, capsys, source, message) -> None:

@@ -28,6 +28,8 @@ from mirror_imitation.sim import Body
 log = logging.getLogger(__name__)
 
 DEFAULT_FPS = 25.0
+MAX_WEBCAM_INDEX = 255
+"""The largest webcam index ``webcam:N`` takes (Linux numbers at most 256 video devices)."""
 
 
 @dataclass(frozen=True)
@@ -50,8 +52,10 @@ def parse_source(words: list[str] | str | None) -> SourceSpec:
         return SourceSpec()
     if head.startswith("webcam") and len(items) == 1:
         index = head.partition(":")[2] or "0"
-        if not index.isdigit():
-            raise ValueError(f"--source webcam:N takes a camera index N (0, 1, ...), got {head!r}")
+        if not (index.isascii() and index.isdigit()) or int(index) > MAX_WEBCAM_INDEX:
+            raise ValueError(
+                f"--source webcam:N takes a camera index N from 0 to {MAX_WEBCAM_INDEX} (0 is the first), got {head!r}"
+            )
         return SourceSpec("webcam", int(index))
     if head == "video" and len(items) == 2:
         return SourceSpec("video", items[1])
@@ -100,13 +104,17 @@ class FrameSource:
             path = Path(str(spec.target))
             if not path.is_file():
                 raise FileNotFoundError(f"video file not found: {path}")
-            self._cap = cv2.VideoCapture(str(path))
             what = f"{path} is not a video file OpenCV can read"
+            target: str | int = str(path)
         elif spec.kind == "webcam":
-            self._cap = cv2.VideoCapture(int(spec.target or 0))
             what = f"no webcam answers at index {spec.target} (is one connected, and may this user open /dev/video*?)"
+            target = int(spec.target or 0)
         else:
             raise ValueError(f"a frame source is a webcam or a video, not {spec.kind!r}")
+        try:
+            self._cap = cv2.VideoCapture(target)
+        except cv2.error as err:
+            raise ValueError(f"{what} ({str(err).strip().splitlines()[0]})") from err
         ok, first = self._cap.read() if self._cap.isOpened() else (False, None)
         if not ok or first is None:
             self._cap.release()
