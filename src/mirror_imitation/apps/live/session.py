@@ -35,7 +35,6 @@ from mirror_imitation.apps.live.agents import (
 from mirror_imitation.apps.live.blackboard import Blackboard
 from mirror_imitation.apps.live.clock import (
     CLOCKS,
-    PHASE,
     Agent,
     Runner,
     SimClock,
@@ -43,9 +42,10 @@ from mirror_imitation.apps.live.clock import (
     WallClock,
     WallClockRunner,
 )
-from mirror_imitation.apps.live.messages import IMITATOR_FRAME, MIRROR_FRAME, TWIN_DONE, TWIN_FRAME, BodyView
+from mirror_imitation.apps.live.messages import BodyView
 from mirror_imitation.apps.live.outcome import LiveOutcome
 from mirror_imitation.apps.live.sources import FrameSource
+from mirror_imitation.apps.live.topics import IMITATOR_FRAME, LEARNER, MIRROR_FRAME, PHASE, TWIN, TWIN_DONE, TWIN_FRAME
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Phase1Step
@@ -167,7 +167,7 @@ class LiveSession:
         self.association = AssociationAgent(
             Phase1Step(self.memory, [self.recorder]), pipe.codec, p1.max_frames, live.association_s
         )
-        self.driver = TwinDriver(self._shows(), live.hold_s, live.driver_period_s, p1.mirror)
+        self.driver = TwinDriver(self._shows(), live.hold_s, live.driver_period_s, p1.mirror, pipe.codec.latent_dim)
         if live.game and source is None:
             raise ValueError("the game needs a person to watch: give --source webcam[:N] or --source video FILE")
         self.perception = PerceptionAgent(
@@ -188,7 +188,7 @@ class LiveSession:
                 CameraAgent(
                     "imitator-view",
                     learner_view.render,
-                    "learner.posture",
+                    LEARNER.posture,
                     IMITATOR_FRAME,
                     period=0.2,
                     cost=0.0,
@@ -196,7 +196,7 @@ class LiveSession:
                     eager=False,
                 )
             )
-        self.goals = self.board.subscribe(["learner.goal", PHASE])
+        self.goals = self.board.subscribe([LEARNER.goal, PHASE])
         if self.learned:
             self.board.write(PHASE, 2, time=0.0)
         self.runner: Runner = self._runner()
@@ -221,28 +221,17 @@ class LiveSession:
 
             game = GameAgent(
                 self.association.phase1,
-                self.pipe.codec,
-                np.random.default_rng(p1.seed),
-                latent_range=p1.latent_range,
+                self.pipe.goal_chooser(np.random.default_rng(p1.seed), first=False),
                 threshold=live.still_threshold,
                 frames=live.still_frames,
                 cost=live.babbling_s,
             )
             return [game]
-        first = self.sets["showcase"].latents if p1.present_test and "showcase" in self.sets.sets else None
-        babbling = BabblingAgent(
-            self.pipe.codec,
-            np.random.default_rng(p1.seed),
-            latent_range=p1.latent_range,
-            path=p1.path,
-            step_deg=p1.step_deg,
-            first=first,
-            cost=live.babbling_s,
-        )
+        babbling = BabblingAgent(self.pipe.babbling_policy(), cost=live.babbling_s)
         camera = CameraAgent(
             "mirror-camera",
             self._render(learner_view),
-            "learner.posture",
+            LEARNER.posture,
             MIRROR_FRAME,
             period=live.camera_s,
             cost=live.camera_s,
@@ -262,7 +251,7 @@ class LiveSession:
         camera = CameraAgent(
             "twin-camera",
             self._render(BodyView(self.twin)),
-            "twin.posture",
+            TWIN.posture,
             TWIN_FRAME,
             period=live.camera_s,
             cost=live.camera_s,
@@ -284,10 +273,11 @@ class LiveSession:
         return self.board.value(TWIN_DONE, False)
 
     def _runner(self) -> Runner:
+        given = frozenset({PHASE}) if self.learned else frozenset()
         if isinstance(self.clock, SimClock):
-            return SimClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration)
+            return SimClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration, given)
         assert isinstance(self.clock, WallClock)
-        return WallClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration)
+        return WallClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration, given)
 
     def run(self) -> LiveOutcome:
         """Run both phases (or phase 2 from the saved memory) until the twin is done, the duration is up,
@@ -324,12 +314,14 @@ class LiveSession:
         phase_entries = [e for e in goals if e.name == PHASE]
         phase1_s = 0.0 if self.learned or not phase_entries else phase_entries[0].time
         latencies = [
-            e.time - e.value.frame_time for e in goals if e.name == "learner.goal" and e.value.frame_time is not None
+            e.time - e.value.frame_time for e in goals if e.name == LEARNER.goal and e.value.frame_time is not None
         ]
         if self.recorder.postures:
             record = self.recorder.record(not self.memory.full, phase1_s)
         else:
-            record = Phase1Record(np.zeros((0, 10)), np.zeros((0, 2)), np.zeros(0, bool), False, 0.0)
+            record = Phase1Record(
+                np.zeros((0, 10)), np.zeros((0, self.pipe.codec.latent_dim)), np.zeros(0, bool), False, 0.0
+            )
         imitations: dict[str, Imitation] = {}
         done = len(self.driver.taken)
         start = 0
@@ -340,7 +332,7 @@ class LiveSession:
                     np.stack(self.driver.answers[start : start + n]), np.stack(self.driver.taken[start : start + n])
                 )
             start += len(ts.shown)
-        phase2_goals = [e.value for e in goals if e.name == "learner.goal" and e.value.frame_index is not None]
+        phase2_goals = [e.value for e in goals if e.name == LEARNER.goal and e.value.frame_index is not None]
         source_goals = phase2_goals if self.source is not None else []
         trace = self.driver.trace
         fpm = [n for seq, n in sorted(self.association.frames_per_goal.items()) if seq > 0]
@@ -365,7 +357,7 @@ class LiveSession:
             source_frames=0 if self.source is None else self._source_agent_frames(),
             source_index=np.array([g.frame_index for g in source_goals], dtype=int),
             source_postures=np.array([g.posture for g in source_goals]).reshape(-1, 10),
-            source_latents=np.array([g.latent for g in source_goals]).reshape(-1, 2),
+            source_latents=np.array([g.latent for g in source_goals]).reshape(-1, self.pipe.codec.latent_dim),
         )
 
     def _source_agent_frames(self) -> int:
