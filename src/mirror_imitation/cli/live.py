@@ -50,7 +50,11 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--still-frames", type=int, default=None, help="game: frames the person must hold still (default 3)")
     p.add_argument("--serve", action="store_true", help="show the run on a dashboard in the browser")
-    p.add_argument("--host", default="127.0.0.1", help="address of the dashboard (default: %(default)s, this machine)")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address of the dashboard (default: %(default)s, this machine; then only localhost Host names are answered)",
+    )
     p.add_argument("--port", type=int, default=8765, help="port of the dashboard (default: %(default)s)")
     p.add_argument(
         "--exit-when-done", action="store_true", help="with --serve, stop the dashboard when the run is over"
@@ -84,7 +88,7 @@ def cmd_live(args: argparse.Namespace) -> None:
     out = Path(args.out) if args.out is not None else new_run_dir("runs", f"live-{config.preset}")
     serve = ServeOptions(host=args.host, port=args.port, stay=not args.exit_when_done) if args.serve else None
     print(f"results: {out}", file=sys.stderr)
-    report = run_live(config, live, out, serve=serve, source=source)
+    report = run_live(config, live, out, serve=serve, source=source, rerun=args.rerun)
     print(summary_line(report))
     if report.outcome.status == "interrupted":
         print(f"interrupted: what the run had is in {out}", file=sys.stderr)

@@ -31,6 +31,7 @@ from mirror_imitation.apps.live.outcome import LiveOutcome, score
 from mirror_imitation.apps.live.session import LiveConfig, LiveSession, load_memory
 from mirror_imitation.apps.live.sources import SourceSpec
 from mirror_imitation.apps.live.topics import PHASE
+from mirror_imitation.apps.live.why import THUMBNAILS_FILE, save_thumbnails
 from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -48,7 +49,13 @@ PROGRESS_S = 10.0
 
 @dataclass(frozen=True)
 class ServeOptions:
-    """Where the dashboard listens (127.0.0.1 by default) and whether it stays up after the run."""
+    """Where the dashboard listens and whether it stays up after the run.
+
+    The default ``host`` 127.0.0.1 answers only requests whose Host header
+    names this machine (localhost, 127.0.0.1, ::1), against DNS rebinding;
+    another ``host`` is also accepted in the header (a wildcard address such
+    as 0.0.0.0 accepts any name).
+    """
 
     host: str = "127.0.0.1"
     port: int = 8765
@@ -83,13 +90,19 @@ def run_live(
     serve: ServeOptions | None = None,
     source: SourceSpec | None = None,
     announce: Any = None,
+    rerun: str | Path | None = None,
 ) -> LiveReport:
     """Run the live mode into folder ``out`` (new or empty); serve the dashboard if ``serve`` is given.
 
     ``source`` (a webcam or a video) replaces the twin in phase 2. ``announce(text)``
-    is told the dashboard's address and when the run is over.
+    is told the dashboard's address and when the run is over. ``rerun`` also
+    writes a Rerun recording of the run to that ``.rrd`` file (checked first).
     """
     tell = announce or (lambda text: print(text, file=sys.stderr))
+    if rerun is not None:
+        from mirror_imitation.apps.recording import check_recording
+
+        rerun = check_recording(rerun)
     if live.game and (source is None or source.kind == "twin"):
         raise ValueError("--game needs a person to watch: give --source webcam[:N] or --source video FILE")
     out = check_new_out(out, "live")
@@ -116,7 +129,7 @@ def run_live(
             session = LiveSession(pipe, live, memory, display=serve is not None, source=frames)
             frames = None
             with interrupts():
-                return _run(session, out, sock, serve, tell)
+                return _run(session, out, sock, serve, tell, rerun)
     finally:
         if sock is not None:
             sock.close()
@@ -140,7 +153,9 @@ def _progress(session: LiveSession, every_s: float, stop: threading.Event) -> No
             log.info("phase 2 (t = %.1f s): %d of %d postures shown", session.runner.now(), shown, session.sets.n_shown)
 
 
-def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None, tell: Any) -> LiveReport:
+def _run(
+    session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None, tell: Any, rerun: Path | None = None
+) -> LiveReport:
     server = None
     stop = threading.Event()
     threading.Thread(target=_progress, args=(session, PROGRESS_S, stop), name="live-progress", daemon=True).start()
@@ -148,12 +163,15 @@ def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None,
         if sock is not None and serve is not None:
             from mirror_imitation.apps.live.server import Dashboard, DashboardServer
 
-            server = DashboardServer(sock)
+            server = DashboardServer(sock, serve.host)
             dashboard = Dashboard(session)
             server.start(dashboard)
             tell(f"dashboard: {server.url}")
         outcome = session.run()
         metrics = write_results(out, session.pipe, outcome)
+        if rerun is not None:
+            _record(rerun, session, outcome)
+            tell(f"Rerun recording: {rerun} (open it with: rerun {rerun})")
         if server is not None:
             server.dashboard.status = f"{outcome.status}: results in {out}"  # type: ignore[union-attr]
             if serve is not None and serve.stay and outcome.status != "interrupted":
@@ -165,6 +183,21 @@ def _run(session: LiveSession, out: Path, sock: Any, serve: ServeOptions | None,
         if server is not None:
             server.stop()
         session.close()
+
+
+def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> None:
+    """Write the Rerun recording of a finished live run (its bodies render the frames again)."""
+    from mirror_imitation.apps.recording import Trace, shown_of, write_recording
+
+    write_recording(
+        path,
+        learner=session.learner,
+        twin=None if session.twin is None else session.twin.body,
+        record=outcome.record,
+        shown=shown_of(outcome.sets, outcome.imitations),
+        trace=Trace(outcome.trace_t, outcome.trace_target, outcome.trace_imitator),
+        application="mirror-imitation-live",
+    )
 
 
 def _wait_for_interrupt() -> None:
@@ -200,6 +233,8 @@ def write_results(out: Path, pipe: Pipeline, outcome: LiveOutcome) -> dict[str, 
     record = outcome.record
     if len(outcome.memory):
         outcome.memory.save(out / MEMORY_FILE)
+        if len(outcome.thumbnails) == len(outcome.memory):
+            save_thumbnails(out / THUMBNAILS_FILE, outcome.thumbnails)
     record.save(out / PHASE1_FILE)
     error = nmae_per_posture(outcome.trace_imitator, outcome.trace_target) if len(outcome.trace_t) else np.zeros(0)
     fileio.write_npz(
