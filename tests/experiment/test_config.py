@@ -91,7 +91,7 @@ def test_a_flat_version_1_config_still_loads() -> None:
         ({"latent_dim": 0}, r"latent dimension k \(--latent-dim\) must be a whole number from 1 to 10"),
         ({"latent_dim": 11}, "from 1 to 10, got 11"),
         ({"latent_dim": 3, "vae_per_arm": True}, "must be even"),
-        ({"posture_model": "pca"}, r"posture\.model must be one of vae, identity"),
+        ({"posture_model": "pca"}, r"posture\.model must be one of identity, vae"),
         ({"posture_model": "identity", "latent_dim": 4}, "the identity posture model has its own latent"),
         ({"vae_dir": "some/vae", "latent_dim": 4}, "brings its own latent dimension"),
         ({"per_arm": True}, "needs a posture model with one block per arm"),
@@ -117,6 +117,11 @@ def test_bad_values_fail_clearly(changes: dict, message: str) -> None:
         ({"format_version": 9}, "format_version 9 is not known"),
         ({"colour": "red"}, "unknown config field 'colour' in a version-1 config"),
         ({"format_version": 2, "phase1": {"mirror": "no"}}, "phase1.mirror must be true or false"),
+        (
+            {k: v for k, v in ExperimentConfig.from_preset("best").to_dict().items() if k != "memory"},
+            r"the config lacks memory: .*restore it \(no defaults",
+        ),
+        ({"format_version": 2}, r"lacks preset, memory, perception, body, phase1, phase2, posture"),
     ],
 )
 def test_hand_edited_files_fail_clearly(data: object, message: str) -> None:

@@ -107,6 +107,19 @@ def config_overrides(args: argparse.Namespace, sections: Mapping[str, type] = SE
     return {s.name: getattr(args, s.name) for s in _given(args, sections)}
 
 
+def name_the_option(err: ValueError, args: argparse.Namespace, sections: Mapping[str, type] = SECTIONS) -> ValueError:
+    """``err`` with the option beside the config field it starts with (``phase1.seed (--seed) must ...``).
+
+    Only knobs given on the command line are named: a bad value read from a file names no option.
+    """
+    text = str(err)
+    for s in _given(args, sections):
+        for key in (f"{s.section}.{s.field}", s.name):
+            if text.startswith(f"{key} ") and not text.startswith(f"{key} ("):
+                return ValueError(f"{key} ({s.knob.flag}){text[len(key) :]}")
+    return err
+
+
 def given_config_flags(args: argparse.Namespace, sections: Mapping[str, type] = SECTIONS) -> list[str]:
     """The flags of the knobs given on the command line (``["--t", "--no-mirror"]``), for messages."""
     return [str(s.knob.flag) for s in _given(args, sections)]

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from mirror_imitation.cli.options import add_config_options, config_overrides, given_config_flags
+from mirror_imitation.cli.options import add_config_options, config_overrides, given_config_flags, name_the_option
 from mirror_imitation.experiment.config import PRESETS, ExperimentConfig
 
 
@@ -28,10 +28,26 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         default=0,
         help="processes that render phase 1 while the main one encodes (same results; default: %(default)s)",
     )
+    p.add_argument(
+        "--rerun",
+        default=None,
+        metavar="FILE.rrd",
+        help="also write a Rerun recording (frames, joints, pairs, answers, errors); needs the viz extra",
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
-    """The resolved config of ``run`` options: a saved config (``--config``) or a preset, then the options."""
+    """The resolved config of ``run`` options: a saved config (``--config``) or a preset, then the options.
+
+    A value out of range that an option gave is reported with the option (:func:`name_the_option`).
+    """
+    try:
+        return _config_from_args(args)
+    except ValueError as err:
+        raise name_the_option(err, args) from err
+
+
+def _config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     overrides = config_overrides(args)
     if args.config_file:
         from mirror_imitation.fileio import read_json
@@ -74,7 +90,12 @@ def cmd_run(args: argparse.Namespace) -> None:
     if args.render_workers < 0:
         raise ValueError(f"--render-workers must be 0 or more, got {args.render_workers}")
     result = run_experiment(
-        config, out, progress=not args.no_progress, resume=args.resume is not None, render_workers=args.render_workers
+        config,
+        out,
+        progress=not args.no_progress,
+        resume=args.resume is not None,
+        render_workers=args.render_workers,
+        rerun=args.rerun,
     )
     print(detail_line(result, out))
     print(summary_line(result, config))

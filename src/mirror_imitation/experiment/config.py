@@ -36,7 +36,8 @@ from mirror_imitation.experiment.knobs import check_knobs, flat_fields, knob, la
 from mirror_imitation.experiment.presets import PRESETS
 from mirror_imitation.perception import check_encoder_spec
 from mirror_imitation.perception.focus import canonical_focus, parse_focus
-from mirror_imitation.posture.codec import CODECS, check_latent_dim
+from mirror_imitation.posture.codec import check_latent_dim
+from mirror_imitation.posture.models import POSTURE_MODELS
 from mirror_imitation.sim import BODIES
 from mirror_imitation.sim.motion import check_step
 from mirror_imitation.sim.scene import parse_color
@@ -217,7 +218,7 @@ class Phase1Config:
     see :mod:`~mirror_imitation.experiment.frames`).
     """
 
-    seed: int = field(default=0, metadata=knob("--seed", help="babbling seed of phase 1"))
+    seed: int = field(default=0, metadata=knob("--seed", help="babbling seed of phase 1", minimum=0))
     step_deg: float = field(
         default=3.0, metadata=knob("--step-deg", help="joint step per frame while babbling", check=check_step)
     )
@@ -298,7 +299,9 @@ class Phase2Config:
             "--camera-offset", help="shift of the view of the twin, x,y,z metres", parse=parse_floats3, metavar="X,Y,Z"
         ),
     )
-    test_seed: int = field(default=0, metadata=knob("--test-seed", help="seed that draws the held-out postures"))
+    test_seed: int = field(
+        default=0, metadata=knob("--test-seed", help="seed that draws the held-out postures", minimum=0)
+    )
     n_test: int = field(default=100, metadata=knob("--n-test", help="number of held-out postures", minimum=1))
     split: str = field(
         default="test", metadata=knob("--split", help="draw held-out postures from test or validation", choices=SPLITS)
@@ -366,7 +369,7 @@ class PostureConfig:
     vae_dir: str | None = field(
         default=None, metadata=knob("--vae", help="VAE folder", name="vae_dir", unset="the packaged VAE", metavar="DIR")
     )
-    dataset_seed: int = field(default=0, metadata=knob(None, help="seed of the babbling dataset"))
+    dataset_seed: int = field(default=0, metadata=knob(None, help="seed of the babbling dataset", minimum=0))
     dataset_n: int = field(
         default=60_000, metadata=knob(None, help="postures in the babbling dataset (a multiple of 4)", minimum=24)
     )
@@ -376,7 +379,7 @@ class PostureConfig:
             "--posture-model",
             help="vae or identity: the joint angles themselves, the control that shows what the VAE costs",
             name="posture_model",
-            choices=CODECS,
+            choices=POSTURE_MODELS,
             later=True,
         ),
     )
@@ -544,7 +547,11 @@ class ExperimentConfig:
         if unknown:
             raise ValueError(f"unknown config section(s) {unknown}; sections: preset, {', '.join(SECTIONS)}")
         built: dict[str, Any] = {"preset": values.get("preset", "paper")}
+        missing = [] if version == 1 or "preset" in values else ["preset"]
         for name, section in SECTIONS.items():
+            if name not in values and version != 1:
+                missing.append(name)
+                continue
             raw = values.get(name, {})
             if not isinstance(raw, Mapping):
                 raise ValueError(f"config section {name!r} must be a JSON object, got {raw!r}")
@@ -558,6 +565,12 @@ class ExperimentConfig:
             if name == "phase2" and isinstance(items.get("camera_offset"), list):
                 items["camera_offset"] = tuple(items["camera_offset"])
             built[name] = section(**items)
+        if missing:
+            raise ValueError(
+                f"the config lacks {', '.join(missing)}: a config of format version {FORMAT_VERSION} holds the preset "
+                f"and every section ({', '.join(SECTIONS)}); restore {'it' if len(missing) == 1 else 'them'} "
+                "(no defaults are taken in their place)"
+            )
         return cls(**built)
 
     def check_files(self) -> None:

@@ -41,8 +41,10 @@ from mirror_imitation.apps.live.topics import (
     PHASE2_RESULT,
     TWIN,
     TWIN_DONE,
+    USER_TWIN,
     BodyTopics,
 )
+from mirror_imitation.apps.live.why import thumbnail
 from mirror_imitation.core.joints import REST_POSTURE, as_posture, mirror_posture, nmae_per_posture
 from mirror_imitation.experiment.goals import BabblingPolicy
 from mirror_imitation.experiment.phase1 import Frame, Phase1Step
@@ -50,7 +52,7 @@ from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.perception.running import RunningEncoder, RunningFocus
 from mirror_imitation.posture.codec import PostureCodec
-from mirror_imitation.sim.motion import steps_at_speed
+from mirror_imitation.sim.motion import step_at_speed
 
 
 class BodyAgent(Agent):
@@ -84,11 +86,9 @@ class BodyAgent(Agent):
             if first:
                 return {topics.posture: BodyState(self.posture.copy(), 0, False), topics.arrived: 0}
             return None
-        path = steps_at_speed(self.posture, self.waypoints[0], self.speed, dt)
-        if len(path) <= 1:
-            self.posture = as_posture(self.waypoints.pop(0))
-        else:
-            self.posture = path[0]
+        self.posture, arrived = step_at_speed(self.posture, self.waypoints[0], self.speed, dt)
+        if arrived:
+            self.waypoints.pop(0)
         out: dict[str, Any] = {topics.posture: BodyState(self.posture.copy(), self.goal_seq, True)}
         if not self.waypoints:
             out[topics.posture] = BodyState(self.posture.copy(), self.goal_seq, False)
@@ -194,6 +194,7 @@ class AssociationAgent(Agent):
 
     Phase 1 is the shared :class:`~mirror_imitation.experiment.phase1.Phase1Step`;
     it ends (``phase`` = 2) when the memory holds its pairs or after ``max_frames`` frames.
+    It keeps a small thumbnail of each kept frame (:attr:`thumbnails`, in memory order) for the dashboard.
     """
 
     name = "association"
@@ -207,6 +208,7 @@ class AssociationAgent(Agent):
         self.cost = cost
         self.frames = 0
         self.frames_per_goal: dict[int, int] = {}
+        self.thumbnails: list[np.ndarray] = []
 
     def trigger_for(self, phase: int) -> str | None:
         """Every percept."""
@@ -234,6 +236,8 @@ class AssociationAgent(Agent):
         event = self.phase1(Frame(self.frames, frame.posture, value, percept.key))
         self.frames += 1
         self.frames_per_goal[frame.goal_seq] = self.frames_per_goal.get(frame.goal_seq, 0) + 1
+        if event.kept:
+            self.thumbnails.append(thumbnail(frame.image))
         out: dict[str, Any] = {
             PAIRS: event.pairs,
             PHASE1_EVENT: {"value": value.tolist(), "kept": event.kept, "pairs": event.pairs},
@@ -303,7 +307,10 @@ class TwinDriver(Agent):
 
     At the end of each hold it keeps the imitator's posture and the memory's
     latest answer; every step it samples the twin's target and the
-    imitator's posture (the imitation error over time and the lag).
+    imitator's posture (the imitation error over time and the lag). With
+    ``user`` (a dashboard that drives the twin) it shows nothing while
+    ``user.twin`` says the user holds the twin, and shows the interrupted
+    posture again once the user lets go.
     """
 
     name = "twin-driver"
@@ -311,9 +318,14 @@ class TwinDriver(Agent):
     reads = frozenset({TWIN.posture, TWIN.goal, TWIN.arrived, LEARNER.posture, ANSWER})
     writes = frozenset({PHASE2_ERROR, TWIN.goal, PHASE2_RESULT, TWIN_DONE})
 
-    def __init__(self, shows: list[Shown], hold_s: float, period: float, mirror: bool, value_dim: int) -> None:
+    def __init__(
+        self, shows: list[Shown], hold_s: float, period: float, mirror: bool, value_dim: int, user: bool = False
+    ) -> None:
         self.shows = shows
         self.value_dim = value_dim
+        self.user = user
+        if user:
+            self.reads = self.reads | {USER_TWIN}
         self.hold_s, self.period, self.mirror = hold_s, period, mirror
         self.cost = 0.0
         self.i = 0
@@ -341,6 +353,9 @@ class TwinDriver(Agent):
             target = mirror_posture(twin.posture) if self.mirror else twin.posture
             self.trace.append((now, target, learner.posture))
             out[PHASE2_ERROR] = float(nmae_per_posture(learner.posture, target)[0])
+        if self.user and board.value(USER_TWIN, {}).get("held"):
+            self.sent, self.hold_until = False, None
+            return out
         show = self.shows[self.i]
         if not self.sent:
             self.sent = True
