@@ -75,6 +75,7 @@ def test_encode_prints_dimension_and_speed(tmp_path, capsys) -> None:
     assert "192 features per image" in capsys.readouterr().out
 
 
+@pytest.mark.e2e
 def test_run_then_repeat_from_its_config(tmp_path, capsys) -> None:
     path = tmp_path / "p.json"
     path.write_text(json.dumps([[-60, 90, 0, 50, 0, -30, 30, 0, 45, 0]]))
@@ -104,6 +105,7 @@ def test_run_then_repeat_from_its_config(tmp_path, capsys) -> None:
     assert "finished run" in capsys.readouterr().err
 
 
+@pytest.mark.e2e
 def test_a_run_in_scenes_saves_them_and_repeats_bit_for_bit(tmp_path, capsys) -> None:
     path = tmp_path / "p.json"
     path.write_text(json.dumps([[-60, 90, 0, 50, 0, -30, 30, 0, 45, 0], [-20, 40, 10, 80, 0, -70, 120, 20, 30, 0]]))

@@ -139,6 +139,7 @@ def test_hand_edited_config_files_fail_clearly(tmp_path: Path, capsys) -> None:
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.e2e
 def test_resume_takes_no_other_options_and_locks_its_folder(
     tmp_path: Path, capsys, postures: Path, monkeypatch
 ) -> None:

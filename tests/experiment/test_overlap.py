@@ -19,11 +19,6 @@ from mirror_imitation.sim.scene import Appearance, Camera
 from mirror_imitation.sim.scenes import parse_scene
 
 
-@pytest.fixture(scope="module")
-def codec() -> PostureCodec:
-    return PostureCodec.default()
-
-
 def _run(codec: PostureCodec, workers: int, capacity: int, encoder_spec: str = "pixels:24") -> dict[str, np.ndarray]:
     """Phase 1 of a few frames; everything it produced, and where the body ended."""
     encoder = make_encoder(encoder_spec)
@@ -51,6 +46,7 @@ def _run(codec: PostureCodec, workers: int, capacity: int, encoder_spec: str = "
 @pytest.mark.parametrize(
     "capacity, workers", [(6, 1), (50, 2)], ids=["memory-fills-early-1-worker", "frame-limit-2-workers"]
 )
+@pytest.mark.e2e
 def test_overlapped_phase1_is_bit_for_bit_the_sequential_one(codec: PostureCodec, capacity: int, workers: int) -> None:
     sequential = _run(codec, 0, capacity)
     overlapped = _run(codec, workers, capacity)
@@ -60,6 +56,7 @@ def test_overlapped_phase1_is_bit_for_bit_the_sequential_one(codec: PostureCodec
     assert frames == 21 if capacity == 50 else (frames < 21 and len(sequential["memory_keys"]) == capacity)
 
 
+@pytest.mark.e2e
 def test_overlap_keeps_vit_keys_bit_for_bit(codec: PostureCodec) -> None:
     sequential = _run(codec, 0, 4, "dinov2-vits14")
     overlapped = _run(codec, 1, 4, "dinov2-vits14")
@@ -84,6 +81,7 @@ def test_workers_render_what_the_main_body_renders(scene: str | None) -> None:
     assert images.shape == (2, 96, 96, 3) and np.array_equal(images, np.stack(expected))
 
 
+@pytest.mark.e2e
 def test_a_worker_that_dies_stops_phase1_with_a_clear_error(codec: PostureCodec) -> None:
     encoder = make_encoder("pixels:16")
     body = make_body(camera=Camera(mirror=True))

@@ -21,11 +21,6 @@ from mirror_imitation.sim.pybullet_icub import PyBulletICub
 from mirror_imitation.sim.scene import Camera
 
 
-@pytest.fixture(scope="module")
-def codec() -> PostureCodec:
-    return PostureCodec.default()
-
-
 def _frames(n: int, seed: int = 0) -> list[Frame]:
     rng = np.random.default_rng(seed)
     return [Frame(i, np.zeros(10), rng.uniform(-1, 1, 2), rng.normal(size=6).astype(np.float32)) for i in range(n)]

@@ -213,15 +213,15 @@ def test_dinov2_cut_after_an_earlier_block(images: np.ndarray) -> None:
             make_encoder(bad)
 
 
-def test_random_vit_differs_from_dinov2(images: np.ndarray) -> None:
+def test_random_vit_differs_from_dinov2(images: np.ndarray, linked_cache) -> None:
     encoder = make_encoder("random-vit", seed=0)
     assert encoder.dim == 384 and encoder.name == "random-vit[cls,seed=0]"
     feats = check_features(encoder, images)
     assert not np.allclose(feats, make_encoder("dinov2-vits14").encode(images), rtol=0.1)
     path = vit_onnx.random_vit_path(0)
     made = path.read_bytes()
-    path.unlink()  # made again from the seed alone: the same weights, byte for byte
-    assert vit_onnx.random_vit_path(0).read_bytes() == made
+    private = linked_cache("remade", without=(path.name,))  # made again from the seed alone: the same weights
+    assert vit_onnx.random_vit_path(0) == private / path.name and (private / path.name).read_bytes() == made
     with pytest.raises(ValueError, match="seed"):
         make_encoder("random-vit", seed=-1)
 

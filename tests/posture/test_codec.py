@@ -12,11 +12,6 @@ from mirror_imitation.posture.codec import IdentityCodec, PostureCodec, VAECodec
 from mirror_imitation.posture.models import make_codec
 
 
-@pytest.fixture(scope="module")
-def codec() -> PostureCodec:
-    return PostureCodec.default()
-
-
 def test_default_vae_ships_with_its_record(codec: PostureCodec) -> None:
     folder = default_vae_dir()
     for name in ("encoder.onnx", "decoder.onnx", "metrics.json", "showcase.json", "latent.png"):

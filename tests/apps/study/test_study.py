@@ -19,6 +19,7 @@ from mirror_imitation.apps.study.spec import StudySpec, inline_spec, parse_seeds
 from mirror_imitation.apps.study.table import interval, t_quantile
 from mirror_imitation.cli import main
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.posture.babbling import load_or_build
 
 pytestmark = pytest.mark.e2e
 
@@ -63,12 +64,13 @@ def test_a_replayed_cell_is_its_run_bit_for_bit(preset: str, extra: dict, tmp_pa
     assert _strip(replayed.metrics()) == _strip(ran)
 
 
-def test_a_recording_is_extended_not_made_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_recording_is_extended_not_made_again(linked_cache) -> None:
     config = ExperimentConfig.from_preset("best", t=5, encoder="pixels:8", **SMALL)
-    monkeypatch.setenv("MIRROR_IMITATION_CACHE", str(tmp_path / "a"))
+    load_or_build(config.dataset_config())  # in the real cache, so that both fresh caches link it
+    linked_cache("a")
     record_stream(config, 10)
     grown = record_stream(config, 30)
-    monkeypatch.setenv("MIRROR_IMITATION_CACHE", str(tmp_path / "b"))
+    linked_cache("b")
     fresh = record_stream(config, 30)
     for name in ("postures", "values", "keys"):
         np.testing.assert_array_equal(getattr(grown, name), getattr(fresh, name))
