@@ -8,8 +8,9 @@ Only the paper's 10 arm joints move; every other joint stays at 0. Its
 PyBullet's software renderer, deterministically (the same posture gives the
 same pixels); ``mirror=True`` flips the image left-right, which is what a
 real mirror shows. A :class:`~mirror_imitation.sim.scenes.Scene` adds a
-photo background (composited off the robot with PyBullet's segmentation
-mask), lighting, camera jitter, occlusion and sensor noise. Registered in :data:`mirror_imitation.sim.BODIES` as
+photo background (a textured wall behind the robot, or composited off the
+robot with PyBullet's segmentation mask), lighting, camera jitter,
+occlusion and sensor noise. Registered in :data:`mirror_imitation.sim.BODIES` as
 ``pybullet-icub``.
 """
 
@@ -27,6 +28,7 @@ import numpy as np
 from mirror_imitation import fileio
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
+from mirror_imitation.sim.backdrop import default_wall, texture_file
 from mirror_imitation.sim.base import ClosesItself
 from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
 from mirror_imitation.sim.scenes import Scene, ScenePainter
@@ -123,7 +125,26 @@ class PyBulletICub(ClosesItself):
         self._joints = [index[n] for n in JOINT_NAMES]
         self._posture = REST_POSTURE.copy()
         self._view, self._projection = self._matrices(camera)
+        texture = None if self._painter is None else self._painter.wall_texture()
+        if texture is not None:
+            self._add_wall(texture)
         self.set_posture(REST_POSTURE)
+
+    def _add_wall(self, texture: np.ndarray) -> None:
+        """Put the scene's photo on a wall behind the robot (see :mod:`mirror_imitation.sim.backdrop`)."""
+        pb, cid = self._pb, self._client
+        corners = default_wall().corners.tolist()
+        shape = pb.createVisualShape(
+            pb.GEOM_MESH,
+            vertices=corners,
+            indices=[0, 2, 1, 0, 3, 2],  # wound so that the side facing the camera is drawn
+            uvs=[[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]],  # PyBullet's v runs up the image
+            normals=[[-1.0, 0.0, 0.0]] * 4,
+            physicsClientId=cid,
+        )
+        wall = pb.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, physicsClientId=cid)
+        image = pb.loadTexture(str(texture_file(texture)), physicsClientId=cid)
+        pb.changeVisualShape(wall, -1, textureUniqueId=image, rgbaColor=[1, 1, 1, 1], physicsClientId=cid)
 
     def _load(self, pb: object, path: Path) -> int:
         """Load the URDF; a cached recoloured file that PyBullet cannot read is written again once."""
@@ -191,20 +212,39 @@ class PyBulletICub(ClosesItself):
     def render(self) -> np.ndarray:
         """The camera's image of the robot: (size, size, 3) uint8 RGB, mirrored if the camera is."""
         if self._painter is not None:
-            return self._render_scene(self._painter)
+            return self._render_scene(self._painter)[0]
+        return self._render_plain()[0]
+
+    def render_with_mask(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`render`'s image and a (size, size) bool mask, True on the robot's own pixels.
+
+        The mask comes from the same ``getCameraImage`` call's segmentation buffer
+        (so the image is bit for bit :meth:`render`'s), excludes the background,
+        backdrop and occluder, and is mirrored with the image.
+        """
+        if self._painter is not None:
+            image, seg = self._render_scene(self._painter)
+            return image, self._painter.finish_mask(seg == self._body)
+        image, seg = self._render_plain()
+        mask = seg == self._body
+        return image, np.ascontiguousarray(mask[:, ::-1]) if self.camera.mirror else mask
+
+    def _render_plain(self) -> tuple[np.ndarray, np.ndarray]:
+        """The image without a scene and the raw (unmirrored) segmentation buffer."""
         pb, size = self._pb, self.camera.size
         _, _, rgba, _, seg = pb.getCameraImage(
             size, size, self._view, self._projection, renderer=pb.ER_TINY_RENDERER, physicsClientId=self._client
         )
         image = np.asarray(rgba, dtype=np.uint8).reshape(size, size, 4)[:, :, :3].copy()
-        background = np.asarray(seg).reshape(size, size) < 0
-        image[background] = np.round(np.array(self.appearance.background) * 255).astype(np.uint8)
+        segmentation = np.asarray(seg).reshape(size, size)
+        image[segmentation < 0] = np.round(np.array(self.appearance.background) * 255).astype(np.uint8)
         if self.camera.mirror:
             image = np.ascontiguousarray(image[:, ::-1])
-        return image
+        return image, segmentation
 
-    def _render_scene(self, painter: ScenePainter) -> np.ndarray:
-        """The image in the body's scene: this frame's jittered view and light, then the painter's finish."""
+    def _render_scene(self, painter: ScenePainter) -> tuple[np.ndarray, np.ndarray]:
+        """The image in the body's scene (this frame's jittered view and light, then the painter's finish) and the
+        raw (unmirrored) segmentation buffer."""
         pb, size, cid = self._pb, self.camera.size, self._client
         rng = painter.frame_rng(self._posture)
         view, projection = self._view, self._projection
@@ -222,7 +262,8 @@ class PyBulletICub(ClosesItself):
             **painter.light_arguments(),
         )
         image = np.asarray(rgba, dtype=np.uint8).reshape(size, size, 4)[:, :, :3]
-        return painter.finish(image, np.asarray(seg).reshape(size, size) < 0, rng)
+        segmentation = np.asarray(seg).reshape(size, size)
+        return painter.finish(image, segmentation < 0, rng), segmentation
 
     def close(self) -> None:
         """Disconnect the simulator client (idempotent)."""
