@@ -13,8 +13,8 @@ import time
 
 from mirror_imitation.apps.bench import random_postures
 from mirror_imitation.sim import make_body
-from mirror_imitation.sim.scene import Camera
-from mirror_imitation.sim.scenes import look, parse_scene
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.scene import look, parse_scene
 
 SCENES = {"clean": "clean", "paste": "clean:background=brick,backdrop=paste", "world": "clean:background=brick"}
 """What is timed: the clean scene, the brick photo pasted, the brick photo as a wall."""

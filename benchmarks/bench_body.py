@@ -19,8 +19,8 @@ from mirror_imitation import fileio
 from mirror_imitation.core.joints import PAPER_RANGES_DEG
 from mirror_imitation.core.kinematics import ArmKinematics
 from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.pybullet_icub import PyBulletICub as Robot
-from mirror_imitation.sim.scene import Camera
 
 
 def bench_render(frames: int) -> dict[str, float]:

@@ -68,8 +68,8 @@ def test_the_checks_say_what_to_fix() -> None:
 
 
 def test_check_body_catches_a_wrong_robot_mask() -> None:
+    from mirror_imitation.sim.camera import Camera
     from mirror_imitation.sim.pybullet_icub import PyBulletICub
-    from mirror_imitation.sim.scene import Camera
 
     class EverythingIsRobot(PyBulletICub):
         def render_with_mask(self) -> tuple[np.ndarray, np.ndarray]:

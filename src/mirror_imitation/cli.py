@@ -67,19 +67,19 @@ def _cmd_render(args: argparse.Namespace) -> None:
     from mirror_imitation.core.joints import parse_posture
     from mirror_imitation.figures import IMAGE_FORMATS, save_image
     from mirror_imitation.sim import make_body
-    from mirror_imitation.sim.scene import Appearance, Camera, parse_color
-    from mirror_imitation.sim.scenes import look, parse_scene
+    from mirror_imitation.sim.camera import Camera
+    from mirror_imitation.sim.scene import TWIN_BACKGROUND, TWIN_COLOR, parse_scene, twin_look
 
     scene = parse_scene(args.scene)
-    look(scene, color=args.color, background=args.background)[1].check_files()
+    color, background = args.color or TWIN_COLOR, args.background or TWIN_BACKGROUND
+    appearance, scene = twin_look(scene, color, background)
+    scene.check_files()
     out = Path(args.out)
     if out.is_dir():
         raise ValueError(f"--out {out} is a folder; name an image file such as {out / 'robot.png'}")
     if out.suffix.lower() not in IMAGE_FORMATS:
         raise ValueError(f"--out {out}: name the image file with one of {', '.join(sorted(IMAGE_FORMATS))}")
     posture = parse_posture(args.posture)
-    base = Appearance(background=parse_color("white"))
-    appearance, scene = look(scene, base, color=args.color, background=args.background)
     robot = make_body(args.body, appearance, Camera(offset=args.camera_offset, mirror=args.mirror), scene)
     try:
         taken = robot.set_posture(posture)

@@ -18,7 +18,8 @@ from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.core.kinematics import ArmKinematics
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import DEFAULT_BODY, make_body
-from mirror_imitation.sim.scene import Appearance, Camera, parse_color
+from mirror_imitation.sim.appearance import Appearance, parse_color
+from mirror_imitation.sim.camera import Camera
 
 CLOSE_UP = dict(eye=(-1.0, 0.0, 0.28), target=(0.0, 0.0, 0.25), fov_deg=50.0, size=160)
 """Camera settings of the small renderings in figures: the upper body, larger."""

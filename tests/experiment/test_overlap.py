@@ -16,8 +16,9 @@ from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Recorder, run_
 from mirror_imitation.perception import make_encoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import make_body
-from mirror_imitation.sim.scene import Appearance, Camera
-from mirror_imitation.sim.scenes import parse_scene
+from mirror_imitation.sim.appearance import Appearance
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.scene import parse_scene
 
 
 @pytest.fixture(scope="module")

@@ -16,8 +16,8 @@ from mirror_imitation.experiment.phase1 import (
 )
 from mirror_imitation.perception.pixels import PixelEncoder
 from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.pybullet_icub import PyBulletICub
-from mirror_imitation.sim.scene import Camera
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import pytest
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.perception import ENCODERS, check_encoder, make_encoder, quantized, vit_onnx
 from mirror_imitation.sim import make_body
-from mirror_imitation.sim.scene import Camera
+from mirror_imitation.sim.camera import Camera
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from mirror_imitation.sim import make_body
+from mirror_imitation.sim.appearance import Appearance
 from mirror_imitation.sim.backdrop import TILES, default_wall, texture_file, wall_texture
-from mirror_imitation.sim.scene import Appearance, Camera
-from mirror_imitation.sim.scenes import Scene, look, parse_scene
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.scene import Scene, look, parse_scene
 
 SIZE = 128
 GREEN = (0.0, 1.0, 0.0)

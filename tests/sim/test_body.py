@@ -9,8 +9,9 @@ import pytest
 
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.sim import make_body
-from mirror_imitation.sim.scene import Appearance, Camera
-from mirror_imitation.sim.scenes import parse_scene
+from mirror_imitation.sim.appearance import Appearance
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.scene import parse_scene
 
 SIZE = 64
 POSE = np.array([-60.0, 90.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 45.0, 0.0])

@@ -11,7 +11,8 @@ import pytest
 from mirror_imitation.cli import main
 from mirror_imitation.core.joints import PAPER_RANGES_DEG
 from mirror_imitation.sim import BODIES, check_body, make_body
-from mirror_imitation.sim.scene import Appearance, Camera, parse_color
+from mirror_imitation.sim.appearance import Appearance, parse_color
+from mirror_imitation.sim.camera import Camera
 
 needs_mujoco = pytest.mark.skipif(
     importlib.util.find_spec("mujoco") is None,

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE
+from mirror_imitation.sim.appearance import Appearance, parse_color
+from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.pybullet_icub import PyBulletICub as Robot
-from mirror_imitation.sim.scene import Appearance, Camera, parse_color
 
 POSE = [-60.0, 90.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 45.0, 0.0]
 GREEN = (0.0, 1.0, 0.0)

@@ -47,7 +47,8 @@ from mirror_imitation.perception import ImageEncoder, make_encoder
 from mirror_imitation.perception.quantized import quiet_root_warnings
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import make_body
-from mirror_imitation.sim.scene import Appearance, Camera
+from mirror_imitation.sim.appearance import Appearance
+from mirror_imitation.sim.camera import Camera
 
 VIT_SHAPES: dict[str, tuple[int, int, int]] = {
     "dinov2-vits14": (14, 12, 384),

@@ -41,9 +41,10 @@ from mirror_imitation.experiment.goals import GOAL_KINDS, PATHS
 from mirror_imitation.perception import check_encoder_spec
 from mirror_imitation.posture.codec import CODECS, check_latent_dim
 from mirror_imitation.sim import BODIES
+from mirror_imitation.sim.appearance import parse_color
+from mirror_imitation.sim.backdrop import background_kind
 from mirror_imitation.sim.motion import check_step
-from mirror_imitation.sim.scene import parse_color
-from mirror_imitation.sim.scenes import Scene, background_kind, check_scene_spec, parse_scene
+from mirror_imitation.sim.scene import TWIN_BACKGROUND, TWIN_COLOR, Scene, check_scene_spec, parse_scene
 
 if TYPE_CHECKING:
     from mirror_imitation.posture.babbling import BabblingConfig
@@ -210,7 +211,7 @@ class Phase1Config:
     G(z), z uniform in [-r, r]^2 with r = ``latent_range``; ``max_frames``
     caps the frames; ``mirror`` flips the view as a real mirror does;
     ``present_test`` shows the showcase postures first; ``scene`` is the
-    scene at the mirror (a spec of :func:`~mirror_imitation.sim.scenes.parse_scene`).
+    scene at the mirror (a spec of :func:`~mirror_imitation.sim.scene.parse_scene`).
     ``goals`` says where the movements go: to G(z) for z uniform in the
     latent box (``latent``, the paper's), or to postures of the babbling
     dataset's train split (``postures``: the robot's own motor repertoire,
@@ -252,14 +253,14 @@ class Phase2Config:
     """The twin: its ``color``, ``background`` and the view of it (``camera_offset``, metres), and
     the postures it shows: ``n_test`` of the babbling test split drawn with ``test_seed`` from
     ``split``, or the user's ``postures_file``; ``scene`` is the twin's scene (a spec of
-    :func:`~mirror_imitation.sim.scenes.parse_scene`). A ``color`` or ``background`` other than
+    :func:`~mirror_imitation.sim.scene.parse_scene`). A ``color`` or ``background`` other than
     the default (red, white) wins over the scene's; ``camera_offset`` adds to the scene's jitter.
     ``twin_shows`` says whether the twin takes a held-out posture x as it is (``raw``) or its
     projection G(H(x)) onto the posture model (``projected``, the paper's protocol: its twin's
     postures came from the VAE's decoder)."""
 
-    color: str = "red"
-    background: str = "white"
+    color: str = TWIN_COLOR
+    background: str = TWIN_BACKGROUND
     camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     test_seed: int = 0
     n_test: int = 100

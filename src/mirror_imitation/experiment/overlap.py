@@ -33,8 +33,9 @@ from mirror_imitation.experiment.frames import Frame, encode_frames
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body, make_body
-from mirror_imitation.sim.scene import Appearance, Camera
-from mirror_imitation.sim.scenes import Scene
+from mirror_imitation.sim.appearance import Appearance
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.scene import Scene
 
 JOIN_SECONDS = 5.0
 """How long closing waits for a worker to exit before it is terminated."""

@@ -18,7 +18,7 @@ import numpy as np
 
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.calibration import calibrate
-from mirror_imitation.experiment.config import ExperimentConfig, Phase2Config
+from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser, babble
 from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, run_phase1
 from mirror_imitation.experiment.phase2 import Imitation, TwinSource, imitate
@@ -29,8 +29,8 @@ from mirror_imitation.perception.halves import HalvesEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.posture.models import make_codec
 from mirror_imitation.sim import Body, make_body
-from mirror_imitation.sim.scene import Appearance, Camera, parse_color
-from mirror_imitation.sim.scenes import background_kind, look, parse_scene
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.scene import look, parse_scene, twin_look
 
 
 def build_encoder(config: ExperimentConfig) -> ImageEncoder:
@@ -115,18 +115,11 @@ class Pipeline:
     def twin(self) -> Body:
         """The twin in ``phase2.scene``, seen through the imitator's camera (with the view offset).
 
-        ``phase2.color`` and ``phase2.background`` win over the scene's when they are not the defaults.
+        ``phase2.color`` and ``phase2.background`` win over the scene's when they are not the defaults
+        (:func:`~mirror_imitation.sim.scene.twin_look`).
         """
         p2 = self.config.phase2
-        default = Phase2Config()
-        back = p2.background if background_kind(p2.background) == "color" else default.background
-        base = Appearance(color=parse_color(p2.color), background=parse_color(back))
-        appearance, scene = look(
-            parse_scene(p2.scene),
-            base,
-            color=p2.color if p2.color != default.color else None,
-            background=p2.background if p2.background != default.background else None,
-        )
+        appearance, scene = twin_look(parse_scene(p2.scene), p2.color, p2.background)
         return make_body(self.config.body.backend, appearance, Camera(offset=p2.camera_offset), scene)
 
     def new_memory(self) -> AssociativeMemory:

@@ -4,7 +4,7 @@ A scene's photo or image-file background is, by default (``backdrop=world``),
 a textured square wall behind the robot: the plane ``x = WALL_X`` (the robot
 faces -x, so the camera looks at the wall over the robot's shoulders),
 facing the camera. Its middle third is the photo exactly as the image-space
-paste shows it (``backdrop=paste``, :func:`~mirror_imitation.sim.scenes.backdrop`):
+paste shows it (``backdrop=paste``, :func:`background_image`):
 it fills the default camera's view of the plane. The outer tiles are the
 photo mirrored about its edges, so camera jitter (up to 0.2 m of shift, 30°
 of roll, 50% of zoom) and camera offsets of up to about a metre never show
@@ -20,6 +20,10 @@ colour and nothing else) must keep its pixels.
 The texture is written once into the cache, named by its content
 (``backdrops/<sha256>.png``), for the renderers that load textures from
 files.
+
+What a background names (:func:`background_kind`: a colour, a photo of
+:data:`PHOTOS` that ships inside the scikit-image wheel, or an image file)
+and its picture (:func:`background_image`) are here too.
 """
 
 from __future__ import annotations
@@ -33,7 +37,31 @@ from pathlib import Path
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.sim.scene import Camera
+from mirror_imitation.sim.appearance import parse_color
+from mirror_imitation.sim.camera import Camera
+
+PHOTOS: tuple[str, ...] = (
+    "astronaut",
+    "brick",
+    "camera",
+    "cat",
+    "chelsea",
+    "coffee",
+    "coins",
+    "grass",
+    "gravel",
+    "hubble_deep_field",
+    "immunohistochemistry",
+    "moon",
+    "page",
+    "retina",
+    "rocket",
+    "text",
+)
+"""Photos of ``skimage.data`` usable as backgrounds by name (all ship inside the scikit-image wheel)."""
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".gif", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
+"""File name endings that mark a background as an image file rather than a colour or photo name."""
 
 WALL_X = 0.8
 """The wall's distance behind the robot's root (metres along +x): 2 m from the default camera's eye."""
@@ -102,3 +130,74 @@ def texture_file(texture: np.ndarray) -> Path:
 def tile_size(camera: Camera) -> int:
     """The side (pixels) of the texture's middle tile for ``camera``: its size, at most :data:`MAX_TILE`."""
     return min(camera.size, MAX_TILE)
+
+
+def background_kind(background: str) -> str:
+    """What a background names: ``"color"``, ``"photo"`` (in :data:`PHOTOS`) or ``"file"``; a one-line error otherwise."""
+    text = background.strip()
+    if text.lower() in PHOTOS:
+        return "photo"
+    try:
+        parse_color(text)
+        return "color"
+    except ValueError:
+        pass
+    if "/" in text or "\\" in text or text.lower().endswith(IMAGE_SUFFIXES):
+        return "file"
+    raise ValueError(
+        f"unknown background {background!r}: give a colour (red, blue, ..., '#rrggbb'), "
+        f"a photo ({', '.join(PHOTOS)}) or the path of an image file"
+    )
+
+
+def read_image_file(path: str) -> np.ndarray:
+    """An image file as (H, W, 3) uint8 RGB; a one-line error if it is missing or not an image."""
+    from PIL import Image, UnidentifiedImageError
+
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise FileNotFoundError(
+            f"background image file not found: {path!r} (give an existing image file or a photo name)"
+        )
+    try:
+        with Image.open(p) as im:
+            return np.asarray(im.convert("RGB"), dtype=np.uint8)
+    except (UnidentifiedImageError, OSError, ValueError) as err:
+        raise ValueError(f"background file {path!r} is not an image PIL can read ({err.__class__.__name__})") from err
+
+
+def _as_rgb(image: np.ndarray) -> np.ndarray:
+    """Any 2-D (grey or boolean) or 3-D (RGB or RGBA) image as (H, W, 3) uint8."""
+    a = np.asarray(image)
+    if a.dtype == bool:
+        a = a.astype(np.uint8) * 255
+    if a.dtype != np.uint8:
+        a = np.clip(np.round(a * (255.0 if a.max() <= 1.0 else 1.0)), 0, 255).astype(np.uint8)
+    if a.ndim == 2:
+        a = np.stack([a] * 3, axis=-1)
+    return np.ascontiguousarray(a[:, :, :3])
+
+
+def background_image(background: str, size: int) -> np.ndarray:
+    """The background photo or image file as a (size, size, 3) uint8 image: centre square, resized.
+
+    Raises:
+        ValueError: ``background`` is a colour, or a file that is not an image.
+        FileNotFoundError: the image file does not exist.
+    """
+    from PIL import Image
+
+    kind = background_kind(background)
+    if kind == "color":
+        raise ValueError(f"background {background!r} is a colour, not an image")
+    if kind == "photo":
+        import skimage.data
+
+        image = _as_rgb(getattr(skimage.data, background.strip().lower())())
+    else:
+        image = _as_rgb(read_image_file(background.strip()))
+    h, w = image.shape[:2]
+    side = min(h, w)
+    top, left = (h - side) // 2, (w - side) // 2
+    square = Image.fromarray(image[top : top + side, left : left + side])
+    return np.asarray(square.resize((size, size), Image.Resampling.LANCZOS), dtype=np.uint8)

@@ -17,7 +17,7 @@ far plane) is painted ``appearance.background``, as the PyBullet backend
 paints the pixels its segmentation marks empty. Colour and depth come from
 one render pass. Silhouettes match PyBullet's (IoU about 0.94 over random
 postures); shading differs (MuJoCo's head light, no shadows). Of a
-:class:`~mirror_imitation.sim.scenes.Scene` it renders the background (a
+:class:`~mirror_imitation.sim.scene.Scene` it renders the background (a
 photo as a textured plane behind the robot, or pasted with that mask),
 noise and occlusion (post-processing with that mask); lighting and camera
 jitter raise a ``ValueError``.
@@ -38,10 +38,12 @@ import numpy as np
 
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
+from mirror_imitation.sim.appearance import ICUB_RED, Appearance
 from mirror_imitation.sim.backdrop import default_wall, texture_file
 from mirror_imitation.sim.base import ClosesItself
-from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
-from mirror_imitation.sim.scenes import Scene, ScenePainter
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.painter import ScenePainter
+from mirror_imitation.sim.scene import Scene
 
 MUJOCO_EXTRA = 'pip install -e ".[mujoco]"'
 """How to install the optional extra this backend needs."""

@@ -4,10 +4,10 @@ Each :class:`PyBulletICub` owns one PyBullet DIRECT client (no display, no
 physics steps) holding one iCub loaded from the icub-models URDF with its
 base fixed. Postures are set with ``resetJointState``: exact and instant.
 Only the paper's 10 arm joints move; every other joint stays at 0. Its
-:class:`~mirror_imitation.sim.scene.Camera` renders RGB uint8 images with
+:class:`~mirror_imitation.sim.camera.Camera` renders RGB uint8 images with
 PyBullet's software renderer, deterministically (the same posture gives the
 same pixels); ``mirror=True`` flips the image left-right, which is what a
-real mirror shows. A :class:`~mirror_imitation.sim.scenes.Scene` adds a
+real mirror shows. A :class:`~mirror_imitation.sim.scene.Scene` adds a
 photo background (a textured wall behind the robot, or composited off the
 robot with PyBullet's segmentation mask), lighting, camera jitter,
 occlusion and sensor noise. Registered in :data:`mirror_imitation.sim.BODIES` as
@@ -28,10 +28,12 @@ import numpy as np
 from mirror_imitation import fileio
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
+from mirror_imitation.sim.appearance import ICUB_RED, Appearance
 from mirror_imitation.sim.backdrop import default_wall, texture_file
 from mirror_imitation.sim.base import ClosesItself
-from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
-from mirror_imitation.sim.scenes import Scene, ScenePainter
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.painter import ScenePainter
+from mirror_imitation.sim.scene import Scene
 
 log = logging.getLogger(__name__)
 

@@ -35,7 +35,7 @@ from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FI
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline, build
-from mirror_imitation.sim.scene import Camera
+from mirror_imitation.sim.camera import Camera
 
 log = logging.getLogger(__name__)
 

@@ -21,8 +21,9 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation.sim import make_body
-from mirror_imitation.sim.scene import Appearance, Camera
-from mirror_imitation.sim.scenes import Scene
+from mirror_imitation.sim.appearance import Appearance
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.scene import Scene
 
 log = logging.getLogger(__name__)
 

@@ -30,8 +30,8 @@ from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig,
 from mirror_imitation.experiment.phase1 import Frame, observe
 from mirror_imitation.experiment.phase2 import TwinSource
 from mirror_imitation.experiment.pipeline import Pipeline, build
-from mirror_imitation.sim.backdrop import WALL_VERSION
-from mirror_imitation.sim.scenes import Scene, background_kind, parse_scene
+from mirror_imitation.sim.backdrop import WALL_VERSION, background_kind
+from mirror_imitation.sim.scene import Scene, parse_scene, twin_look
 
 log = logging.getLogger(__name__)
 
@@ -97,7 +97,8 @@ def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
         phase2["scene"] = scene
     if background_kind(config.phase2.background) == "file":
         phase2["background"] = Scene(background=config.phase2.background).fingerprint()
-    if background_kind(config.phase2.background) != "color" and parse_scene(config.phase2.scene).backdrop == "world":
+    seen = twin_look(parse_scene(config.phase2.scene), config.phase2.color, config.phase2.background)[1]
+    if background_kind(config.phase2.background) != "color" and seen.world_backdrop:
         phase2["backdrop"] = f"world-{WALL_VERSION}"  # the photo of --background is a wall in the world
     return {
         "kind": "twin",

@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 
 from mirror_imitation.sim import make_body
+from mirror_imitation.sim.appearance import Appearance, parse_color
+from mirror_imitation.sim.backdrop import PHOTOS, background_image
+from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.pybullet_icub import PyBulletICub
-from mirror_imitation.sim.scene import Appearance, Camera, parse_color
-from mirror_imitation.sim.scenes import PHOTOS, SCENES, Scene, backdrop, look, parse_scene
+from mirror_imitation.sim.scene import SCENES, Scene, look, parse_scene
 
 POSE = np.array([-60.0, 90.0, 0.0, 50.0, 0.0, -30.0, 30.0, 0.0, 45.0, 0.0])
 OTHER = np.array([-20.0, 40.0, 10.0, 80.0, 0.0, -70.0, 120.0, 20.0, 30.0, 0.0])
@@ -78,7 +80,7 @@ def test_a_background_file_must_exist_and_be_an_image(tmp_path: Path) -> None:
 
 def test_every_listed_photo_loads_offline_at_the_camera_size() -> None:
     for name in PHOTOS:
-        image = backdrop(name, 32)
+        image = background_image(name, 32)
         assert image.shape == (32, 32, 3) and image.dtype == np.uint8, name
 
 
@@ -225,3 +227,16 @@ def test_mujoco_shows_backgrounds_noise_and_occlusion_and_refuses_light_and_jitt
         scene.set_posture(POSE)
         a, b = plain.render(), scene.render()
         assert not np.array_equal(a, b) and np.array_equal(b, scene.render())
+
+
+def test_twin_look_lets_options_at_their_defaults_give_way_to_the_scene() -> None:
+    from mirror_imitation.sim.scene import TWIN_BACKGROUND, TWIN_COLOR, twin_look
+
+    scene = parse_scene("clean:color=blue,background=black")
+    appearance, _ = twin_look(scene, TWIN_COLOR, TWIN_BACKGROUND)  # defaults: the scene's own win
+    assert appearance == Appearance(color=parse_color("blue"), background=parse_color("black"))
+    appearance, _ = twin_look(scene, "yellow", "green")  # options: they win
+    assert appearance == Appearance(color=parse_color("yellow"), background=parse_color("green"))
+    appearance, seen = twin_look(parse_scene("clean"), TWIN_COLOR, "brick")  # a photo: the default colour under it
+    assert appearance.background == parse_color(TWIN_BACKGROUND) and seen.background == "brick"
+    assert seen.world_backdrop

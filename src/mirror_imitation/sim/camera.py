@@ -1,0 +1,40 @@
+"""The camera a body renders through: a pinhole in front of the robot, optionally mirrored.
+
+Positions are in metres in the robot's root frame (the robot faces -x, its
+left arm is on -y).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera in front of the robot (world frame = robot root frame, metres).
+
+    The default keeps both arms in the frame for any in-range posture.
+    ``offset`` shifts eye and target together (a changed viewpoint);
+    ``mirror`` flips the image left-right, as a mirror would.
+    """
+
+    eye: tuple[float, float, float] = (-1.2, 0.0, 0.25)
+    target: tuple[float, float, float] = (0.0, 0.0, 0.12)
+    fov_deg: float = 60.0
+    size: int = 224
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mirror: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("eye", "target", "offset"):
+            v = getattr(self, name)
+            if len(v) != 3 or not np.isfinite(v).all():
+                raise ValueError(f"camera {name} must be 3 finite numbers (metres), got {v!r}")
+        if not 1.0 <= self.fov_deg <= 170.0:
+            raise ValueError(f"camera fov_deg must be in [1, 170], got {self.fov_deg}")
+        if not 16 <= self.size <= 2048:
+            raise ValueError(f"camera size must be in [16, 2048] pixels, got {self.size}")
+        if np.allclose(self.eye, self.target):
+            raise ValueError("camera eye and target must differ")
