@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from mirror_imitation.cli.options import add_config_options, config_overrides, given_config_flags
+from mirror_imitation.cli.options import add_config_options, config_overrides, given_config_flags, name_the_option
 from mirror_imitation.experiment.config import PRESETS, ExperimentConfig
 
 
@@ -37,7 +37,17 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
-    """The resolved config of ``run`` options: a saved config (``--config``) or a preset, then the options."""
+    """The resolved config of ``run`` options: a saved config (``--config``) or a preset, then the options.
+
+    A value out of range that an option gave is reported with the option (:func:`name_the_option`).
+    """
+    try:
+        return _config_from_args(args)
+    except ValueError as err:
+        raise name_the_option(err, args) from err
+
+
+def _config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     overrides = config_overrides(args)
     if args.config_file:
         from mirror_imitation.fileio import read_json
