@@ -35,7 +35,8 @@ from mirror_imitation.experiment.goals import GOAL_KINDS, PATHS
 from mirror_imitation.experiment.knobs import check_knobs, flat_fields, knob, later_defaults, parse_floats3
 from mirror_imitation.experiment.presets import PRESETS
 from mirror_imitation.perception import check_encoder_spec
-from mirror_imitation.posture.codec import CODECS, check_latent_dim
+from mirror_imitation.posture.codec import check_latent_dim
+from mirror_imitation.posture.models import POSTURE_MODELS
 from mirror_imitation.sim import BODIES
 from mirror_imitation.sim.appearance import parse_color
 from mirror_imitation.sim.backdrop import background_kind
@@ -367,7 +368,7 @@ class PostureConfig:
             "--posture-model",
             help="vae or identity: the joint angles themselves, the control that shows what the VAE costs",
             name="posture_model",
-            choices=CODECS,
+            choices=POSTURE_MODELS,
             later=True,
         ),
     )
