@@ -60,3 +60,24 @@ def test_a_scene_offset_is_clamped() -> None:
     command = _parse({"cmd": "scene", "color": "blue", "camera_offset": [0, 0.5, -0.01]})
     assert command.scene == {"phase2.color": "blue", "phase2.camera_offset": (0.0, 0.2, -0.01)}
     assert command.clamped == ("camera_offset.y",)
+
+
+class BrokenLook:
+    """A twin look whose rebuild fails (a renderer that cannot start)."""
+
+    def check(self, changes) -> None:
+        return None
+
+    def change(self, changes) -> None:
+        raise RuntimeError("the render process did not start")
+
+
+def test_a_look_the_renderer_cannot_build_is_reported_and_the_run_goes_on() -> None:
+    from mirror_imitation.apps.live.topics import USER_TWIN
+    from mirror_imitation.apps.live.user import UserAgent
+
+    user = UserAgent(BrokenLook(), period=0.05)
+    user.submit(_parse({"cmd": "scene", "color": "blue"}))
+    out = user.step(None, 0.0, None)
+    assert "render process did not start" in out[USER_TWIN]["error"] and out[USER_TWIN]["scene"] == {}
+    assert user.step(None, 0.1, None) is None  # nothing queued: nothing written

@@ -14,6 +14,7 @@ and rebuilds it when the page changes its colour, backdrop or camera offset.
 
 from __future__ import annotations
 
+import logging
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import replace
@@ -28,6 +29,8 @@ from mirror_imitation.apps.live.messages import BodyView, Goal
 from mirror_imitation.apps.live.topics import TWIN, USER_TWIN
 from mirror_imitation.experiment.pipeline import Pipeline
 from mirror_imitation.sim.scenes import background_kind
+
+log = logging.getLogger(__name__)
 
 
 class TwinLook:
@@ -136,15 +139,21 @@ class UserAgent(Agent):
             return None
         out: dict[str, Any] = {}
         clamped: tuple[str, ...] = ()
+        error = None
         for command in queue:
             if command.kind == "release":
                 self.held, self.posture = False, None
                 out.pop(TWIN.goal, None)
             elif command.kind == "scene":
                 assert self.look is not None
-                self.look.change(command.scene)
-                self.scene.update(command.scene)
-                clamped = command.clamped
+                try:
+                    self.look.change(command.scene)
+                except Exception as err:  # noqa: BLE001 - a look the renderer cannot build must not stop the run
+                    log.warning("the twin keeps its look: %s: %s", type(err).__name__, err)
+                    error = f"the twin keeps its look: {type(err).__name__}: {err}"
+                else:
+                    self.scene.update(command.scene)
+                    clamped = command.clamped
             else:
                 self.held, self.posture, clamped = True, command.posture, command.clamped
                 out[TWIN.goal] = Goal.to(command.posture)
@@ -155,5 +164,6 @@ class UserAgent(Agent):
             "clamped": list(clamped),
             "scene": {k: list(v) if isinstance(v, tuple) else v for k, v in self.scene.items()},
             "applied": self.applied,
+            "error": error,
         }
         return out
