@@ -59,7 +59,7 @@ from mirror_imitation.apps.live.topics import (
 )
 from mirror_imitation.apps.live.why import explain
 from mirror_imitation.core.joints import JOINT_NAMES, MOVING_DOF, PAPER_RANGES_DEG, REST_POSTURE
-from mirror_imitation.sim.scenes import PHOTOS
+from mirror_imitation.sim.backdrop import PHOTOS
 
 log = logging.getLogger(__name__)
 

@@ -28,7 +28,7 @@ from mirror_imitation.apps.live.commands import Command, CommandError
 from mirror_imitation.apps.live.messages import BodyView, Goal
 from mirror_imitation.apps.live.topics import TWIN, USER_TWIN
 from mirror_imitation.experiment.pipeline import Pipeline
-from mirror_imitation.sim.scenes import background_kind
+from mirror_imitation.sim.backdrop import background_kind
 
 log = logging.getLogger(__name__)
 
