@@ -99,6 +99,9 @@ def test_the_texture_file_is_named_by_its_content(tmp_path, monkeypatch: pytest.
     a = np.zeros((4, 4, 3), np.uint8)
     first = texture_file(a)
     assert first.is_file() and texture_file(a) == first and texture_file(a + 1) != first
+    monkeypatch.setattr("mirror_imitation.fileio.writable", lambda path: False)  # as if the cache were read-only
+    elsewhere = texture_file(a + 2)
+    assert elsewhere.is_file() and tmp_path not in elsewhere.parents and texture_file(a) == first
 
 
 def test_the_fingerprint_names_a_wall_and_keeps_every_other_scene() -> None:

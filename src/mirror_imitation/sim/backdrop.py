@@ -31,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import io
 import math
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -115,11 +116,17 @@ def wall_texture(tile: np.ndarray) -> np.ndarray:
 
 
 def texture_file(texture: np.ndarray) -> Path:
-    """The texture as a PNG file in the cache, named by its content; written once (atomically)."""
+    """The texture as a PNG file in the cache, named by its content; written once (atomically).
+
+    A cache that cannot be written (read-only) gives the system's temporary folder instead.
+    """
     from PIL import Image
 
     digest = hashlib.sha256(repr(texture.shape).encode() + texture.tobytes()).hexdigest()[:20]
-    path = fileio.cache_dir() / "backdrops" / f"{digest}.png"
+    folder = fileio.cache_dir() / "backdrops"
+    if not (folder / f"{digest}.png").is_file() and not fileio.writable(folder):
+        folder = Path(tempfile.gettempdir()) / "mirror-imitation-backdrops"
+    path = folder / f"{digest}.png"
     if not path.is_file():
         buffer = io.BytesIO()
         Image.fromarray(texture).save(buffer, format="PNG")
