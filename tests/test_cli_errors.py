@@ -4,7 +4,9 @@ import json
 import os
 import re
 import shutil
+import struct
 import subprocess
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -88,6 +90,45 @@ def test_encode_names_a_truncated_image_and_refuses_huge_pixels(tmp_path: Path, 
     cut.write_bytes(good.read_bytes()[:200])
     _fails(["encode", str(cut), "--encoder", "pixels:8"], capsys, r"cut\.png could not be read as an image")
     _fails(["encode", str(good), "--encoder", "pixels:100000"], capsys, "from 1 to 512")
+
+
+def _png_header(path: Path, width: int, height: int) -> Path:
+    """A PNG file that claims ``width`` x ``height`` pixels (PIL reads the size from its header alone)."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b"")
+    )
+    return path
+
+
+@pytest.mark.parametrize("side, pattern", [(20_000, "over 179 megapixels"), (12_000, "12000x12000, 144 megapixels")])
+@pytest.mark.parametrize("where", ["encode", "background", "twin-scene"])
+def test_an_image_too_large_is_refused_in_one_line(
+    tmp_path: Path, capsys, postures: Path, side: int, pattern: str, where: str
+) -> None:
+    big = _png_header(tmp_path / "big.png", side, side)
+    out = tmp_path / "o"
+    argv = {
+        "encode": ["encode", str(big), "--encoder", "pixels:8"],
+        "background": ["run", "--postures", str(postures), "--out", str(out), *FAST, "--background", str(big)],
+        "twin-scene": [
+            "run",
+            "--postures",
+            str(postures),
+            "--out",
+            str(out),
+            *FAST,
+            "--twin-scene",
+            f"room:background={big}",
+        ],
+    }[where]
+    err = _fails(argv, capsys, rf"big\.png is too large an image \({pattern}\); give one of at most 50 megapixels")
+    assert "DecompressionBomb" not in err and "warn" not in err
+    assert not out.exists()
 
 
 def test_an_infinite_step_fails_at_once_instead_of_hanging(tmp_path: Path, capsys, postures: Path) -> None:

@@ -18,6 +18,9 @@ import numpy as np
 
 CACHE_ENV = "MIRROR_IMITATION_CACHE"
 
+MAX_IMAGE_PIXELS = 50_000_000
+"""The most pixels (width x height) an image file given by the user may have: 50 megapixels."""
+
 
 def cache_dir() -> Path:
     """The cache folder: ``$MIRROR_IMITATION_CACHE`` or ``~/.cache/mirror-imitation``.
@@ -98,6 +101,46 @@ def read_json(path: str | os.PathLike[str]) -> Any:
         raise ValueError(f"{p} is not valid JSON ({err}); fix or delete the file") from err
     except RecursionError as err:
         raise ValueError(f"{p} is not valid JSON (nested too deeply to read); fix or delete the file") from err
+
+
+class ImageTooLarge(ValueError):
+    """An image file has more pixels than :data:`MAX_IMAGE_PIXELS`."""
+
+
+@contextmanager
+def open_image(path: str | os.PathLike[str]) -> Iterator[Any]:
+    """Open image file ``path`` with PIL (lazily: only its header is read), refusing one above :data:`MAX_IMAGE_PIXELS`.
+
+    PIL's own decompression-bomb warning and error never reach the caller: an
+    image too large is one :class:`ImageTooLarge` naming the file, its size and the limit.
+    A file PIL cannot identify raises PIL's ``UnidentifiedImageError``.
+    """
+    import warnings
+
+    from PIL import Image
+
+    p = Path(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+        try:
+            image = Image.open(p)
+        except Image.DecompressionBombError as err:
+            over = 2 * (Image.MAX_IMAGE_PIXELS or 0) / 1e6
+            raise ImageTooLarge(
+                f"{p} is too large an image (over {over:.0f} megapixels); give one of at most {_megapixels()}"
+            ) from err
+        with image:
+            width, height = image.size
+            if width * height > MAX_IMAGE_PIXELS:
+                raise ImageTooLarge(
+                    f"{p} is too large an image ({width}x{height}, {width * height / 1e6:.0f} megapixels); "
+                    f"give one of at most {_megapixels()}"
+                )
+            yield image
+
+
+def _megapixels() -> str:
+    return f"{MAX_IMAGE_PIXELS / 1e6:g} megapixels"
 
 
 def write_npz(path: str | os.PathLike[str], **arrays: np.ndarray) -> None:

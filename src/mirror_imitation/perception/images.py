@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mirror_imitation.fileio import open_image
+
 
 def as_image_batch(images: np.ndarray) -> np.ndarray:
     """Check and return images as a uint8 (N, H, W, 3) array; a (H, W, 3) image becomes N=1."""
@@ -64,7 +66,7 @@ def load_images(paths: Sequence[str | PathLike[str]], *, size: int | None = None
         if not p.is_file():
             raise FileNotFoundError(f"image file not found: {p}")
         try:
-            with Image.open(p) as image:
+            with open_image(p) as image:
                 rgb = image.convert("RGB")
                 if size is not None:
                     rgb = rgb.resize((size, size), Image.Resampling.BILINEAR)

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from mirror_imitation import fileio
 from mirror_imitation.sim.backdrop import WALL_VERSION, tile_size, wall_texture
 from mirror_imitation.sim.scene import Appearance, Camera, parse_color
 
@@ -100,7 +101,7 @@ def background_kind(background: str) -> str:
 
 def _read_image_file(path: str) -> np.ndarray:
     """An image file as (H, W, 3) uint8 RGB; a one-line error if it is missing or not an image."""
-    from PIL import Image, UnidentifiedImageError
+    from PIL import UnidentifiedImageError
 
     p = Path(path).expanduser()
     if not p.is_file():
@@ -108,8 +109,10 @@ def _read_image_file(path: str) -> np.ndarray:
             f"background image file not found: {path!r} (give an existing image file or a photo name)"
         )
     try:
-        with Image.open(p) as im:
+        with fileio.open_image(p) as im:
             return np.asarray(im.convert("RGB"), dtype=np.uint8)
+    except fileio.ImageTooLarge:
+        raise
     except (UnidentifiedImageError, OSError, ValueError) as err:
         raise ValueError(f"background file {path!r} is not an image PIL can read ({err.__class__.__name__})") from err
 
