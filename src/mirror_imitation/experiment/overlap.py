@@ -17,12 +17,14 @@ where it would have.
 
 A worker that dies (killed, out of memory) or fails stops phase 1 with a
 :class:`RenderWorkerError` naming it; nothing has been written by then.
+Workers ignore Ctrl-C: the main process stops them and says how to resume.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import multiprocessing.connection
+import signal
 from collections import deque
 from collections.abc import Iterable, Iterator
 from typing import Any
@@ -51,7 +53,13 @@ def _render_loop(
     camera: Camera,
     scene: Scene | None = None,
 ) -> None:
-    """A worker's life: build the body, then render each chunk of postures it receives until ``None``."""
+    """A worker's life: build the body, then render each chunk of postures it receives until ``None``.
+
+    The worker ignores Ctrl-C (SIGINT, which a terminal sends to the whole
+    process group): the main process handles it and stops the worker, which
+    also ends when the main process goes away (its pipe closes).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         body = make_body(backend, appearance, camera, scene)
     except Exception as err:

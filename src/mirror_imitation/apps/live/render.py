@@ -7,13 +7,15 @@ onnxruntime). A camera agent that renders in a thread therefore stalls the
 body's control loop and every other Python agent. :class:`RenderProcess`
 owns its own body in a child process; the camera's thread only waits on a
 pipe, which releases the GIL. The same posture gives the same pixels in any
-process, so the frames do not change.
+process, so the frames do not change. The child ignores Ctrl-C: the run
+stops it when it ends (interrupted or not).
 """
 
 from __future__ import annotations
 
 import logging
 import multiprocessing
+import signal
 import threading
 from multiprocessing.connection import Connection
 from typing import Any
@@ -30,6 +32,13 @@ START_TIMEOUT_S = 60.0
 
 
 def _serve(conn: Connection, backend: str, appearance: Appearance, camera: Camera, scene: Scene | None = None) -> None:
+    """The child's life: build the body, then render each posture it receives until ``None`` or the pipe closes.
+
+    The child ignores Ctrl-C (SIGINT, which a terminal sends to the whole
+    process group), so it renders on until the run, which handles Ctrl-C,
+    stops it; it also ends when the parent goes away (its pipe closes).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         body = make_body(backend, appearance, camera, scene)
     except Exception as err:  # noqa: BLE001 - the parent reports it
@@ -46,7 +55,7 @@ def _serve(conn: Connection, backend: str, appearance: Appearance, camera: Camer
                 conn.send(("image", body.render()))
             except Exception as err:  # noqa: BLE001 - the parent raises it in the camera agent
                 conn.send(("error", f"{type(err).__name__}: {err}"))
-    except (EOFError, KeyboardInterrupt):
+    except (EOFError, OSError):
         pass
     finally:
         body.close()

@@ -1,0 +1,112 @@
+"""Ctrl-C from a terminal, which sends SIGINT to the whole process group: children ignore it, the run stops cleanly.
+
+Each test starts the command in its own process group, waits until it is
+under way (its children have set SIGINT aside, read from ``/proc``, or it has
+logged its progress), then sends SIGINT to the group as a terminal does.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+import mirror_imitation
+
+pytestmark = [
+    pytest.mark.e2e,
+    pytest.mark.skipif(not Path("/proc/self/status").is_file(), reason="reads child processes from /proc"),
+]
+
+SRC = str(Path(mirror_imitation.__file__).parents[1])
+WAIT_S = 60.0
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid``."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _spawned_ignoring_sigint(pid: int) -> tuple[int, int]:
+    """How many of ``pid``'s multiprocessing children there are, and how many of them ignore SIGINT."""
+    spawned = ignoring = 0
+    for child in _children(pid):
+        try:
+            cmdline = Path(f"/proc/{child}/cmdline").read_bytes()
+            status = Path(f"/proc/{child}/status").read_text()
+        except OSError:
+            continue
+        if b"spawn_main" not in cmdline:
+            continue
+        spawned += 1
+        mask = int(next(line for line in status.splitlines() if line.startswith("SigIgn:")).split()[1], 16)
+        ignoring += bool(mask & (1 << (signal.SIGINT - 1)))
+    return spawned, ignoring
+
+
+def _ctrl_c(argv: list[str], ready: Callable[[int, str], bool]) -> subprocess.CompletedProcess[str]:
+    """Run the CLI with ``argv``; once ``ready(pid, stderr so far)`` (or after a minute), Ctrl-C its process group."""
+    env = {**os.environ, "PYTHONPATH": SRC}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mirror_imitation.cli", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+    )
+    err: list[str] = []
+    reader = threading.Thread(target=lambda: err.extend(iter(proc.stderr.readline, "")), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + WAIT_S
+    while time.monotonic() < deadline and proc.poll() is None and not ready(proc.pid, "".join(err)):
+        time.sleep(0.2)
+    assert proc.poll() is None, "the command ended before it could be interrupted: " + "".join(err)
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        out = proc.stdout.read()
+        proc.wait(timeout=WAIT_S)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    reader.join(timeout=5)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, "".join(err))
+
+
+def _workers_ignore_sigint(pid: int, stderr: str) -> bool:
+    spawned, ignoring = _spawned_ignoring_sigint(pid)
+    return spawned >= 1 and ignoring == spawned
+
+
+def test_ctrl_c_during_a_run_with_render_workers_says_how_to_resume(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    argv = ["run", "--encoder", "pixels:8", "--t", "500", "--n-test", "2", "--render-workers", "1", "--no-progress"]
+    done = _ctrl_c([*argv, "--out", str(out)], _workers_ignore_sigint)
+    assert done.returncode == 130, done.stderr
+    assert "Traceback" not in done.stderr and "KeyboardInterrupt" not in done.stderr, done.stderr
+    assert f"mirror-imitation run --resume {out}" in done.stderr
+
+
+def test_ctrl_c_during_a_live_wall_clock_run_is_an_interruption_with_results(tmp_path: Path) -> None:
+    """Sent once the run logs its first progress line (after 10 s of phase 1), while the render children work."""
+    out = tmp_path / "live"
+    argv = ["live", "--clock", "wall", "--encoder", "pixels:16", "--t", "300", "--n-test", "2"]
+    done = _ctrl_c([*argv, "--out", str(out)], lambda pid, stderr: "phase 1 (t = " in stderr)
+    assert done.returncode == 130, done.stderr
+    assert "Traceback" not in done.stderr and "failed" not in done.stderr, done.stderr
+    assert "status interrupted" in done.stdout
+    assert json.loads((out / "metrics.json").read_text())["live"]["status"] == "interrupted"
