@@ -112,3 +112,14 @@ def test_the_checker_sees_a_cycle_and_an_upward_import(tmp_path: Path) -> None:
     (tmp_path / "vit.py").write_text("from mirror_imitation.perception import as_image_batch\n")
     assert "mirror_imitation.perception" in _imports(tmp_path / "vit.py", "mirror_imitation.perception.vit")
     assert "mirror_imitation.perception.images" in _imports(perception / "__init__.py", "mirror_imitation.perception")
+
+
+def test_the_package_checks_with_errors_not_asserts() -> None:
+    """``python -O`` drops asserts, and an AssertionError tells a user nothing: every check raises an error."""
+    found = [
+        f"{path.relative_to(ROOT)}:{node.lineno}"
+        for path in sorted(ROOT.rglob("*.py"))
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+        if isinstance(node, ast.Assert)
+    ]
+    assert not found, f"asserts in the package (raise an error that says what to fix instead): {found}"

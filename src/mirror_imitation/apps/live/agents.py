@@ -154,7 +154,8 @@ class PerceptionAgent(Agent):
 
     def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Encode the newest frame."""
-        assert trigger is not None
+        if trigger is None:
+            raise RuntimeError(f"{self.name} steps only on a new frame (its trigger); it was stepped without one")
         frame: CameraFrame = trigger.value
         key = self.encoder.encode(frame.image[None])[0]
         dropped = frame.index - self.last_index.get(frame.source, -1) - 1
@@ -190,7 +191,8 @@ class AssociationAgent(Agent):
 
     def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Decide one percept."""
-        assert trigger is not None
+        if trigger is None:
+            raise RuntimeError(f"{self.name} steps only on a new percept (its trigger); it was stepped without one")
         percept: Percept = trigger.value
         if board.value(PHASE, 1) == 1:
             if percept.frame.source != MIRROR_FRAME or self.phase1.done:

@@ -263,7 +263,8 @@ class LiveSession:
 
             phases = frozenset({1, 2}) if self.live.game else frozenset({2})
             return [SourceAgent(self.source, paced=not self.eager, phases=phases)]
-        assert self.twin is not None
+        if self.twin is None:
+            raise RuntimeError("a live session without a video or webcam source needs a twin body; none was built")
         camera = CameraAgent(
             "twin-camera",
             self.twin.render,
@@ -292,7 +293,8 @@ class LiveSession:
         given = frozenset({PHASE}) if self.learned else frozenset()
         if isinstance(self.clock, SimClock):
             return SimClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration, given)
-        assert isinstance(self.clock, WallClock)
+        if not isinstance(self.clock, WallClock):
+            raise TypeError(f"a live clock is a SimClock or a WallClock, got {type(self.clock).__name__}")
         return WallClockRunner(self.board, self.agents, self._stop, self.clock, self.live.duration, given)
 
     def run(self) -> LiveOutcome:

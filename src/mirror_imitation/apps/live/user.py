@@ -141,7 +141,8 @@ class UserAgent(Agent):
                 self.held, self.posture = False, None
                 out.pop(TWIN.goal, None)
             elif command.kind == "scene":
-                assert self.look is not None
+                if self.look is None:  # submit() refuses scene commands without a twin
+                    raise RuntimeError("a scene command reached a session without a twin to restyle")
                 self.look.change(command.scene)
                 self.scene.update(command.scene)
                 clamped = command.clamped
