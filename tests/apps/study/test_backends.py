@@ -27,13 +27,14 @@ def test_the_backends_are_a_registry_with_docs() -> None:
         make_backend("local", address="127.0.0.1:6379")
 
 
-def test_a_ray_token_refusal_says_how_to_join() -> None:
-    refusal = ConnectionError("InvalidAuthToken: Authentication token is missing or incorrect. Failed to connect")
-    message = join_error("127.0.0.1:6379", refusal)
-    assert "token authentication" in message and "address auto" in message
+def test_a_ray_join_failure_says_how_to_pass_token_authentication() -> None:
+    # What Ray 2.60 raised when a study joined a real `ray start --head` by host:port without the token
+    refusal = ConnectionError("Failed to connect to Ray cluster at 192.0.2.2:6399")
+    message = join_error("127.0.0.1:6399", refusal)
+    assert message.startswith("cannot join the Ray cluster at 127.0.0.1:6399 (Failed to connect")
+    assert "token authentication" in message and "address auto" in message and "RAY_AUTH_MODE=token" in message
     assert "RAY_AUTH_TOKEN" in message and "RAY_AUTH_MODE=disabled" in message and "\n" not in message
-    other = join_error(None, RuntimeError("no\nspace left"))
-    assert other == "cannot start or join Ray at a local instance: no space left"
+    assert join_error(None, RuntimeError("no\nspace left")) == "cannot start Ray (a local instance): no space left"
 
 
 def _children(pid: int) -> list[int]:

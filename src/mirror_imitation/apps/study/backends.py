@@ -11,10 +11,11 @@ each is a factory ``(workers, address) -> Backend``.
 Joining a Ray cluster: Ray 2.60 turns on token authentication, so a process
 joins a cluster only with its token. On the head node (where ``ray start
 --head`` ran, which saves the token in ``~/.ray/auth_token``) join with the
-address ``auto``; on another machine give the cluster's token (the
-``RAY_AUTH_TOKEN`` or ``RAY_AUTH_TOKEN_PATH`` environment variable, see Ray's
-token-authentication docs) and the head's ``host:port``, or, on a trusted
-network only, run the cluster and the study with ``RAY_AUTH_MODE=disabled``.
+address ``auto``; on another machine set ``RAY_AUTH_MODE=token`` and give
+the cluster's token (``RAY_AUTH_TOKEN``, or ``RAY_AUTH_TOKEN_PATH`` to a copy
+of the head's token file; see Ray's token-authentication docs) with the
+head's ``host:port``; or, on a trusted network only, run the cluster and the
+study with ``RAY_AUTH_MODE=disabled``.
 """
 
 from __future__ import annotations
@@ -166,17 +167,23 @@ class RayBackend:
 
 
 def join_error(address: str | None, err: BaseException) -> str:
-    """The message for Ray refusing to start or join: a token-authentication refusal says how to join."""
+    """The message for Ray refusing to start or join; joining an address says how to pass token authentication.
+
+    Ray 2.60 clusters use token authentication, and a driver without the token
+    fails with only "Failed to connect" (the reason goes to Ray's log), so every
+    failure to join a reachable address explains the ways in (measured against
+    a real ``ray start --head``).
+    """
     text = " ".join(str(err).split())
     first = text[:200] + ("..." if len(text) > 200 else "")
-    where = address or "a local instance"
-    if "auth" not in text.lower():
-        return f"cannot start or join Ray at {where}: {first}"
+    if address is None:
+        return f"cannot start Ray (a local instance): {first}"
     return (
-        f"cannot join the Ray cluster at {where}: it uses token authentication and this process has no valid token "
-        f"({first}); on the head node join with the address auto; from another machine set the cluster's token "
-        "(RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH, see Ray's token-authentication docs), or on a trusted network "
-        "start the cluster and the study with RAY_AUTH_MODE=disabled"
+        f"cannot join the Ray cluster at {address} ({first}); Ray clusters use token authentication: "
+        "on the head node join with the address auto; from another machine set RAY_AUTH_MODE=token and the "
+        "cluster's token (RAY_AUTH_TOKEN, or RAY_AUTH_TOKEN_PATH to a copy of the head's ~/.ray/auth_token; see "
+        "Ray's token-authentication docs); on a trusted network only, start the cluster and the study with "
+        "RAY_AUTH_MODE=disabled"
     )
 
 
