@@ -1,7 +1,13 @@
 """Bad input as a new user types it: each gives one clear ``error:`` line, loses nothing, and hangs never."""
 
 import json
+import os
 import re
+import shutil
+import struct
+import subprocess
+import zlib
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +28,25 @@ def postures(tmp_path: Path) -> Path:
     path = tmp_path / "p.json"
     path.write_text(json.dumps([[-60, 90, 0, 50, 0, -30, 30, 0, 45, 0]]))
     return path
+
+
+@pytest.fixture
+def read_only(tmp_path: Path) -> Iterator[Path]:
+    """An empty folder that cannot be written: chmod for a user, a read-only tmpfs for root (who ignores modes)."""
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    if os.geteuid() != 0:
+        folder.chmod(0o555)
+        yield folder
+        folder.chmod(0o755)
+        return
+    mount = ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(folder)]
+    if shutil.which("mount") is None or subprocess.run(mount, capture_output=True).returncode != 0:
+        pytest.skip("running as root without mount: no way to make a read-only folder")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", str(folder)], check=True)
 
 
 def _fails(argv: list[str], capsys: pytest.CaptureFixture[str], pattern: str) -> str:
@@ -67,10 +92,76 @@ def test_encode_names_a_truncated_image_and_refuses_huge_pixels(tmp_path: Path, 
     _fails(["encode", str(good), "--encoder", "pixels:100000"], capsys, "from 1 to 512")
 
 
+def _png_header(path: Path, width: int, height: int) -> Path:
+    """A PNG file that claims ``width`` x ``height`` pixels (PIL reads the size from its header alone)."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"")) + chunk(b"IEND", b"")
+    )
+    return path
+
+
+@pytest.mark.parametrize("side, pattern", [(20_000, "over 179 megapixels"), (12_000, "12000x12000, 144 megapixels")])
+@pytest.mark.parametrize("where", ["encode", "background", "twin-scene"])
+def test_an_image_too_large_is_refused_in_one_line(
+    tmp_path: Path, capsys, postures: Path, side: int, pattern: str, where: str
+) -> None:
+    big = _png_header(tmp_path / "big.png", side, side)
+    out = tmp_path / "o"
+    argv = {
+        "encode": ["encode", str(big), "--encoder", "pixels:8"],
+        "background": ["run", "--postures", str(postures), "--out", str(out), *FAST, "--background", str(big)],
+        "twin-scene": [
+            "run",
+            "--postures",
+            str(postures),
+            "--out",
+            str(out),
+            *FAST,
+            "--twin-scene",
+            f"room:background={big}",
+        ],
+    }[where]
+    err = _fails(argv, capsys, rf"big\.png is too large an image \({pattern}\); give one of at most 50 megapixels")
+    assert "DecompressionBomb" not in err and "warn" not in err
+    assert not out.exists()
+
+
 def test_an_infinite_step_fails_at_once_instead_of_hanging(tmp_path: Path, capsys, postures: Path) -> None:
     out = tmp_path / "inf"
     _fails(["run", "--step-deg", "inf", "--postures", str(postures), "--out", str(out), *FAST[:-2]], capsys, "step_deg")
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "command, extra, pattern",
+    [
+        ("run", ["--step-deg", "1e-300"], r"step_deg \(--step-deg\) must be in \[0\.01, 360\] degrees"),
+        ("live", ["--clock", "sim", "--joint-speed", "1e-300"], r"--joint-speed must be at least 0\.1 deg/s"),
+        ("run", ["--seed", "-1"], r"phase1\.seed \(--seed\) must be >= 0, got -1"),
+        ("run", ["--test-seed", "-1"], r"phase2\.test_seed \(--test-seed\) must be >= 0"),
+    ],
+)
+def test_a_crawling_step_or_a_negative_seed_names_its_option_before_the_folder_is_made(
+    command: str, extra: list[str], pattern: str, tmp_path: Path, capsys, postures: Path
+) -> None:
+    out = tmp_path / "o"
+    argv = [command, "--postures", str(postures), "--out", str(out), *FAST, *extra]
+    _fails(argv, capsys, pattern)
+    assert not out.exists()
+
+
+def test_the_frame_cap_bounds_the_finest_step(tmp_path: Path, capsys, postures: Path) -> None:
+    """0.01 degree a frame: a movement is thousands of postures, but only the 30 frames allowed are made."""
+    out = tmp_path / "fine"
+    argv = ["run", "--postures", str(postures), "--out", str(out), *FAST[:-2], "--step-deg", "0.01"]
+    assert main([*argv, "--max-frames", "30", "--t", "5"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["frames"] == 30
+    assert "safety cap of 30 frames" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -133,6 +224,7 @@ def test_hand_edited_config_files_fail_clearly(tmp_path: Path, capsys) -> None:
     for text, pattern in (
         (json.dumps([1, 2]), "JSON object"),
         (json.dumps({"eps": "abc"}), "eps must be a finite number"),
+        ("[" * 100_000, r"c\.json is not valid JSON \(nested too deeply"),
     ):
         path.write_text(text)
         _fails(["run", "--config", str(path), "--out", str(tmp_path / "x")], capsys, pattern)
@@ -174,3 +266,48 @@ def test_a_background_file_that_is_no_image_fails_before_the_folder_is_made(
     assert not out.exists()
     _fails(["render", f"--posture={NEG}", "--scene", "nope", "--out", str(tmp_path / "r.png")], capsys, "unknown scene")
     assert not (tmp_path / "r.png").exists()
+
+
+@pytest.mark.parametrize(
+    "toml, pattern",
+    [
+        ("seeds = [-1]\n[grid]\nt = [3]\n", r"study field 'seeds': seeds must be whole numbers >= 0, got -1"),
+        ("presets = 5\n", r"study field 'presets' must be a preset name or a list of them"),
+        ("fixed = 3\n", r"study field 'fixed' must be a table of knob = value"),
+        ('seeds = "0-100000000"\n', r"100000001 seeds; a study takes at most 1000"),
+    ],
+)
+def test_a_bad_study_file_fails_before_the_folder_is_made(tmp_path: Path, capsys, toml: str, pattern: str) -> None:
+    spec = tmp_path / "bad.toml"
+    spec.write_text(toml)
+    out = tmp_path / "study"
+    err = _fails(["study", str(spec), "--out", str(out), "--no-progress"], capsys, pattern)
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.parametrize("content", ["{}", "[]"])
+def test_resuming_a_replaced_study_file_is_a_clear_error(tmp_path: Path, capsys, content: str) -> None:
+    (tmp_path / "study.json").write_text(content)
+    (tmp_path / "cells").mkdir()
+    _fails(["study", "--resume", str(tmp_path)], capsys, r"study\.json is not a study's record.*restore it")
+    assert (tmp_path / "study.json").read_text() == content and list(tmp_path.iterdir()) != []
+
+
+def test_a_read_only_cache_or_out_is_refused_before_any_work(
+    tmp_path: Path, capsys, read_only: Path, monkeypatch
+) -> None:
+    _fails(
+        ["dataset", "--out", str(read_only / "d.npz"), "--n", "240"], capsys, rf"cannot write into {read_only} .*--out"
+    )
+    monkeypatch.setenv("MIRROR_IMITATION_CACHE", str(read_only))
+    config = tmp_path / "c.json"
+    config.write_text(
+        json.dumps(ExperimentConfig.from_preset("paper", encoder="pixels:8", t=3, dataset_n=240).to_dict())
+    )
+    err = _fails(
+        ["run", "--config", str(config), "--out", str(tmp_path / "o"), "--no-progress"],
+        capsys,
+        rf"cannot write the babbling dataset into the cache folder {read_only} .*set MIRROR_IMITATION_CACHE",
+    )
+    assert "building the babbling dataset" not in err, "the cache is checked before the dataset is built"
+    assert not (tmp_path / "o").exists()

@@ -17,12 +17,14 @@ where it would have.
 
 A worker that dies (killed, out of memory) or fails stops phase 1 with a
 :class:`RenderWorkerError` naming it; nothing has been written by then.
+Workers ignore Ctrl-C: the main process stops them and says how to resume.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import multiprocessing.connection
+import signal
 from collections import deque
 from collections.abc import Iterable, Iterator
 from typing import Any
@@ -33,8 +35,9 @@ from mirror_imitation.experiment.frames import Frame, encode_frames
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body, make_body
-from mirror_imitation.sim.scene import Appearance, Camera
-from mirror_imitation.sim.scenes import Scene
+from mirror_imitation.sim.appearance import Appearance
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.scene import Scene
 
 JOIN_SECONDS = 5.0
 """How long closing waits for a worker to exit before it is terminated."""
@@ -51,7 +54,13 @@ def _render_loop(
     camera: Camera,
     scene: Scene | None = None,
 ) -> None:
-    """A worker's life: build the body, then render each chunk of postures it receives until ``None``."""
+    """A worker's life: build the body, then render each chunk of postures it receives until ``None``.
+
+    The worker ignores Ctrl-C (SIGINT, which a terminal sends to the whole
+    process group): the main process handles it and stops the worker, which
+    also ends when the main process goes away (its pipe closes).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         body = make_body(backend, appearance, camera, scene)
     except Exception as err:

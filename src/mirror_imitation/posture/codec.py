@@ -36,8 +36,6 @@ LATENT_DIM = 2
 """The paper's latent dimension (the packaged VAE's)."""
 MAX_LATENT_DIM = 10
 N_SHOWCASE = 8
-CODECS: tuple[str, ...] = ("vae", "identity")
-"""The posture models a config may name: the VAE (packaged or ``posture.vae_dir``) or the identity."""
 
 
 def default_vae_dir() -> Path:
