@@ -1,5 +1,6 @@
 """Scenes: parsing and its errors, the clean scene's pixels, determinism, and where each field changes pixels."""
 
+import importlib.util
 from dataclasses import replace
 from pathlib import Path
 
@@ -211,7 +212,8 @@ def test_look_precedence_options_over_scene_over_base() -> None:
 
 
 def test_mujoco_shows_backgrounds_noise_and_occlusion_and_refuses_light_and_jitter() -> None:
-    pytest.importorskip("mujoco")
+    if importlib.util.find_spec("mujoco") is None:  # not importorskip: MuJoCo must be imported after MUJOCO_GL is set
+        pytest.skip("the mujoco extra is not installed")
     from mirror_imitation.sim.mujoco_icub import MujocoICub
 
     camera = Camera(size=SIZE)
