@@ -1,6 +1,6 @@
 """A config field's knob: flat names, later defaults and generic checks read from the field's metadata."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import pytest
 
@@ -79,3 +79,9 @@ def test_parse_floats3() -> None:
     assert parse_floats3("0,0.1,-2") == (0.0, 0.1, -2.0)
     with pytest.raises(ValueError, match="expected x,y,z in metres"):
         parse_floats3("0,1")
+
+
+def test_every_field_of_every_section_has_a_knob() -> None:
+    """A field without one would have no flat name, no option, and (added later) would change older hashes."""
+    bare = [f"{name}.{f.name}" for name, cls in SECTIONS.items() for f in fields(cls) if knob_of(f) is None]
+    assert bare == [], f"give these fields metadata=knob(...) in experiment/config.py: {bare}"
