@@ -159,7 +159,7 @@ def background_kind(background: str) -> str:
 
 def read_image_file(path: str) -> np.ndarray:
     """An image file as (H, W, 3) uint8 RGB; a one-line error if it is missing or not an image."""
-    from PIL import Image, UnidentifiedImageError
+    from PIL import UnidentifiedImageError
 
     p = Path(path).expanduser()
     if not p.is_file():
@@ -167,8 +167,10 @@ def read_image_file(path: str) -> np.ndarray:
             f"background image file not found: {path!r} (give an existing image file or a photo name)"
         )
     try:
-        with Image.open(p) as im:
+        with fileio.open_image(p) as im:
             return np.asarray(im.convert("RGB"), dtype=np.uint8)
+    except fileio.ImageTooLarge:
+        raise
     except (UnidentifiedImageError, OSError, ValueError) as err:
         raise ValueError(f"background file {path!r} is not an image PIL can read ({err.__class__.__name__})") from err
 
