@@ -16,13 +16,8 @@ from mirror_imitation.experiment.phase1 import (
 )
 from mirror_imitation.perception.pixels import PixelEncoder
 from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.pybullet_icub import PyBulletICub
-from mirror_imitation.sim.scene import Camera
-
-
-@pytest.fixture(scope="module")
-def codec() -> PostureCodec:
-    return PostureCodec.default()
 
 
 def _policy(codec: PostureCodec, seed: int, step_deg: float) -> BabblingPolicy:

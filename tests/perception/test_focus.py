@@ -168,8 +168,9 @@ def test_per_arm_keys_cut_at_the_focus_column() -> None:
 def test_motion_on_real_renders_finds_the_arms_before_a_photo() -> None:
     from mirror_imitation.core.joints import REST_POSTURE
     from mirror_imitation.sim import make_body
-    from mirror_imitation.sim.scene import Appearance, Camera
-    from mirror_imitation.sim.scenes import look, parse_scene
+    from mirror_imitation.sim.appearance import Appearance
+    from mirror_imitation.sim.camera import Camera
+    from mirror_imitation.sim.scene import look, parse_scene
 
     rng = np.random.default_rng(0)
     postures = REST_POSTURE + rng.uniform(-40, 40, size=(10, 10)) * (np.arange(10) % 5 < 4)
