@@ -91,7 +91,8 @@ def focus_iou(
         twin.close()
         if learner is not None:
             learner.close()
-    assert truth is not None and seen is not None
+    if truth is None or seen is None:
+        raise RuntimeError("the twin's body gave no robot masks (render_with_mask)")
     found = fitted.apply(images, truth).masks
     iou = mask_iou(found, truth)
     moving = truth & ~np.all(seen, axis=0)
