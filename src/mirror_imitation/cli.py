@@ -281,7 +281,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "--render-workers",
         type=int,
         default=0,
-        help="processes that render phase 1 while the main one encodes (same results; default 0)",
+        help="processes that render (phase 1 and the twin) while the main one encodes (same results; default 0)",
+    )
+    p.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="neither read nor write the key cache (phase-1 frames and twin keys of earlier runs and studies)",
     )
 
 
@@ -335,8 +340,20 @@ def _cmd_run(args: argparse.Namespace) -> None:
     print(f"results: {out}", file=sys.stderr)
     if args.render_workers < 0:
         raise ValueError(f"--render-workers must be 0 or more, got {args.render_workers}")
+    if args.resume is not None and args.no_cache:
+        print(
+            "note: --no-cache leaves out the key cache only; --resume still reuses the phase 1 saved in "
+            f"{out} if it is whole (to redo phase 1 without the cache, start a new run: "
+            f"--config {out / 'config.json'} --out NEW --no-cache)",
+            file=sys.stderr,
+        )
     result = run_experiment(
-        config, out, progress=not args.no_progress, resume=args.resume is not None, render_workers=args.render_workers
+        config,
+        out,
+        progress=not args.no_progress,
+        resume=args.resume is not None,
+        render_workers=args.render_workers,
+        cache=not args.no_cache,
     )
     print(detail_line(result, out))
     print(summary_line(result, config))

@@ -17,7 +17,7 @@ from mirror_imitation import fileio
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.core.kinematics import ArmKinematics
 from mirror_imitation.posture.codec import PostureCodec
-from mirror_imitation.sim import DEFAULT_BODY, make_body
+from mirror_imitation.sim import DEFAULT_BODY, Body, make_body
 from mirror_imitation.sim.scene import Appearance, Camera, parse_color
 
 CLOSE_UP = dict(eye=(-1.0, 0.0, 0.28), target=(0.0, 0.0, 0.25), fov_deg=50.0, size=160)
@@ -50,6 +50,46 @@ def save_figure_png(fig: Any, path: str | Path) -> None:
     fileio.save_figure(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png"))
 
 
+class PostureRenderer:
+    """Small renderings of the robot (upper-body close-up), one body per cover colour, kept until :meth:`close`.
+
+    The mirror view is the plain view flipped left-right (as the bodies
+    render it), so one body serves both; loading a body takes about a second.
+    """
+
+    def __init__(self, body: str = DEFAULT_BODY) -> None:
+        self.body = body
+        self._robots: dict[tuple[float, ...], Body] = {}
+
+    def __call__(
+        self, postures: np.ndarray, color: str | Sequence[float] = "red", crop: bool = True, mirror: bool = False
+    ) -> list[np.ndarray]:
+        """The renderings of each posture (flipped if ``mirror``; without the legs if ``crop``)."""
+        rgb = parse_color(color)
+        if rgb not in self._robots:
+            self._robots[rgb] = make_body(self.body, Appearance(color=rgb), Camera(**CLOSE_UP))  # type: ignore[arg-type]
+        robot = self._robots[rgb]
+        images = []
+        for p in np.atleast_2d(postures):
+            robot.set_posture(p)
+            img = robot.render()
+            img = np.ascontiguousarray(img[:, ::-1]) if mirror else img
+            images.append(img[: int(0.78 * len(img))] if crop else img)  # drop the legs
+        return images
+
+    def close(self) -> None:
+        """Close every body (idempotent)."""
+        for robot in self._robots.values():
+            robot.close()
+        self._robots.clear()
+
+    def __enter__(self) -> PostureRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def render_postures(
     postures: np.ndarray,
     color: str | Sequence[float] = "red",
@@ -58,16 +98,8 @@ def render_postures(
     body: str = DEFAULT_BODY,
 ) -> list[np.ndarray]:
     """Small renderings of the robot in each posture (upper-body close-up; flipped if ``mirror``)."""
-    images = []
-    robot = make_body(body, Appearance(color=parse_color(color)), Camera(**CLOSE_UP, mirror=mirror))  # type: ignore[arg-type]
-    try:
-        for p in np.atleast_2d(postures):
-            robot.set_posture(p)
-            img = robot.render()
-            images.append(img[: int(0.78 * len(img))] if crop else img)  # drop the legs
-    finally:
-        robot.close()
-    return images
+    with PostureRenderer(body) as render:
+        return render(postures, color, crop, mirror)
 
 
 def latent_plane_points(plane: np.ndarray, k: int) -> np.ndarray:
@@ -164,14 +196,17 @@ def plot_imitations(
     body: str = DEFAULT_BODY,
     title: str = "Showcase postures",
     raw: np.ndarray | None = None,
+    render: PostureRenderer | None = None,
 ) -> None:
     """Fig. 2: the twin's postures above, the imitator's below (seen in its mirror), with each NMAE.
 
     With ``raw`` (the twin's actual postures, as the imitator should take
     them) each column also shows the raw NMAE beside the projected one.
+    ``render`` (a :class:`PostureRenderer` of ``body``) lets several figures share their bodies.
     """
-    top = render_postures(shown, twin_color, body=body)
-    bottom = render_postures(taken, "red", mirror=mirror, body=body)
+    with PostureRenderer(body) as own:
+        top = (render or own)(shown, twin_color)
+        bottom = (render or own)(taken, "red", mirror=mirror)
     errors = nmae_per_posture(taken, target)
     raw_errors = None if raw is None else nmae_per_posture(taken, raw)
     n = len(top)

@@ -12,11 +12,12 @@ import pytest
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.overlap import RenderWorkerError, RenderWorkers
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Recorder, run_phase1
+from mirror_imitation.experiment.phase2 import twin_keys
 from mirror_imitation.perception import make_encoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import make_body
 from mirror_imitation.sim.scene import Appearance, Camera
-from mirror_imitation.sim.scenes import parse_scene
+from mirror_imitation.sim.scenes import look, parse_scene
 
 
 @pytest.fixture(scope="module")
@@ -120,3 +121,19 @@ def test_a_body_the_worker_cannot_build_is_reported() -> None:
         RenderWorkers(1, "no-such-body", Appearance(), Camera())
     with pytest.raises(ValueError, match="positive integer"):
         RenderWorkers(0, "pybullet-icub", Appearance(), Camera())
+
+
+@pytest.mark.parametrize("scene", ["clean", "room"])
+def test_the_twin_rendered_by_workers_gives_the_keys_of_the_twin_rendered_here(scene: str) -> None:
+    encoder = make_encoder("pixels:24")
+    postures = np.stack([np.linspace(-30, 30, 10) + 7 * i for i in range(11)])  # one chunk and a part
+    appearance, look_scene = look(parse_scene(scene))
+    twin = make_body(appearance=appearance, camera=Camera(offset=(0.0, 0.02, 0.0)), scene=look_scene)
+    seen: list[int] = []
+    try:
+        here = twin_keys(twin, postures, encoder)
+        there = twin_keys(twin, postures, encoder, render_workers=2, progress=seen.append)
+    finally:
+        twin.close()
+    assert here.shape == (11, encoder.dim) and sum(seen) == 11
+    np.testing.assert_array_equal(here, there)

@@ -31,6 +31,7 @@ import numpy as np
 from mirror_imitation import fileio
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.keycache import cache_usable
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Record
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.pipeline import Pipeline, build
@@ -177,6 +178,7 @@ def run_experiment(
     progress: bool = True,
     resume: bool = False,
     render_workers: int = 0,
+    cache: bool = False,
 ) -> RunResult:
     """Run both phases into folder ``out``; return the result (also written to ``metrics.json``).
 
@@ -185,28 +187,33 @@ def run_experiment(
         out: results folder; must be new or empty unless ``resume``.
         progress: show progress bars on stderr.
         resume: ``out`` holds this config from an interrupted run; reuse its phase 1 if saved.
-        render_workers: processes that render phase 1's frames while this one encodes
+        render_workers: processes that render the images of both phases while this one encodes
             (0: render here); the results are the same bit for bit.
+        cache: read and write the key cache (see :mod:`~mirror_imitation.experiment.keycache`):
+            phase-1 frames and twin keys already made for the same stream and twin are not made
+            again; the results are the same bit for bit. A cache that cannot be written is
+            left out, with one warning, before any work.
 
     Raises:
         RunInterrupted: Ctrl-C; the folder can be resumed.
     """
     out = Path(out) if resume else check_new_out(out)
+    cache = cache and cache_usable()
     pipe = build(config)
     out.mkdir(parents=True, exist_ok=True)
     with locked(out):
         try:
-            return _run(pipe, out, progress, resume, render_workers)
+            return _run(pipe, out, progress, resume, render_workers, cache)
         except KeyboardInterrupt:
             raise RunInterrupted(out) from None
 
 
-def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers: int) -> RunResult:
+def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers: int, cache: bool) -> RunResult:
     config = pipe.config
     if not resume:
         fileio.write_json(out / CONFIG_FILE, config.to_dict())
     bars = _Bars(progress)
-    learner, twin = pipe.learner(), pipe.twin()
+    learner = pipe.learner()
     try:
         saved = _load_phase1(out, config, pipe) if resume else None
         if saved is not None:
@@ -219,7 +226,7 @@ def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers
                     if event.kept:
                         bar.update(1)
 
-                record = pipe.phase1(learner, memory, [tick], render_workers)
+                record = pipe.phase1(learner, memory, [tick], render_workers, cache)
             _save_phase1(out, config, memory, record)
         if record.cap_hit:
             log.warning(
@@ -230,46 +237,48 @@ def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers
             )
         reader, calibrated = pipe.for_phase2(memory, record)
         with bars.bar(pipe.test_sets.n_shown, "phase 2: twin", "posture") as bar:
-            imitations, seconds2 = pipe.phase2(twin, learner, reader, bar.update)
+            imitations, seconds2 = pipe.phase2(learner, reader, bar.update, render_workers, cache)
         result = pipe.score(memory, record, imitations, seconds2, calibrated)
         _figures(out, pipe, memory, record, imitations)
         fileio.write_json(out / METRICS_FILE, result.metrics())
         return result
     finally:
-        twin.close()
         learner.close()
 
 
 def _figures(
     out: Path, pipe: Pipeline, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation]
 ) -> None:
-    from mirror_imitation.figures import plot_imitations, plot_pairs, plot_phase2_latents
+    from mirror_imitation.figures import PostureRenderer, plot_imitations, plot_pairs, plot_phase2_latents
 
     config, sets = pipe.config, pipe.test_sets
     plot_pairs(record.values, record.kept, out / "fig1_pairs.png")
     show = sets["showcase"]
-    plot_imitations(
-        show.shown,
-        imitations["showcase"].taken,
-        show.target,
-        out / "fig2_showcase.png",
-        twin_color=config.phase2.color,
-        mirror=config.phase1.mirror,
-        body=config.body.backend,
-    )
     main = sets[sets.main]
     first = slice(0, 8)
-    plot_imitations(
-        main.shown[first],
-        imitations[sets.main].taken[first],
-        main.target[first],
-        out / "fig2_heldout.png",
-        twin_color=config.phase2.color,
-        mirror=config.phase1.mirror,
-        body=config.body.backend,
-        title=f"The first {len(main.shown[first])} {main.name} postures",
-        raw=None if main.raw is None else main.raw[first],
-    )
+    with PostureRenderer(config.body.backend) as render:
+        plot_imitations(
+            show.shown,
+            imitations["showcase"].taken,
+            show.target,
+            out / "fig2_showcase.png",
+            twin_color=config.phase2.color,
+            mirror=config.phase1.mirror,
+            body=config.body.backend,
+            render=render,
+        )
+        plot_imitations(
+            main.shown[first],
+            imitations[sets.main].taken[first],
+            main.target[first],
+            out / "fig2_heldout.png",
+            twin_color=config.phase2.color,
+            mirror=config.phase1.mirror,
+            body=config.body.backend,
+            title=f"The first {len(main.shown[first])} {main.name} postures",
+            raw=None if main.raw is None else main.raw[first],
+            render=render,
+        )
     target_latents = pipe.codec.encode(sets[sets.main].target)
     plot_phase2_latents(memory.values, target_latents, imitations[sets.main].answers, out / "phase2_latents.png")
 

@@ -1,4 +1,4 @@
-"""Render in worker processes while the main process encodes: phase 1's frames, faster, bit for bit the same.
+"""Render in worker processes while the main process encodes: phase 1's frames and phase 2's twin images.
 
 :func:`observe_overlapped` gives exactly the frames of
 :func:`~mirror_imitation.experiment.phase1.observe` (the same postures, keys
@@ -15,7 +15,10 @@ when the consumer stops early (the memory is full) the body is put back at
 the last posture the sequential path would have taken, so the body ends
 where it would have.
 
-A worker that dies (killed, out of memory) or fails stops phase 1 with a
+:func:`rendered_chunks` renders a fixed list of postures the same way (the
+twin's test postures in phase 2).
+
+A worker that dies (killed, out of memory) or fails stops the phase with a
 :class:`RenderWorkerError` naming it; nothing has been written by then.
 """
 
@@ -127,7 +130,7 @@ class RenderWorkers:
         return RenderWorkerError(
             f"render worker {i} (pid {proc.pid}, body {self.backend!r}) died"
             + (f" with exit code {code}" if code is not None else "")
-            + "; phase 1 stopped and nothing was saved; run again (or with --render-workers 0)"
+            + "; the run stopped and nothing was saved; run again (or with --render-workers 0)"
         )
 
     def _receive(self, i: int, kind: str) -> Any:
@@ -179,6 +182,30 @@ class RenderWorkers:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def rendered_chunks(
+    body: Body, backend: str, postures: np.ndarray, *, chunk: int, workers: int = 1
+) -> Iterator[np.ndarray]:
+    """The images (n, H, W, 3) of ``postures``, ``chunk`` at a time, rendered by ``workers`` ``backend`` processes.
+
+    Each worker builds a body with ``body``'s appearance, camera and scene
+    (``body`` itself renders nothing); up to ``workers`` chunks are rendered
+    ahead of the one the caller is working on. The images are those ``body``
+    would render, bit for bit.
+    """
+    parts = [list(postures[i : i + chunk]) for i in range(0, len(postures), chunk)]
+    with RenderWorkers(workers, backend, body.appearance, body.camera, getattr(body, "scene", None)) as pool:
+        sent = 0
+        for part in parts[: workers + 1]:
+            pool.submit(part)
+            sent += 1
+        for _ in parts:
+            images = pool.collect()
+            if sent < len(parts):
+                pool.submit(parts[sent])
+                sent += 1
+            yield images
 
 
 def _chunks(stream: Iterator[np.ndarray], limit: int, chunk: int) -> Iterator[list[np.ndarray]]:

@@ -240,6 +240,27 @@ def observe(
             index += 1
 
 
+def observe_in(
+    body: Body,
+    encoder: ImageEncoder,
+    codec: PostureCodec,
+    postures: Iterable[np.ndarray],
+    *,
+    limit: int,
+    render_workers: int = 0,
+    backend: str = DEFAULT_BODY,
+    flip: bool = False,
+) -> Iterator[Frame]:
+    """The frames of :func:`observe`, rendered here or (``render_workers`` > 0) by that many ``backend`` processes."""
+    if not render_workers:
+        return observe(body, encoder, codec, postures, limit=limit, flip=flip)
+    from mirror_imitation.experiment.overlap import observe_overlapped
+
+    return observe_overlapped(
+        body, backend, encoder, codec, postures, limit=limit, chunk=ENCODE_CHUNK, workers=render_workers, flip=flip
+    )
+
+
 def replay(frames: Iterable[Frame], memory: AssociativeMemory, sinks: Sequence[Sink] = ()) -> int:
     """Feed frames through :class:`Phase1Step` until the memory is full; the number of frames used."""
     step = Phase1Step(memory, sinks)
@@ -249,6 +270,17 @@ def replay(frames: Iterable[Frame], memory: AssociativeMemory, sinks: Sequence[S
         if step(frame).full:
             break
     return used
+
+
+def record_frames(
+    frames: Iterator[Frame], memory: AssociativeMemory, sinks: Sequence[Sink] = (), keep_keys: bool = False
+) -> Phase1Record:
+    """Phase 1 over a frame source: :func:`replay` until the memory is full, then close ``frames``; the record."""
+    t0 = time.perf_counter()
+    recorder = Phase1Recorder(keep_keys=keep_keys)
+    with closing(frames):  # type: ignore[type-var]
+        replay(frames, memory, [recorder, *sinks])
+    return recorder.record(not memory.full, time.perf_counter() - t0)
 
 
 def run_phase1(
@@ -283,26 +315,9 @@ def run_phase1(
     is chosen from (see :func:`babbling_postures`); ``flip``
     adds each frame's flipped twin (see :func:`observe`).
     """
-    t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     stream = babbling_postures(body, codec, rng, step_deg, first, path, latent_range, goals, cover)
-    recorder = Phase1Recorder(keep_keys=keep_keys)
-    if render_workers:
-        from mirror_imitation.experiment.overlap import observe_overlapped
-
-        frames = observe_overlapped(
-            body,
-            backend,
-            encoder,
-            codec,
-            stream,
-            limit=max_frames,
-            chunk=ENCODE_CHUNK,
-            workers=render_workers,
-            flip=flip,
-        )
-    else:
-        frames = observe(body, encoder, codec, stream, limit=max_frames, flip=flip)
-    with closing(frames):
-        replay(frames, memory, [recorder, *sinks])
-    return recorder.record(not memory.full, time.perf_counter() - t0)
+    frames = observe_in(
+        body, encoder, codec, stream, limit=max_frames, render_workers=render_workers, backend=backend, flip=flip
+    )
+    return record_frames(frames, memory, sinks, keep_keys)

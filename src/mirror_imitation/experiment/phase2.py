@@ -4,6 +4,9 @@ An image source yields the images the imitator sees. Today it is the twin
 (:class:`TwinSource`: a second body that takes each test posture in turn);
 a camera or a video file are later sources of the same kind. For each image
 the imitator answers v = A(F(image)), decodes o = G(v) and takes o.
+:func:`twin_keys` renders and encodes the twin's images chunk by chunk (in
+render worker processes when asked, while this one encodes), and
+:func:`answer` turns keys into what the imitator does.
 """
 
 from __future__ import annotations
@@ -11,15 +14,17 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
+from itertools import islice
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from mirror_imitation.core.joints import as_postures
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.phase1 import ENCODE_CHUNK
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
-from mirror_imitation.sim import Body, background_fraction
+from mirror_imitation.sim import DEFAULT_BODY, Body, background_fraction
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +36,17 @@ class ImageSource(Protocol):
     def __iter__(self) -> Iterator[np.ndarray]:
         """The images, in order."""
         ...
+
+
+def _warn_if_out_of_view(twin: Body, image: np.ndarray) -> bool:
+    """Warn (and say so) when ``image`` is only background: the camera misses the twin."""
+    if background_fraction(image, twin.appearance) < 1.0:
+        return False
+    log.warning(
+        "the twin is not in view (camera offset %s): its image is only background; check --camera-offset",
+        twin.camera.offset,
+    )
+    return True
 
 
 class TwinSource:
@@ -52,13 +68,42 @@ class TwinSource:
         for posture in self.postures:
             self.twin.set_posture(posture)
             image = self.twin.render()
-            if not warned and background_fraction(image, self.twin.appearance) == 1.0:
-                log.warning(
-                    "the twin is not in view (camera offset %s): its image is only background; check --camera-offset",
-                    self.twin.camera.offset,
-                )
-                warned = True
+            warned = warned or _warn_if_out_of_view(self.twin, image)
             yield image
+
+
+def twin_keys(
+    twin: Body,
+    postures: np.ndarray,
+    encoder: ImageEncoder,
+    *,
+    render_workers: int = 0,
+    backend: str = DEFAULT_BODY,
+    progress: Callable[[int], None] | None = None,
+) -> np.ndarray:
+    """The keys F(image) of the twin showing each of ``postures`` (N, 10), encoded ``ENCODE_CHUNK`` at a time.
+
+    With ``render_workers`` > 0 the images are rendered by that many
+    ``backend`` processes (with the twin's appearance, camera and scene) while
+    this one encodes the chunk before: the same keys bit for bit.
+    """
+    postures = np.atleast_2d(postures)
+    if render_workers:
+        from mirror_imitation.experiment.overlap import rendered_chunks
+
+        chunks: Iterable[np.ndarray] = rendered_chunks(
+            twin, backend, postures, chunk=ENCODE_CHUNK, workers=render_workers
+        )
+    else:
+        source = iter(TwinSource(twin, postures))
+        chunks = (np.stack(list(islice(source, ENCODE_CHUNK))) for _ in range(0, len(postures), ENCODE_CHUNK))
+    keys, warned = [], render_workers == 0
+    for images in chunks:
+        warned = warned or any(_warn_if_out_of_view(twin, image) for image in images)
+        keys.append(encoder.encode(images))
+        if progress:
+            progress(len(images))
+    return np.concatenate(keys)
 
 
 @dataclass(frozen=True)
@@ -73,23 +118,3 @@ def answer(keys: np.ndarray, memory: AssociativeMemory, codec: PostureCodec) -> 
     """What the memory answers for keys (N, n): the latents A(q) and the postures G(A(q)), clamped into range."""
     answers, _ = memory.query(keys)
     return Imitation(answers, as_postures(codec.decode(answers)))
-
-
-def imitate(
-    source: Iterable[np.ndarray],
-    imitator: Body,
-    encoder: ImageEncoder,
-    codec: PostureCodec,
-    memory: AssociativeMemory,
-    progress: Callable[[int], None] | None = None,
-) -> Imitation:
-    """Phase 2 for every image of ``source``: the imitator takes G(A(F(image))) for each."""
-    images = []
-    for image in source:
-        images.append(image)
-        if progress:
-            progress(1)
-    result = answer(encoder.encode(np.stack(images)), memory, codec)
-    for posture in result.taken:
-        imitator.set_posture(posture)
-    return result

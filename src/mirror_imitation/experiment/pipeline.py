@@ -19,8 +19,18 @@ import numpy as np
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.calibration import calibrate
 from mirror_imitation.experiment.config import ExperimentConfig, Phase2Config
-from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, babbling_postures, run_phase1
-from mirror_imitation.experiment.phase2 import Imitation, TwinSource, imitate
+from mirror_imitation.experiment.frames import Frame
+from mirror_imitation.experiment.keycache import StreamFrames, TwinRecording, load_twin, write_twin
+from mirror_imitation.experiment.phase1 import (
+    ENCODE_CHUNK,
+    Phase1Record,
+    Sink,
+    babbling_postures,
+    observe_in,
+    record_frames,
+    run_phase1,
+)
+from mirror_imitation.experiment.phase2 import Imitation, answer, twin_keys
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets, build_test_sets
 from mirror_imitation.perception import ImageEncoder, make_encoder
@@ -148,14 +158,28 @@ class Pipeline:
         )
 
     def phase1(
-        self, learner: Body, memory: AssociativeMemory, sinks: Sequence[Sink] = (), render_workers: int = 0
+        self,
+        learner: Body,
+        memory: AssociativeMemory,
+        sinks: Sequence[Sink] = (),
+        render_workers: int = 0,
+        cache: bool = False,
     ) -> Phase1Record:
         """Babble at the mirror until ``memory`` is full (or the frame cap).
 
         ``render_workers`` > 0 renders in that many processes while this one
-        encodes: the same record bit for bit, sooner.
+        encodes: the same record bit for bit, sooner. With ``cache`` the frames
+        recorded in the key cache for this stream are replayed and only the
+        frames beyond them are rendered and encoded (then added to the cache):
+        the same record bit for bit.
         """
         p1 = self.config.phase1
+        if cache:
+            frames = StreamFrames(self.config, self.encoder.dim, self.encoder.name)
+            source = self.stream_frames(learner, frames, p1.max_frames, render_workers)
+            record = record_frames(source, memory, sinks, keep_keys=self.config.memory.calibrate == "frames")
+            frames.save()
+            return record
         first = self.test_sets["showcase"].latents if p1.present_test else None
         return run_phase1(
             learner,
@@ -177,18 +201,85 @@ class Pipeline:
             cover=babbling_cover(self.config),
         )
 
+    def stream_frames(
+        self, learner: Body, frames: StreamFrames, limit: int, render_workers: int = 0
+    ) -> Iterator[Frame]:
+        """Up to ``limit`` frames of the babbling stream: ``frames``' recorded ones, then new ones observed."""
+        start = learner.posture.copy()
+
+        def restart() -> Iterator[np.ndarray]:
+            learner.set_posture(start)
+            return self.babble(learner)
+
+        def observe(stream: Iterator[np.ndarray], n: int) -> Iterator[Frame]:
+            flip, backend = self.config.phase1.flip, self.config.body.backend
+            return observe_in(
+                learner,
+                self.encoder,
+                self.codec,
+                stream,
+                limit=n,
+                render_workers=render_workers,
+                backend=backend,
+                flip=flip,
+            )
+
+        return frames.frames(restart, observe, limit)
+
     def for_phase2(self, memory: AssociativeMemory, record: Phase1Record) -> tuple[AssociativeMemory, float | None]:
         """The memory phase 2 reads (see :func:`for_phase2`) and the scale calibration chose, if any."""
         return for_phase2(self.config, memory, record, self.codec)
 
+    def twin_keys(
+        self, progress: Callable[[int], None] | None = None, render_workers: int = 0, cache: bool = False
+    ) -> dict[str, np.ndarray]:
+        """The twin's keys for every test set, by set key; with ``cache`` read from (or added to) the key cache.
+
+        The twin is built only when its keys are not cached. ``render_workers``
+        > 0 renders it in that many processes while this one encodes (see
+        :func:`~mirror_imitation.experiment.phase2.twin_keys`).
+        """
+        sets = self.test_sets
+        if cache:
+            found = load_twin(self.config, {key: len(ts.shown) for key, ts in sets.items()}, self.encoder.dim)
+            if found is not None:
+                if progress:
+                    progress(sets.n_shown)
+                return found.keys
+        backend = self.config.body.backend
+        twin = self.twin()
+        try:
+            keys = {
+                key: twin_keys(
+                    twin, ts.shown, self.encoder, render_workers=render_workers, backend=backend, progress=progress
+                )
+                for key, ts in sets.items()
+            }
+        finally:
+            twin.close()
+        if cache:
+            write_twin(self.config, TwinRecording(keys))
+        return keys
+
     def phase2(
-        self, twin: Body, imitator: Body, memory: AssociativeMemory, progress: Callable[[int], None] | None = None
+        self,
+        imitator: Body,
+        memory: AssociativeMemory,
+        progress: Callable[[int], None] | None = None,
+        render_workers: int = 0,
+        cache: bool = False,
     ) -> tuple[dict[str, Imitation], float]:
-        """The twin shows every test set; the imitations by set key, and the seconds taken."""
+        """The twin shows every test set; the imitations by set key, and the seconds taken.
+
+        ``render_workers`` and ``cache`` as for :meth:`twin_keys`; neither changes a result.
+        """
         t0 = time.perf_counter()
+        keys = self.twin_keys(progress, render_workers, cache)
         out = {}
-        for key, ts in self.test_sets.items():
-            out[key] = imitate(TwinSource(twin, ts.shown), imitator, self.encoder, self.codec, memory, progress)
+        for key in self.test_sets:
+            out[key] = answer(keys[key], memory, self.codec)
+            for posture in out[key].taken:
+                imitator.set_posture(posture)
         return out, time.perf_counter() - t0
 
     def score(

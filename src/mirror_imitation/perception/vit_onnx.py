@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.fileio import atomic_path, cache_dir
+from mirror_imitation.fileio import atomic_path, cache_dir, write_bytes
 from mirror_imitation.perception.images import as_image_batch, resize_images
 from mirror_imitation.perception.pooling import check_pooling_spec, pool_tokens
 
@@ -79,14 +79,36 @@ def _valid_onnx(path: Path) -> bool:
     return True
 
 
+def _stamp(path: Path) -> Path:
+    """The file beside a cached model that holds the size and time of the version last found whole."""
+    return path.with_name(f".{path.name}.valid")
+
+
+def _seen(path: Path) -> str:
+    stat = path.stat()
+    return f"{stat.st_size}:{stat.st_mtime_ns}"
+
+
 def _cached_model(dest: Path, make: Callable[[Path], None]) -> Path:
-    """``dest`` in the cache, made with ``make(tmp_path)`` if missing or damaged (written atomically)."""
+    """``dest`` in the cache, made with ``make(tmp_path)`` if missing or damaged (written atomically).
+
+    Parsing a model to check it takes seconds (the ViT is 85 MB), so a model
+    is checked once: its size and modification time are then kept beside it,
+    and it is parsed again only when they change.
+    """
+    stamp = _stamp(dest)
+    if dest.is_file() and stamp.is_file() and stamp.read_text() == _seen(dest):
+        return dest
     if dest.is_file() and not _valid_onnx(dest):
         log.warning("the cached model %s is damaged; making it again", dest)
         dest.unlink()
     if not dest.is_file():
         with atomic_path(dest, suffix=".onnx") as tmp:
             make(tmp)
+    try:
+        write_bytes(stamp, _seen(dest).encode())
+    except OSError:
+        pass  # a read-only cache: the model is checked again next time
     return dest
 
 

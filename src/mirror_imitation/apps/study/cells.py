@@ -16,7 +16,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from mirror_imitation.apps.study.recording import (
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.keycache import (
     StreamRecording,
     TwinRecording,
     load_stream,
@@ -24,7 +25,6 @@ from mirror_imitation.apps.study.recording import (
     spec_hash,
     twin_spec,
 )
-from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.phase1 import Phase1Recorder, replay
 from mirror_imitation.experiment.phase2 import answer
 from mirror_imitation.experiment.pipeline import for_phase2, load_codec, load_test_sets, make_memory

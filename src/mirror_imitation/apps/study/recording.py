@@ -1,236 +1,45 @@
-"""Recordings: what a study computes once and replays in many cells, in a content-addressed cache.
+"""Recordings: what a study computes once and replays in many cells, from the key cache ``run`` shares.
 
-A phase-1 key is a pure function of (posture, scene, camera, encoder,
-pooling), and the babbling stream is a pure function of (seed, step, path,
-latent range, mirror, present-test, VAE, body). So the first N frames of a
-stream, as (posture, value, key), serve every cell that shares those
-settings, whatever its t, d, eps or rule. Likewise the twin's keys for the
-test sets serve every cell that shares (test set, twin appearance and view,
-encoder, pooling, VAE, body).
-
-Each recording is named by the hash of everything that determines it
-(:func:`stream_spec`, :func:`twin_spec`) and written atomically as one
-``.npz`` under ``<cache>/recordings/``; a damaged file is recorded again.
+The recordings themselves (their specs, names, files and checks) live in
+:mod:`mirror_imitation.experiment.keycache`; this module makes them for a
+study's worker tasks: the first N frames of a babbling stream (a shorter
+recording is extended, not made again) and the twin's keys for every test
+set, through the same pipeline steps as ``run``.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-import logging
-import zipfile
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
-
-import numpy as np
-
-from mirror_imitation import __version__, fileio
-from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig, without_later_defaults
-from mirror_imitation.experiment.phase1 import Frame, observe
-from mirror_imitation.experiment.phase2 import TwinSource
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.keycache import StreamFrames, StreamRecording, TwinRecording, load_stream
 from mirror_imitation.experiment.pipeline import Pipeline, build
-from mirror_imitation.sim.scenes import Scene, background_kind, parse_scene
-
-log = logging.getLogger(__name__)
-
-FORMAT_VERSION = 1
-
-
-def recordings_dir() -> Path:
-    """The folder of the study recordings inside the package's cache."""
-    return fileio.cache_dir() / "recordings"
-
-
-def _section(config: ExperimentConfig, name: str) -> dict[str, Any]:
-    """A config section without the later knobs at their defaults (see ``without_later_defaults``)."""
-    return without_later_defaults({name: config.to_dict()[name]})[name]
-
-
-def _keys(config: ExperimentConfig) -> dict[str, Any]:
-    """How the keys are made: the encoder, its pooling, and (per arm) the image halves."""
-    out: dict[str, Any] = {"encoder": config.perception.encoder, "pooling": config.perception.pooling}
-    if config.memory.per_arm:
-        out["halves"] = True
-    return out
-
-
-def _scene(spec: str) -> dict[str, Any] | None:
-    """What decides a scene's pixels, or ``None`` for the clean scene (so older recordings keep their names)."""
-    scene = parse_scene(spec)
-    return None if scene.is_clean else scene.fingerprint()
-
-
-def stream_spec(config: ExperimentConfig) -> dict[str, Any]:
-    """Everything that decides a config's phase-1 frames (not t, d, eps, rule, max_frames).
-
-    A scene other than the clean one is part of it.
-    """
-    p1 = config.phase1
-    spec = {
-        "kind": "stream",
-        "format": FORMAT_VERSION,
-        "package": __version__,
-        "body": config.body.backend,
-        **_keys(config),
-        "posture": _section(config, "posture") | {"dataset_seed": None, "dataset_n": None},
-        "seed": p1.seed,
-        "step_deg": p1.step_deg,
-        "path": p1.path,
-        "latent_range": p1.latent_range,
-        "mirror": p1.mirror,
-        "present_test": p1.present_test,
-        **{k: v for k, v in _section(config, "phase1").items() if k in LATER_DEFAULTS["phase1"]},
-    }
-    scene = _scene(p1.scene)
-    if scene is not None:
-        spec["scene"] = scene
-    return spec
-
-
-def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
-    """Everything that decides the twin's keys of a config's test sets (a clean twin scene adds nothing)."""
-    phase2 = _section(config, "phase2")
-    scene = _scene(phase2.pop("scene", "clean"))
-    if scene is not None:
-        phase2["scene"] = scene
-    if background_kind(config.phase2.background) == "file":
-        phase2["background"] = Scene(background=config.phase2.background).fingerprint()
-    return {
-        "kind": "twin",
-        "format": FORMAT_VERSION,
-        "package": __version__,
-        "body": config.body.backend,
-        **_keys(config),
-        "posture": _section(config, "posture"),
-        "mirror": config.phase1.mirror,
-        "phase2": phase2,
-    }
-
-
-def spec_hash(spec: dict[str, Any]) -> str:
-    """The content address of a recording spec."""
-    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
-
-
-@dataclass(frozen=True)
-class StreamRecording:
-    """The first frames of one babbling stream: postures (N, 10), values (N, k), keys (N, n), and the
-    ``encoder`` name that made the keys."""
-
-    postures: np.ndarray
-    values: np.ndarray
-    keys: np.ndarray
-    encoder: str
-
-    def __len__(self) -> int:
-        return len(self.postures)
-
-    def frames(self) -> list[Frame]:
-        """The recorded frames, in order, as :class:`Frame` objects for the phase-1 step."""
-        return [Frame(i, self.postures[i], self.values[i], self.keys[i]) for i in range(len(self))]
-
-
-@dataclass(frozen=True)
-class TwinRecording:
-    """The twin's keys for each test set, by set key (showcase first)."""
-
-    keys: dict[str, np.ndarray]
-
-
-def _load(path: Path) -> dict[str, np.ndarray] | None:
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: np.array(z[k]) for k in z.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        log.warning("the recording %s is damaged (%s); recording it again", path, err)
-        return None
-
-
-def load_stream(config: ExperimentConfig, at_least: int) -> StreamRecording | None:
-    """A cached stream recording of at least ``at_least`` frames, if there is one."""
-    data = _load(recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz")
-    if data is None or len(data["postures"]) < at_least:
-        return None
-    return StreamRecording(data["postures"], data["values"], data["keys"], str(data["encoder"]))
 
 
 def record_stream(config: ExperimentConfig, n_frames: int, pipe: Pipeline | None = None) -> StreamRecording:
     """Record (or read from the cache) the first ``n_frames`` frames of a config's babbling stream.
 
     A shorter cached recording is extended, not made again: the postures it
-    holds are passed through without rendering or encoding (they are cheap
-    to regenerate and checked against the cache), and only the new frames
-    are rendered and encoded.
+    holds are walked through without rendering or encoding (and checked
+    against it), and only the new frames are rendered and encoded. A
+    flipped stream is recorded in whole pairs.
     """
     cached = load_stream(config, n_frames)
     if cached is not None:
-        n = n_frames
-        return StreamRecording(cached.postures[:n], cached.values[:n], cached.keys[:n], cached.encoder)
-    path = recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz"
-    old = _load(path)
-    have = 0 if old is None else len(old["postures"])
+        return cached.head(n_frames)
     pipe = pipe or build(config)
+    frames = StreamFrames(config, pipe.encoder.dim, pipe.encoder.name)
+    want = n_frames + (config.phase1.flip and n_frames % 2)
     body = pipe.learner()
     try:
-        stream = pipe.babble(body)
-        flip = config.phase1.flip
-        for i in range(0, have, 2 if flip else 1):
-            if not np.array_equal(next(stream), old["postures"][i]):  # type: ignore[index]
-                raise RuntimeError(f"the cached recording {path} does not match its stream; delete it")
-        more = n_frames - have + (flip and (n_frames - have) % 2)  # a flipped stream stays in whole pairs
-        frames = list(observe(body, pipe.encoder, pipe.codec, stream, limit=more, flip=flip))
+        for _ in pipe.stream_frames(body, frames, want):
+            pass
     finally:
         body.close()
-    new = (
-        np.stack([f.posture for f in frames]),
-        np.stack([f.value for f in frames]),
-        np.stack([f.key for f in frames]),
-    )
-    if old is not None:
-        new = tuple(np.concatenate([old[k], part]) for k, part in zip(("postures", "values", "keys"), new, strict=True))
-    rec = StreamRecording(*new, pipe.encoder.name)
-    fileio.write_npz(
-        path,
-        postures=rec.postures,
-        values=rec.values,
-        keys=rec.keys,
-        encoder=np.array(rec.encoder),
-        spec=np.array(json.dumps(stream_spec(config), sort_keys=True)),
-    )
-    return rec
-
-
-def load_twin(config: ExperimentConfig) -> TwinRecording | None:
-    """The cached twin keys of a config's test sets, if recorded."""
-    data = _load(recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz")
-    if data is None:
-        return None
-    return TwinRecording({k.removeprefix("keys/"): v for k, v in data.items() if k.startswith("keys/")})
+    recording = frames.save() or frames.recorded
+    if recording is None:
+        raise RuntimeError(f"the babbling stream gave no frame for {config.preset}")
+    return recording
 
 
 def record_twin(config: ExperimentConfig, pipe: Pipeline | None = None) -> TwinRecording:
     """Record (or read from the cache) the twin's keys for every test set of a config."""
-    cached = load_twin(config)
-    if cached is not None:
-        return cached
-    path = recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz"
-    pipe = pipe or build(config)
-    twin = pipe.twin()
-    try:
-        keys = {
-            key: pipe.encoder.encode(np.stack(list(TwinSource(twin, ts.shown)))) for key, ts in pipe.test_sets.items()
-        }
-    finally:
-        twin.close()
-    arrays = {f"keys/{k}": v for k, v in keys.items()}
-    fileio.write_npz(path, spec=np.array(json.dumps(twin_spec(config), sort_keys=True)), **arrays)
-    return TwinRecording(keys)
-
-
-def cache_report() -> dict[str, float]:
-    """How many recordings the cache holds and their size in MB."""
-    files = list(recordings_dir().glob("*.npz")) if recordings_dir().is_dir() else []
-    return {"recordings": len(files), "megabytes": round(sum(f.stat().st_size for f in files) / 1e6, 2)}
+    return TwinRecording((pipe or build(config)).twin_keys(cache=True))

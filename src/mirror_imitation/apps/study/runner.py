@@ -25,18 +25,17 @@ from mirror_imitation.apps.run import check_new_out, locked
 from mirror_imitation.apps.study.backends import Backend
 from mirror_imitation.apps.study.cells import NeedsFrames, run_cells
 from mirror_imitation.apps.study.plots import plot_against, plot_heatmap
-from mirror_imitation.apps.study.recording import (
+from mirror_imitation.apps.study.recording import record_stream, record_twin
+from mirror_imitation.apps.study.spec import Cell, StudySpec
+from mirror_imitation.apps.study.table import row, summarize, write_rows
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.keycache import (
     cache_report,
     load_twin,
-    record_stream,
-    record_twin,
     spec_hash,
     stream_spec,
     twin_spec,
 )
-from mirror_imitation.apps.study.spec import Cell, StudySpec
-from mirror_imitation.apps.study.table import row, summarize, write_rows
-from mirror_imitation.experiment.config import ExperimentConfig
 
 log = logging.getLogger(__name__)
 

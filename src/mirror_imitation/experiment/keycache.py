@@ -1,0 +1,367 @@
+"""The key cache: phase-1 frames and the twin's keys, by content, shared by ``run`` and studies.
+
+A phase-1 key is a pure function of (posture, scene, camera, encoder,
+pooling), and the babbling stream is a pure function of (seed, step, path,
+latent range, mirror, present-test, VAE, body). So the first N frames of a
+stream, as (posture, value, key), serve every run and study cell that shares
+those settings, whatever its t, d, eps, rule or calibration. Likewise the
+twin's keys for the test sets serve every config that shares (test set, twin
+appearance and view, encoder, pooling, VAE, body).
+
+Each recording is named by the hash of everything that determines it
+(:func:`stream_spec`, :func:`twin_spec`) and written atomically as one
+``.npz`` under ``<cache>/recordings/``. A recording is read only when it is
+whole and its own: one that cannot be read (cut short, a bad CRC), whose
+stored spec is not the one its name stands for, or whose arrays have the
+wrong shapes or non-finite values is named in a warning and recorded again.
+A phase-1 stream is open-ended (frames until the memory holds t pairs), so a
+recording holds the first N frames and is extended when a run needs more
+(see :class:`StreamFrames`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import tempfile
+import zipfile
+from collections.abc import Callable, Iterator
+from contextlib import closing
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mirror_imitation import __version__, fileio
+from mirror_imitation.core.joints import N_DOF
+from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig, without_later_defaults
+from mirror_imitation.experiment.frames import Frame
+from mirror_imitation.sim.scenes import Scene, background_kind, parse_scene
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1
+
+
+def recordings_dir() -> Path:
+    """The folder of the recordings inside the package's cache."""
+    return fileio.cache_dir() / "recordings"
+
+
+def _section(config: ExperimentConfig, name: str) -> dict[str, Any]:
+    """A config section without the later knobs at their defaults (see ``without_later_defaults``)."""
+    return without_later_defaults({name: config.to_dict()[name]})[name]
+
+
+def _keys(config: ExperimentConfig) -> dict[str, Any]:
+    """How the keys are made: the encoder, its pooling, and (per arm) the image halves."""
+    out: dict[str, Any] = {"encoder": config.perception.encoder, "pooling": config.perception.pooling}
+    if config.memory.per_arm:
+        out["halves"] = True
+    return out
+
+
+def _scene(spec: str) -> dict[str, Any] | None:
+    """What decides a scene's pixels, or ``None`` for the clean scene (so older recordings keep their names)."""
+    scene = parse_scene(spec)
+    return None if scene.is_clean else scene.fingerprint()
+
+
+def stream_spec(config: ExperimentConfig) -> dict[str, Any]:
+    """Everything that decides a config's phase-1 frames (not t, d, eps, rule, max_frames).
+
+    A scene other than the clean one is part of it.
+    """
+    p1 = config.phase1
+    spec = {
+        "kind": "stream",
+        "format": FORMAT_VERSION,
+        "package": __version__,
+        "body": config.body.backend,
+        **_keys(config),
+        "posture": _section(config, "posture") | {"dataset_seed": None, "dataset_n": None},
+        "seed": p1.seed,
+        "step_deg": p1.step_deg,
+        "path": p1.path,
+        "latent_range": p1.latent_range,
+        "mirror": p1.mirror,
+        "present_test": p1.present_test,
+        **{k: v for k, v in _section(config, "phase1").items() if k in LATER_DEFAULTS["phase1"]},
+    }
+    scene = _scene(p1.scene)
+    if scene is not None:
+        spec["scene"] = scene
+    return spec
+
+
+def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
+    """Everything that decides the twin's keys of a config's test sets (a clean twin scene adds nothing)."""
+    phase2 = _section(config, "phase2")
+    scene = _scene(phase2.pop("scene", "clean"))
+    if scene is not None:
+        phase2["scene"] = scene
+    if background_kind(config.phase2.background) == "file":
+        phase2["background"] = Scene(background=config.phase2.background).fingerprint()
+    return {
+        "kind": "twin",
+        "format": FORMAT_VERSION,
+        "package": __version__,
+        "body": config.body.backend,
+        **_keys(config),
+        "posture": _section(config, "posture"),
+        "mirror": config.phase1.mirror,
+        "phase2": phase2,
+    }
+
+
+def spec_hash(spec: dict[str, Any]) -> str:
+    """The content address of a recording spec."""
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _spec_text(spec: dict[str, Any]) -> str:
+    return json.dumps(spec, sort_keys=True)
+
+
+@dataclass(frozen=True)
+class StreamRecording:
+    """The first frames of one babbling stream: postures (N, 10), values (N, k), keys (N, n), and the
+    ``encoder`` name that made the keys."""
+
+    postures: np.ndarray
+    values: np.ndarray
+    keys: np.ndarray
+    encoder: str
+
+    def __len__(self) -> int:
+        return len(self.postures)
+
+    def frame(self, i: int) -> Frame:
+        """Recorded frame ``i``."""
+        return Frame(i, self.postures[i], self.values[i], self.keys[i])
+
+    def frames(self) -> list[Frame]:
+        """The recorded frames, in order, as :class:`Frame` objects for the phase-1 step."""
+        return [self.frame(i) for i in range(len(self))]
+
+    def head(self, n: int) -> StreamRecording:
+        """The first ``n`` frames."""
+        return StreamRecording(self.postures[:n], self.values[:n], self.keys[:n], self.encoder)
+
+
+@dataclass(frozen=True)
+class TwinRecording:
+    """The twin's keys for each test set, by set key (showcase first)."""
+
+    keys: dict[str, np.ndarray]
+
+
+def stream_path(config: ExperimentConfig) -> Path:
+    """Where the stream recording of a config lives."""
+    return recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz"
+
+
+def twin_path(config: ExperimentConfig) -> Path:
+    """Where the twin recording of a config lives."""
+    return recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz"
+
+
+def _rejected(path: Path, why: str) -> None:
+    log.warning("the recording %s is %s; recording it again", path, why)
+
+
+def _read(path: Path, spec: dict[str, Any]) -> dict[str, np.ndarray] | None:
+    """The arrays of recording ``path`` if it is readable and made for ``spec`` (else a warning and ``None``)."""
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: np.array(z[k]) for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        _rejected(path, f"damaged ({err})")
+        return None
+    if "spec" not in data or str(data["spec"]) != _spec_text(spec):
+        _rejected(path, "not the one its name stands for (its stored spec differs: a foreign file)")
+        return None
+    return data
+
+
+def _finite(*arrays: np.ndarray) -> bool:
+    return all(a.dtype.kind == "f" and bool(np.isfinite(a).all()) for a in arrays)
+
+
+def _stream_problem(data: dict[str, np.ndarray], key_dim: int | None, encoder: str | None) -> str | None:
+    """What is wrong with a stream recording's arrays, or ``None``."""
+    missing = [k for k in ("postures", "values", "keys", "encoder") if k not in data]
+    if missing:
+        return f"incomplete (no {', '.join(missing)})"
+    p, v, k = data["postures"], data["values"], data["keys"]
+    if p.ndim != 2 or p.shape[1] != N_DOF or v.ndim != 2 or k.ndim != 2 or not len(p) == len(v) == len(k):
+        return f"malformed (postures {p.shape}, values {v.shape}, keys {k.shape})"
+    if key_dim is not None and k.shape[1] != key_dim:
+        return f"made with keys of width {k.shape[1]}, not {key_dim}"
+    if encoder is not None and str(data["encoder"]) != encoder:
+        return f"made by encoder {str(data['encoder'])!r}, not {encoder!r}"
+    if not _finite(p, v, k):
+        return "damaged (values that are not finite numbers)"
+    return None
+
+
+def load_stream(
+    config: ExperimentConfig, at_least: int = 0, *, key_dim: int | None = None, encoder: str | None = None
+) -> StreamRecording | None:
+    """The cached stream recording of a config if it is sound and holds at least ``at_least`` frames."""
+    path = stream_path(config)
+    data = _read(path, stream_spec(config))
+    if data is None:
+        return None
+    problem = _stream_problem(data, key_dim, encoder)
+    if problem is not None:
+        _rejected(path, problem)
+        return None
+    if len(data["postures"]) < at_least:
+        return None
+    return StreamRecording(data["postures"], data["values"], data["keys"], str(data["encoder"]))
+
+
+def write_stream(config: ExperimentConfig, recording: StreamRecording) -> None:
+    """Write a config's stream recording (atomically, replacing a shorter one)."""
+    fileio.write_npz(
+        stream_path(config),
+        postures=recording.postures,
+        values=recording.values,
+        keys=recording.keys,
+        encoder=np.array(recording.encoder),
+        spec=np.array(_spec_text(stream_spec(config))),
+    )
+
+
+def load_twin(
+    config: ExperimentConfig, sizes: dict[str, int] | None = None, key_dim: int | None = None
+) -> TwinRecording | None:
+    """The cached twin keys of a config's test sets, if recorded and sound.
+
+    ``sizes`` (set key -> postures shown) and ``key_dim``, when given, are
+    checked: a recording without one of the sets, or of other shapes, is recorded again.
+    """
+    path = twin_path(config)
+    data = _read(path, twin_spec(config))
+    if data is None:
+        return None
+    keys = {k.removeprefix("keys/"): v for k, v in data.items() if k.startswith("keys/")}
+    problem = None
+    if not keys or any(v.ndim != 2 or not _finite(v) for v in keys.values()):
+        problem = "malformed (no keys, or keys that are not finite (N, n) arrays)"
+    elif sizes is not None and (missing := [s for s in sizes if s not in keys]):
+        problem = f"incomplete (no keys for {', '.join(missing)})"
+    elif sizes is not None and any(len(keys[s]) != n for s, n in sizes.items()):
+        problem = "of other test sets (their sizes differ)"
+    elif key_dim is not None and any(v.shape[1] != key_dim for v in keys.values()):
+        problem = f"made with keys of another width than {key_dim}"
+    if problem is not None:
+        _rejected(path, problem)
+        return None
+    return TwinRecording(keys)
+
+
+def write_twin(config: ExperimentConfig, recording: TwinRecording) -> None:
+    """Write a config's twin recording (atomically)."""
+    arrays = {f"keys/{k}": v for k, v in recording.keys.items()}
+    fileio.write_npz(twin_path(config), spec=np.array(_spec_text(twin_spec(config))), **arrays)
+
+
+def cache_usable() -> bool:
+    """Whether recordings can be written into the cache; if not, one warning says the run goes without it.
+
+    Checked by writing a probe file (permission bits say little to root, and
+    nothing about a read-only file system).
+    """
+    folder = recordings_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe."):
+            pass
+    except OSError as err:
+        log.warning(
+            "the key cache %s cannot be written (%s); this run goes without it: every frame is rendered and encoded",
+            folder,
+            err.strerror or err,
+        )
+        return False
+    return True
+
+
+def cache_report() -> dict[str, float]:
+    """How many recordings the cache holds and their size in MB."""
+    files = list(recordings_dir().glob("*.npz")) if recordings_dir().is_dir() else []
+    return {"recordings": len(files), "megabytes": round(sum(f.stat().st_size for f in files) / 1e6, 2)}
+
+
+Observer = Callable[[Iterator[np.ndarray], int], Iterator[Frame]]
+"""``observe(postures, limit)``: the frames of rendering and encoding up to ``limit`` postures of a stream."""
+
+
+class StreamFrames:
+    """A config's phase-1 frames: the recorded ones first, then new ones; :meth:`save` extends the recording.
+
+    The babbling stream is walked through the recorded part without
+    rendering (it moves the body and is checked against the recorded
+    postures: a recording that does not match its stream is named and made
+    again), so it continues from where the recording ends, exactly as an
+    uncached run's would.
+    """
+
+    def __init__(self, config: ExperimentConfig, key_dim: int, encoder: str) -> None:
+        self.config = config
+        self.encoder = encoder
+        self.recorded = load_stream(config, key_dim=key_dim, encoder=encoder)
+        self.new: list[Frame] = []
+        self.reused = 0
+
+    def frames(self, start: Callable[[], Iterator[np.ndarray]], observe: Observer, limit: int) -> Iterator[Frame]:
+        """Up to ``limit`` frames; ``start()`` begins the babbling stream (from the body's first posture)."""
+        stream, used = start(), 0
+        if self.recorded is not None:
+            used = min(len(self.recorded), limit)
+            if not self._matches(stream, used):
+                _rejected(stream_path(self.config), "not the recording of this stream (its postures differ)")
+                self.recorded, used = None, 0
+                stream = start()
+        self.reused = used
+        for i in range(used):
+            yield self.recorded.frame(i)  # type: ignore[union-attr]
+        if used == limit:
+            return
+        with closing(observe(stream, limit - used)) as fresh:
+            for frame in fresh:
+                frame = replace(frame, index=frame.index + used)
+                self.new.append(frame)
+                yield frame
+
+    def _matches(self, stream: Iterator[np.ndarray], n: int) -> bool:
+        """Walk ``stream`` through the first ``n`` recorded frames; whether its postures are the recorded ones."""
+        step = 2 if self.config.phase1.flip else 1
+        postures = self.recorded.postures  # type: ignore[union-attr]
+        return all(np.array_equal(next(stream, None), postures[i]) for i in range(0, n, step))
+
+    def recording(self) -> StreamRecording | None:
+        """The recorded frames with the new ones after them (whole flip pairs only), or ``None`` if nothing new."""
+        if not self.new:
+            return None
+        new = self.new[: len(self.new) - len(self.new) % 2] if self.config.phase1.flip else self.new
+        if not new:
+            return None
+        arrays = [np.stack([getattr(f, name) for f in new]) for name in ("posture", "value", "key")]
+        if self.recorded is not None:
+            old = (self.recorded.postures, self.recorded.values, self.recorded.keys)
+            arrays = [np.concatenate([a, b]) for a, b in zip(old, arrays, strict=True)]
+        return StreamRecording(*arrays, self.encoder)
+
+    def save(self) -> StreamRecording | None:
+        """Write the extended recording if there are new frames; the recording written, if any."""
+        rec = self.recording()
+        if rec is not None:
+            write_stream(self.config, rec)
+        return rec

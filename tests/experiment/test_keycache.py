@@ -1,0 +1,129 @@
+"""The key cache: a run that reuses recorded frames and twin keys gives the metrics of one that makes them all."""
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.experiment import keycache, phase1, pipeline
+from mirror_imitation.experiment.config import ExperimentConfig
+
+pytestmark = pytest.mark.e2e
+
+SMALL = dict(encoder="pixels:8", n_test=3, dataset_n=240, max_frames=300, step_deg=6.0)
+TIMING = ("seconds_phase1", "seconds_phase2")
+
+
+def _config(**extra: object) -> ExperimentConfig:
+    return ExperimentConfig.from_preset("best", **{**SMALL, "t": 5, **extra})
+
+
+def _metrics(config: ExperimentConfig, out: Path, cache: bool) -> dict:
+    metrics = run_experiment(config, out, progress=False, cache=cache).metrics()
+    return {k: v for k, v in metrics.items() if k not in TIMING}
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A cache of its own (the dataset is built once for the module)."""
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture
+def in_cache(cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The module's cache, with no recordings in it."""
+    monkeypatch.setenv("MIRROR_IMITATION_CACHE", str(cache))
+    for path in keycache.recordings_dir().glob("*.npz"):
+        path.unlink()
+    return cache
+
+
+def _no_rendering(monkeypatch: pytest.MonkeyPatch) -> None:
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a cached run rendered or encoded")
+
+    monkeypatch.setattr(phase1, "observe", refuse)
+    monkeypatch.setattr(pipeline, "twin_keys", refuse)
+
+
+def test_a_repeated_run_renders_nothing_and_gives_the_same_metrics(
+    in_cache: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    config = _config()
+    plain = _metrics(config, tmp_path / "plain", cache=False)
+    assert not list(keycache.recordings_dir().glob("*.npz")), "an uncached run writes no recording"
+    assert _metrics(config, tmp_path / "first", cache=True) == plain
+    assert keycache.stream_path(config).is_file() and keycache.twin_path(config).is_file()
+    with monkeypatch.context() as m:
+        _no_rendering(m)
+        assert _metrics(config, tmp_path / "second", cache=True) == plain
+    other = _config(eps=0.5, rule="cosine", d=0.05)  # the same stream and twin, another memory
+    assert keycache.stream_path(other) == keycache.stream_path(config)
+    assert keycache.twin_path(other) == keycache.twin_path(config)
+    assert _metrics(other, tmp_path / "other", cache=True) == _metrics(other, tmp_path / "other-plain", cache=False)
+
+
+def test_a_run_that_needs_more_frames_extends_the_recording(in_cache: Path, tmp_path: Path) -> None:
+    short, long = _config(t=3), _config(t=12)
+    _metrics(short, tmp_path / "short", cache=True)
+    before = len(keycache.load_stream(short))
+    assert _metrics(long, tmp_path / "long", cache=True) == _metrics(long, tmp_path / "plain", cache=False)
+    grown = keycache.load_stream(long)
+    assert len(grown) > before
+    fresh = tmp_path / "fresh-cache"
+    fresh.mkdir()
+    for name in in_cache.glob("babbling-*.npz"):
+        (fresh / name.name).symlink_to(name)
+    with pytest.MonkeyPatch.context() as m:
+        m.setenv("MIRROR_IMITATION_CACHE", str(fresh))
+        _metrics(long, tmp_path / "once", cache=True)
+        made_at_once = keycache.load_stream(long)
+    for name in ("postures", "values", "keys"):
+        np.testing.assert_array_equal(getattr(grown, name), getattr(made_at_once, name))
+
+
+@pytest.mark.parametrize("harm", ["truncated", "foreign", "other-stream"])
+def test_a_damaged_or_foreign_recording_is_named_and_made_again(
+    harm: str, in_cache: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    config = _config()
+    plain = _metrics(config, tmp_path / "plain", cache=True)
+    path = keycache.stream_path(config)
+    if harm == "truncated":
+        path.write_bytes(path.read_bytes()[:300])
+    elif harm == "foreign":
+        path.write_bytes(keycache.twin_path(config).read_bytes())
+    else:
+        rec = keycache.load_stream(config)
+        keycache.write_stream(config, keycache.StreamRecording(rec.postures + 1.0, rec.values, rec.keys, rec.encoder))
+    with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
+        assert _metrics(config, tmp_path / "again", cache=True) == plain
+    assert path.name in caplog.text and "recording it again" in caplog.text
+    assert keycache.load_stream(config) is not None, "the recording made again is sound"
+
+
+def test_a_twin_recording_without_a_test_set_is_made_again(
+    in_cache: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    config = _config()
+    plain = _metrics(config, tmp_path / "plain", cache=True)
+    keys = keycache.load_twin(config).keys
+    keycache.write_twin(config, keycache.TwinRecording({"showcase": keys["showcase"]}))
+    with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
+        assert _metrics(config, tmp_path / "again", cache=True) == plain
+    assert keycache.twin_path(config).name in caplog.text and "incomplete" in caplog.text
+
+
+def test_a_cache_that_cannot_be_written_is_left_out_with_one_warning(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where the cache wants a folder")
+    monkeypatch.setattr(keycache, "recordings_dir", lambda: blocker / "recordings")
+    with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
+        assert not keycache.cache_usable()
+    assert caplog.text.count("cannot be written") == 1 and "goes without it" in caplog.text
+    monkeypatch.undo()
+    assert keycache.cache_usable()
