@@ -214,6 +214,7 @@ def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers
         fileio.write_json(out / CONFIG_FILE, config.to_dict())
     bars = _Bars(progress)
     learner = pipe.learner()
+    twin = None if cache and pipe.cached_twin_keys() is not None else pipe.twin()  # built now: it checks the sim cache
     try:
         saved = _load_phase1(out, config, pipe) if resume else None
         if saved is not None:
@@ -237,13 +238,15 @@ def _run(pipe: Pipeline, out: Path, progress: bool, resume: bool, render_workers
             )
         reader, calibrated = pipe.for_phase2(memory, record)
         with bars.bar(pipe.test_sets.n_shown, "phase 2: twin", "posture") as bar:
-            imitations, seconds2 = pipe.phase2(learner, reader, bar.update, render_workers, cache)
+            imitations, seconds2 = pipe.phase2(learner, reader, bar.update, render_workers, cache, twin)
         result = pipe.score(memory, record, imitations, seconds2, calibrated)
         _figures(out, pipe, memory, record, imitations)
         fileio.write_json(out / METRICS_FILE, result.metrics())
         return result
     finally:
         learner.close()
+        if twin is not None:
+            twin.close()
 
 
 def _figures(

@@ -230,33 +230,44 @@ class Pipeline:
         """The memory phase 2 reads (see :func:`for_phase2`) and the scale calibration chose, if any."""
         return for_phase2(self.config, memory, record, self.codec)
 
+    def cached_twin_keys(self) -> dict[str, np.ndarray] | None:
+        """The twin's keys for every test set from the key cache, if they are there and sound."""
+        sizes = {key: len(ts.shown) for key, ts in self.test_sets.items()}
+        found = load_twin(self.config, sizes, self.encoder.dim)
+        return None if found is None else found.keys
+
     def twin_keys(
-        self, progress: Callable[[int], None] | None = None, render_workers: int = 0, cache: bool = False
+        self,
+        progress: Callable[[int], None] | None = None,
+        render_workers: int = 0,
+        cache: bool = False,
+        twin: Body | None = None,
     ) -> dict[str, np.ndarray]:
         """The twin's keys for every test set, by set key; with ``cache`` read from (or added to) the key cache.
 
-        The twin is built only when its keys are not cached. ``render_workers``
-        > 0 renders it in that many processes while this one encodes (see
+        ``twin`` is the twin body to render (built here, and closed, if none
+        is given and the keys are not cached). ``render_workers`` > 0 renders
+        it in that many processes while this one encodes (see
         :func:`~mirror_imitation.experiment.phase2.twin_keys`).
         """
         sets = self.test_sets
-        if cache:
-            found = load_twin(self.config, {key: len(ts.shown) for key, ts in sets.items()}, self.encoder.dim)
-            if found is not None:
-                if progress:
-                    progress(sets.n_shown)
-                return found.keys
+        found = self.cached_twin_keys() if cache else None
+        if found is not None:
+            if progress:
+                progress(sets.n_shown)
+            return found
         backend = self.config.body.backend
-        twin = self.twin()
+        body = twin or self.twin()
         try:
             keys = {
                 key: twin_keys(
-                    twin, ts.shown, self.encoder, render_workers=render_workers, backend=backend, progress=progress
+                    body, ts.shown, self.encoder, render_workers=render_workers, backend=backend, progress=progress
                 )
                 for key, ts in sets.items()
             }
         finally:
-            twin.close()
+            if twin is None:
+                body.close()
         if cache:
             write_twin(self.config, TwinRecording(keys))
         return keys
@@ -268,13 +279,14 @@ class Pipeline:
         progress: Callable[[int], None] | None = None,
         render_workers: int = 0,
         cache: bool = False,
+        twin: Body | None = None,
     ) -> tuple[dict[str, Imitation], float]:
         """The twin shows every test set; the imitations by set key, and the seconds taken.
 
-        ``render_workers`` and ``cache`` as for :meth:`twin_keys`; neither changes a result.
+        ``render_workers``, ``cache`` and ``twin`` as for :meth:`twin_keys`; none changes a result.
         """
         t0 = time.perf_counter()
-        keys = self.twin_keys(progress, render_workers, cache)
+        keys = self.twin_keys(progress, render_workers, cache, twin)
         out = {}
         for key in self.test_sets:
             out[key] = answer(keys[key], memory, self.codec)

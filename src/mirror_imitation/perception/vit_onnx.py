@@ -23,6 +23,7 @@ from __future__ import annotations
 import importlib.metadata
 import logging
 from collections.abc import Callable
+from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -53,17 +54,67 @@ NORMALISATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 """Input normalisation name -> ``fn(float32 NHWC pixels 0..255) -> model input (NHWC)``."""
 
 
-def _open_session(path: Path, threads: int) -> Any:
-    """An onnxruntime CPU session with ``intra_op_num_threads = threads`` (0 = default)."""
+OPTIMIZATIONS = ("disable", "basic", "extended", "all")
+"""onnxruntime's graph optimisation levels, by the names :class:`SessionSettings` takes."""
+
+
+@dataclass(frozen=True)
+class SessionSettings:
+    """How onnxruntime runs a model: the options ``mirror-imitation bench`` compares.
+
+    The defaults are onnxruntime's own (``threads`` 0: as many as it picks;
+    every graph optimisation; the memory arena on; operators one after the
+    other), so an encoder built without settings runs as it always did.
+    """
+
+    threads: int = 0
+    inter_threads: int = 0
+    optimization: str = "all"
+    arena: bool = True
+    parallel: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("threads", "inter_threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"threads must be an integer >= 0 (0 = onnxruntime default), got {value!r}")
+        if self.optimization not in OPTIMIZATIONS:
+            raise ValueError(f"unknown graph optimisation {self.optimization!r}; valid: {', '.join(OPTIMIZATIONS)}")
+
+    def label(self) -> str:
+        """A short name, e.g. ``threads=2,opt=all,arena,sequential``."""
+        inter = f",inter={self.inter_threads}" if self.inter_threads else ""
+        return (
+            f"threads={self.threads or 'auto'}{inter},opt={self.optimization},"
+            f"{'arena' if self.arena else 'no-arena'},{'parallel' if self.parallel else 'sequential'}"
+        )
+
+    def options(self) -> Any:
+        """These settings as an ``onnxruntime.SessionOptions``."""
+        import onnxruntime as ort
+
+        levels = {
+            "disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+            "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+            "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+            "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+        }
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = self.threads
+        options.inter_op_num_threads = self.inter_threads
+        options.graph_optimization_level = levels[self.optimization]
+        options.enable_cpu_mem_arena = self.arena
+        options.execution_mode = ort.ExecutionMode.ORT_PARALLEL if self.parallel else ort.ExecutionMode.ORT_SEQUENTIAL
+        options.log_severity_level = 3
+        return options
+
+
+def _open_session(path: Path, settings: SessionSettings) -> Any:
+    """An onnxruntime CPU session of the model at ``path`` run with ``settings``."""
     import onnxruntime as ort
 
-    if not isinstance(threads, int) or threads < 0:
-        raise ValueError(f"threads must be an integer >= 0 (0 = onnxruntime default), got {threads!r}")
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads
-    options.log_severity_level = 3
     try:
-        return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        return ort.InferenceSession(str(path), settings.options(), providers=["CPUExecutionProvider"])
     except Exception as err:
         raise ValueError(f"{path} could not be loaded as an ONNX model ({err}); it must be an ONNX file") from err
 
@@ -236,7 +287,7 @@ class OnnxEncoder:
             raise ValueError(f"unknown norm {norm!r}; valid: {', '.join(NORMALISATIONS)}")
         if not isinstance(batch_size, int) or batch_size < 1:
             raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
-        self._session = _open_session(self.path, threads)
+        self._session = _open_session(self.path, SessionSettings(threads=threads))
         self._input = self._pick(self._session.get_inputs(), input, "input")
         self._output = self._pick(self._session.get_outputs(), output, "output").name
         shape = list(self._input.shape)
@@ -258,6 +309,15 @@ class OnnxEncoder:
         self.n_tokens = probe.shape[1] if probe.ndim == 3 else None
         self.dim = int(self._features(probe).shape[1])
         self.name = name or f"onnx:{self.path.resolve()}[{pooling},size={self.size[0]}x{self.size[1]},norm={norm}]"
+
+    def reopen(self, settings: SessionSettings) -> None:
+        """Run the model from now on with other onnxruntime ``settings`` (``bench`` compares them).
+
+        Other optimisation levels may change the features in their last bits;
+        the experiment's encoders keep the defaults.
+        """
+        self._session = _open_session(self.path, settings)
+        self.threads = settings.threads
 
     def _pick(self, nodes: list[Any], wanted: str | None, kind: str) -> Any:
         if wanted is None:
