@@ -1,43 +1,26 @@
-"""Benchmark the body side: render ms per frame, IK success rate and ms per target.
+"""Benchmark the body side: ``mirror-imitation bench`` for every body (render, phases 1 and 2), then IK.
 
-    python benchmarks/bench_body.py --out benchmarks/results/body.json
+    PYTHONPATH=src python benchmarks/bench_body.py --out benchmarks/results/body.json [--targets N]
 
-Timings are medians of repeats; compare them within one run (the machine is shared).
+The rendering and the phases are timed by ``mirror-imitation bench`` (see
+:mod:`mirror_imitation.apps.bench`) with a cheap encoder, so the bodies are
+what differs; the inverse kinematics, which the bench does not time, is
+measured here and added to its JSON. Compare numbers within one run (the machine is shared).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import time
 from pathlib import Path
 
 import numpy as np
 
 from mirror_imitation import fileio
+from mirror_imitation.cli import main as cli_main
 from mirror_imitation.core.joints import PAPER_RANGES_DEG
 from mirror_imitation.core.kinematics import ArmKinematics
-from mirror_imitation.posture.codec import PostureCodec
-from mirror_imitation.sim.pybullet_icub import PyBulletICub as Robot
-from mirror_imitation.sim.scene import Camera
-
-
-def bench_render(frames: int) -> dict[str, float]:
-    """ms per rendered 224x224 frame (front view and mirror view) at random decoded postures."""
-    codec = PostureCodec.default()
-    postures = codec.decode(np.random.default_rng(0).uniform(-1, 1, (frames, 2)))
-    result = {}
-    for label, camera in (("front", Camera()), ("mirror", Camera(mirror=True))):
-        with Robot(camera=camera) as robot:
-            times = []
-            for p in postures:
-                robot.set_posture(p)
-                t0 = time.perf_counter()
-                robot.render()
-                times.append((time.perf_counter() - t0) * 1000)
-        result[f"render_{label}_ms_median"] = round(statistics.median(times), 2)
-    return result
 
 
 def bench_ik(n: int) -> dict[str, float]:
@@ -66,19 +49,28 @@ def bench_ik(n: int) -> dict[str, float]:
 
 
 def main() -> None:
+    """Run the bench for the bodies, then time the IK and add it to the bench's JSON."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="benchmarks/results/body.json")
     parser.add_argument("--frames", type=int, default=50)
     parser.add_argument("--targets", type=int, default=5000)
     args = parser.parse_args()
-    result = {
-        "load_at_start": os.getloadavg()[0],
-        **bench_render(args.frames),
-        **bench_ik(args.targets),
-        "load_at_end": os.getloadavg()[0],
-    }
-    fileio.write_json(Path(args.out), result)
-    for k, v in result.items():
+    bench = [
+        "bench",
+        "--out",
+        args.out,
+        "--encoders",
+        "pixels:16",
+        "--frames",
+        str(args.frames),
+        "--run-preset",
+        "none",
+    ]
+    if cli_main(bench) != 0:
+        raise SystemExit(1)
+    ik = bench_ik(args.targets)
+    fileio.write_json(Path(args.out), {**fileio.read_json(args.out), "ik": ik, "load_at_end": os.getloadavg()[0]})
+    for k, v in ik.items():
         print(f"{k:34s} {v}")
 
 

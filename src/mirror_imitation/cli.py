@@ -156,8 +156,23 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     from mirror_imitation.apps.bench import BenchConfig, options_from_lists, run_bench, table, write_bench
 
     lists = {k: getattr(args, k) for k in ("bodies", "encoders", "batch_sizes", "workers", "rules")}
-    numbers = {k: getattr(args, k) for k in ("frames", "repeats", "images", "t") if getattr(args, k) is not None}
-    config = BenchConfig(**options_from_lists(lists), **numbers, **({"pooling": args.pooling} if args.pooling else {}))
+    names = ("frames", "twin_postures", "repeats", "images", "t", "run_workers")
+    numbers = {k: getattr(args, k) for k in names if getattr(args, k) is not None}
+    run: dict[str, object] = {}
+    if args.run_preset is not None:
+        if args.run_preset != "none" and args.run_preset not in PRESETS:
+            raise ValueError(
+                f"--run-preset {args.run_preset!r} is no preset; choose one of {', '.join(PRESETS)} or none"
+            )
+        run["run_preset"] = None if args.run_preset == "none" else args.run_preset
+    if args.run_n_test is not None:
+        run["run_overrides"] = {"n_test": args.run_n_test}
+    config = BenchConfig(
+        **options_from_lists(lists),
+        **numbers,
+        **run,  # type: ignore[arg-type]
+        **({"pooling": args.pooling} if args.pooling else {}),
+    )
     out = Path(args.out)
     if out.is_dir():
         raise ValueError(f"--out {out} is a folder; name a .json file")
@@ -556,21 +571,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_encode)
 
     p = sub.add_parser(
-        "bench", parents=[common], help="time every stage (render, encode, value, query, decode, phase 1) to JSON"
+        "bench",
+        parents=[common],
+        help="time every stage (render, encode, phase 1, phase 2, a whole run) against the compute limit, to JSON",
     )
     p.add_argument("--out", default="bench.json", help="output JSON file (default bench.json)")
-    p.add_argument("--bodies", default=None, help="body backends, comma-separated (default pybullet-icub)")
+    p.add_argument("--bodies", default=None, help="body backends, comma-separated (default: every installed one)")
     p.add_argument(
-        "--encoders", default=None, help="encoders, comma-separated (default dinov2-vits14,dinov2-vits14-int8)"
+        "--encoders",
+        default=None,
+        help="encoders, comma-separated (default: every registered one without an argument, and the presets')",
     )
     p.add_argument("--pooling", default=None, help="ViT pooling of the encoders (default cls)")
     p.add_argument("--batch-sizes", default=None, help="encoder batch sizes, comma-separated (default 1,8)")
-    p.add_argument("--workers", default=None, help="render worker counts of phase 1, comma-separated (default 0,1)")
+    p.add_argument(
+        "--workers", default=None, help="render worker counts of phases 1 and 2, comma-separated (default 0,1)"
+    )
     p.add_argument("--rules", default=None, help="association rules to time a query of (default dot,cosine)")
     p.add_argument("--frames", type=int, default=None, help="phase-1 frames per measurement (default 48)")
+    p.add_argument("--twin-postures", type=int, default=None, help="phase-2 postures per measurement (default 24)")
     p.add_argument("--images", type=int, default=None, help="images (and postures) per stage measurement (default 8)")
     p.add_argument("--repeats", type=int, default=None, help="interleaved rounds; the median is kept (default 3)")
     p.add_argument("--t", type=int, default=None, help="pairs in the memory when a query is timed (default 100)")
+    p.add_argument(
+        "--run-preset", default=None, help="the preset of the whole run measured (default paper; none: no run)"
+    )
+    p.add_argument("--run-n-test", type=int, default=None, help="held-out postures of that run (default: the preset's)")
+    p.add_argument("--run-workers", type=int, default=None, help="render workers of that run (default 1)")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("run", parents=[common], help="run the whole experiment: mirror phase, twin phase, NMAE")

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from mirror_imitation.apps.bench import BenchConfig, parse_list, vit_gmac
+from mirror_imitation.apps.bench import BenchConfig, parse_list
+from mirror_imitation.apps.bench_limits import vit_gmac
 from mirror_imitation.apps.run import run_experiment
 from mirror_imitation.cli import main
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -42,6 +43,7 @@ def test_bench_writes_every_stage_for_every_option(tmp_path: Path, capsys: pytes
     out = tmp_path / "bench.json"
     argv = ["bench", "--out", str(out), "--encoders", "pixels:16,dinov2-vits14", "--batch-sizes", "1,2"]
     argv += ["--workers", "0,1", "--frames", "4", "--images", "2", "--repeats", "1", "--t", "10", "-q"]
+    argv += ["--bodies", "pybullet-icub", "--twin-postures", "3", "--run-preset", "best", "--run-n-test", "2"]
     assert main(argv) == 0
     data = json.loads(out.read_text())
     assert data["limits"]["ort_fp32_gflops"] > 0 and data["limits"]["ort_int8_gops"] > 0
@@ -53,8 +55,21 @@ def test_bench_writes_every_stage_for_every_option(tmp_path: Path, capsys: pytes
     assert vit["gmac"] == pytest.approx(6.12, abs=0.01)
     assert vit["ratio_to_limit"] == pytest.approx(vit["ms_per_image"] / vit["limit_ms"])
     assert data["value_ms"] > 0 and data["decode_ms"] > 0 and {q["rule"] for q in data["query"]} == {"dot", "cosine"}
-    phase1 = {(r["encoder"], r["render_workers"]): r["frames_per_s"] for r in data["phase1"]}
-    assert len(phase1) == 4 and min(phase1.values()) > 0
+    phase1 = {(r["encoder"], r["render_workers"]): r for r in data["phase1"]}
+    assert len(phase1) == 4 and min(r["frames_per_s"] for r in phase1.values()) > 0
+    row = phase1["dinov2-vits14", 1]
+    assert row["limit_ms"] == vit["limit_ms"] and phase1["pixels:16", 0]["ratio_to_limit"] is None
+    assert row["ratio_to_limit"] == pytest.approx(
+        row["frames"] / row["frames_per_s"] / (row["frames"] * vit["limit_ms"] / 1e3)
+    )
+    phase2 = {(r["encoder"], r["render_workers"]): r for r in data["phase2"]}
+    assert len(phase2) == 4 and phase2["dinov2-vits14", 0]["postures"] == 3
+    assert phase2["dinov2-vits14", 0]["ratio_to_limit"] > 0
+    sessions = {r["settings"]: r for r in data["sessions"]}
+    assert sessions["threads=auto,opt=all,arena,sequential"]["same_keys"] and len(sessions) >= 5
+    run = data["run"]
+    assert run["preset"] == "best" and run["twin_postures"] == 2 + 8 and run["wall_s"] > run["phase1_s"] > 0
+    assert run["ratio_to_limit"] is None  # best encodes pixels: no multiply-adds counted
     assert len(data["machine"]["load_before"]) == 3 and len(data["machine"]["load_after"]) == 3
     assert "frames/s" in capsys.readouterr().out
 
