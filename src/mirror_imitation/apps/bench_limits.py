@@ -11,6 +11,7 @@ products at the best rate, and a stage that does nothing else.
 
 from __future__ import annotations
 
+import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
