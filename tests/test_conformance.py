@@ -32,7 +32,7 @@ def test_every_rule_conforms(name: str) -> None:
 @pytest.mark.parametrize("name", POOLINGS.names())
 def test_every_pooling_gives_one_vector_per_image(name: str) -> None:
     tokens = np.random.default_rng(0).normal(size=(3, 1 + 16, 5)).astype(np.float32)
-    spec = f"{name}:2" if "arg" in POOLINGS.get(name).accepts else name
+    spec = f"{name}:2" if POOLINGS.get(name).accepts.arg is not None else name
     out = pool_tokens(tokens, spec)
     assert out.ndim == 2 and out.shape[0] == 3 and np.isfinite(out).all()
 
@@ -68,8 +68,8 @@ def test_the_checks_say_what_to_fix() -> None:
 
 
 def test_check_body_catches_a_wrong_robot_mask() -> None:
+    from mirror_imitation.sim.camera import Camera
     from mirror_imitation.sim.pybullet_icub import PyBulletICub
-    from mirror_imitation.sim.scene import Camera
 
     class EverythingIsRobot(PyBulletICub):
         def render_with_mask(self) -> tuple[np.ndarray, np.ndarray]:

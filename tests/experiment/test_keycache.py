@@ -113,7 +113,7 @@ def test_a_twin_recording_without_a_test_set_is_made_again(
     keycache.write_twin(config, keycache.TwinRecording({"showcase": keys["showcase"]}))
     with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
         assert _metrics(config, tmp_path / "again", cache=True) == plain
-    assert keycache.twin_path(config).name in caplog.text and "incomplete" in caplog.text
+    assert keycache.twin_path(config).name in caplog.text and "lacks the keys of the test set" in caplog.text
 
 
 def test_a_cache_that_cannot_be_written_is_left_out_with_one_warning(

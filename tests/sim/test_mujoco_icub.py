@@ -11,7 +11,8 @@ import pytest
 from mirror_imitation.cli import main
 from mirror_imitation.core.joints import PAPER_RANGES_DEG
 from mirror_imitation.sim import BODIES, check_body, make_body
-from mirror_imitation.sim.scene import Appearance, Camera, parse_color
+from mirror_imitation.sim.appearance import Appearance, parse_color
+from mirror_imitation.sim.camera import Camera
 
 needs_mujoco = pytest.mark.skipif(
     importlib.util.find_spec("mujoco") is None,
@@ -26,7 +27,7 @@ def _silhouette(image: np.ndarray) -> np.ndarray:
 
 
 def test_mujoco_is_registered() -> None:
-    assert "mujoco-icub" in BODIES and BODIES.get("mujoco-icub").accepts["extra"] == "mujoco"
+    assert "mujoco-icub" in BODIES and BODIES.get("mujoco-icub").accepts.extra == "mujoco"
 
 
 def test_a_missing_extra_gives_one_line_naming_it(monkeypatch: pytest.MonkeyPatch, capsys, tmp_path) -> None:

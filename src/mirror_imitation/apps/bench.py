@@ -60,7 +60,7 @@ def default_encoders() -> tuple[str, ...]:
     """Every registered encoder that takes no argument, and every encoder spec a preset names."""
     from mirror_imitation.experiment.config import PRESETS
 
-    names = {name for name in ENCODERS if not ENCODERS.get(name).accepts.get("needs_arg")}
+    names = {name for name in ENCODERS if not ENCODERS.get(name).accepts.needs_arg}
     names |= {str(p["encoder"]) for p in PRESETS.values() if "encoder" in p}
     return tuple(sorted(names))
 

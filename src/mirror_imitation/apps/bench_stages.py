@@ -30,7 +30,8 @@ from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.perception.vit_onnx import OnnxEncoder, SessionSettings
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import make_body
-from mirror_imitation.sim.scene import Appearance, Camera
+from mirror_imitation.sim.appearance import Appearance
+from mirror_imitation.sim.camera import Camera
 
 SESSION_SETTINGS = (
     SessionSettings(),

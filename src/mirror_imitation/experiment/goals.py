@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mirror_imitation.core.joints import RANGE_SPAN_DEG, as_postures
+from mirror_imitation.core.joints import N_DOF, RANGE_SPAN_DEG, as_postures
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body
-from mirror_imitation.sim.motion import check_step, joint_path
+from mirror_imitation.sim.motion import check_step, joint_steps
 
 GOAL_KINDS = ("latent", "postures", "cover")
 """How a :class:`GoalChooser` picks goals."""
@@ -134,9 +134,14 @@ class BabblingPolicy:
         ``path="latent"`` decodes the straight latent segment from the previous
         goal (the first movement, from the rest pose, is always a joint-space one).
         """
+        postures = list(self.moves(here, previous, goal))
+        return np.stack(postures) if postures else np.zeros((0, N_DOF))
+
+    def moves(self, here: np.ndarray, previous: np.ndarray | None, goal: BabblingGoal) -> Iterator[np.ndarray]:
+        """The postures of :meth:`waypoints` one at a time: a consumer that stops early pays only for those taken."""
         if self.path == "latent" and previous is not None:
-            return latent_path(self.codec, previous, goal.latent, self.step_deg)
-        return joint_path(here, goal.posture, self.step_deg)
+            return iter(latent_path(self.codec, previous, goal.latent, self.step_deg))
+        return joint_steps(here, goal.posture, self.step_deg)
 
 
 def latent_path(
@@ -168,9 +173,10 @@ def babble(body: Body, policy: BabblingPolicy) -> Iterator[np.ndarray]:
     previous: np.ndarray | None = None
     while True:
         goal = policy.chooser.next(body.posture)
-        postures = policy.waypoints(body.posture, previous, goal)
-        for posture in postures:
+        moved = False
+        for posture in policy.moves(body.posture, previous, goal):
+            moved = True
             yield body.set_posture(posture)
-        if len(postures) == 0:
+        if not moved:
             yield body.posture
         previous = goal.latent

@@ -26,7 +26,7 @@ import json
 import logging
 import tempfile
 import zipfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import closing
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -38,7 +38,8 @@ from mirror_imitation import __version__, fileio
 from mirror_imitation.core.joints import N_DOF
 from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig, without_later_defaults
 from mirror_imitation.experiment.frames import Frame
-from mirror_imitation.sim.scenes import Scene, background_kind, parse_scene
+from mirror_imitation.sim.backdrop import WALL_VERSION, background_kind
+from mirror_imitation.sim.scene import Scene, parse_scene, twin_look
 
 log = logging.getLogger(__name__)
 
@@ -104,6 +105,9 @@ def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
         phase2["scene"] = scene
     if background_kind(config.phase2.background) == "file":
         phase2["background"] = Scene(background=config.phase2.background).fingerprint()
+    seen = twin_look(parse_scene(config.phase2.scene), config.phase2.color, config.phase2.background)[1]
+    if background_kind(config.phase2.background) != "color" and seen.world_backdrop:
+        phase2["backdrop"] = f"world-{WALL_VERSION}"  # the photo of --background is a wall in the world
     return {
         "kind": "twin",
         "format": FORMAT_VERSION,
@@ -169,7 +173,7 @@ def twin_path(config: ExperimentConfig) -> Path:
 
 
 def _rejected(path: Path, why: str) -> None:
-    log.warning("the recording %s is %s; recording it again", path, why)
+    log.warning("the recording %s %s; recording it again", path, why)
 
 
 def _read(path: Path, spec: dict[str, Any]) -> dict[str, np.ndarray] | None:
@@ -180,10 +184,10 @@ def _read(path: Path, spec: dict[str, Any]) -> dict[str, np.ndarray] | None:
         with np.load(path, allow_pickle=False) as z:
             data = {k: np.array(z[k]) for k in z.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        _rejected(path, f"damaged ({err})")
+        _rejected(path, f"is damaged ({err})")
         return None
     if "spec" not in data or str(data["spec"]) != _spec_text(spec):
-        _rejected(path, "not the one its name stands for (its stored spec differs: a foreign file)")
+        _rejected(path, "is not the one its name stands for (its stored spec differs: a foreign file)")
         return None
     return data
 
@@ -192,27 +196,32 @@ def _finite(*arrays: np.ndarray) -> bool:
     return all(a.dtype.kind == "f" and bool(np.isfinite(a).all()) for a in arrays)
 
 
-def _stream_problem(data: dict[str, np.ndarray], key_dim: int | None, encoder: str | None) -> str | None:
-    """What is wrong with a stream recording's arrays, or ``None``."""
+def _stream_problem(data: Mapping[str, np.ndarray], key_dim: int | None, encoder: str | None) -> str | None:
+    """What makes a loaded stream file unusable (said after "the recording PATH"), or ``None``."""
     missing = [k for k in ("postures", "values", "keys", "encoder") if k not in data]
     if missing:
-        return f"incomplete (no {', '.join(missing)})"
-    p, v, k = data["postures"], data["values"], data["keys"]
-    if p.ndim != 2 or p.shape[1] != N_DOF or v.ndim != 2 or k.ndim != 2 or not len(p) == len(v) == len(k):
-        return f"malformed (postures {p.shape}, values {v.shape}, keys {k.shape})"
-    if key_dim is not None and k.shape[1] != key_dim:
-        return f"made with keys of width {k.shape[1]}, not {key_dim}"
+        return f"lacks {', '.join(missing)}"
+    postures, values, keys = data["postures"], data["values"], data["keys"]
+    if postures.ndim != 2 or postures.shape[1] != N_DOF:
+        return f"holds postures of shape {postures.shape}, not (N, {N_DOF})"
+    n = len(postures)
+    for name, array in (("values", values), ("keys", keys)):
+        if array.ndim != 2 or len(array) != n:
+            return f"holds {name} of shape {array.shape} for {n} postures"
+    if key_dim is not None and keys.shape[1] != key_dim:
+        return f"holds keys of width {keys.shape[1]}, but its encoder makes keys of width {key_dim}"
     if encoder is not None and str(data["encoder"]) != encoder:
-        return f"made by encoder {str(data['encoder'])!r}, not {encoder!r}"
-    if not _finite(p, v, k):
-        return "damaged (values that are not finite numbers)"
+        return f"was made by encoder {str(data['encoder'])!r}, not {encoder!r}"
+    if not _finite(postures, values, keys):
+        return "is damaged (it holds numbers that are not finite)"
     return None
 
 
 def load_stream(
-    config: ExperimentConfig, at_least: int = 0, *, key_dim: int | None = None, encoder: str | None = None
+    config: ExperimentConfig, at_least: int = 0, key_dim: int | None = None, *, encoder: str | None = None
 ) -> StreamRecording | None:
-    """The cached stream recording of a config if it is sound and holds at least ``at_least`` frames."""
+    """The cached stream recording of a config if it is sound (keys ``key_dim`` wide and made by
+    ``encoder``, when given) and holds at least ``at_least`` frames."""
     path = stream_path(config)
     data = _read(path, stream_spec(config))
     if data is None:
@@ -238,28 +247,39 @@ def write_stream(config: ExperimentConfig, recording: StreamRecording) -> None:
     )
 
 
-def load_twin(
-    config: ExperimentConfig, sizes: dict[str, int] | None = None, key_dim: int | None = None
-) -> TwinRecording | None:
-    """The cached twin keys of a config's test sets, if recorded and sound.
+def _twin_problem(keys: Mapping[str, np.ndarray], shown: Mapping[str, int] | None, key_dim: int | None) -> str | None:
+    """What makes a loaded twin file unusable for test sets of ``shown`` postures each (by set key), or ``None``."""
+    if not keys:
+        return "holds no keys"
+    for name, array in keys.items():
+        if array.ndim != 2:
+            return f"holds keys/{name} of shape {array.shape}, not (N, width)"
+        if key_dim is not None and array.shape[1] != key_dim:
+            return f"holds keys/{name} of width {array.shape[1]}, but its encoder makes keys of width {key_dim}"
+        if not _finite(array):
+            return f"is damaged (keys/{name} holds numbers that are not finite)"
+    widths = {array.shape[1] for array in keys.values()}
+    if len(widths) > 1:
+        return f"holds keys of several widths {sorted(widths)}"
+    for name, n in (shown or {}).items():
+        if name not in keys:
+            return f"lacks the keys of the test set {name!r}"
+        if len(keys[name]) != n:
+            return f"holds {len(keys[name])} keys for the test set {name!r} of {n} postures"
+    return None
 
-    ``sizes`` (set key -> postures shown) and ``key_dim``, when given, are
-    checked: a recording without one of the sets, or of other shapes, is recorded again.
-    """
+
+def load_twin(
+    config: ExperimentConfig, shown: Mapping[str, int] | None = None, key_dim: int | None = None
+) -> TwinRecording | None:
+    """The cached twin keys of a config's test sets, if recorded and sound (and, when given, for test
+    sets of ``shown`` postures each, by set key, with keys ``key_dim`` wide)."""
     path = twin_path(config)
     data = _read(path, twin_spec(config))
     if data is None:
         return None
     keys = {k.removeprefix("keys/"): v for k, v in data.items() if k.startswith("keys/")}
-    problem = None
-    if not keys or any(v.ndim != 2 or not _finite(v) for v in keys.values()):
-        problem = "malformed (no keys, or keys that are not finite (N, n) arrays)"
-    elif sizes is not None and (missing := [s for s in sizes if s not in keys]):
-        problem = f"incomplete (no keys for {', '.join(missing)})"
-    elif sizes is not None and any(len(keys[s]) != n for s, n in sizes.items()):
-        problem = "of other test sets (their sizes differ)"
-    elif key_dim is not None and any(v.shape[1] != key_dim for v in keys.values()):
-        problem = f"made with keys of another width than {key_dim}"
+    problem = _twin_problem(keys, shown, key_dim)
     if problem is not None:
         _rejected(path, problem)
         return None
@@ -316,7 +336,7 @@ class StreamFrames:
     def __init__(self, config: ExperimentConfig, key_dim: int, encoder: str) -> None:
         self.config = config
         self.encoder = encoder
-        self.recorded = load_stream(config, key_dim=key_dim, encoder=encoder)
+        self.recorded = load_stream(config, 0, key_dim, encoder=encoder)
         self.new: list[Frame] = []
         self.reused = 0
 
@@ -325,8 +345,12 @@ class StreamFrames:
         stream, used = start(), 0
         if self.recorded is not None:
             used = min(len(self.recorded), limit)
-            if not self._matches(stream, used):
-                _rejected(stream_path(self.config), "not the recording of this stream (its postures differ)")
+            differs = self._first_difference(stream, used)
+            if differs is not None:
+                _rejected(
+                    stream_path(self.config),
+                    f"does not match its babbling stream from frame {differs} on (made by another version?)",
+                )
                 self.recorded, used = None, 0
                 stream = start()
         self.reused = used
@@ -340,11 +364,14 @@ class StreamFrames:
                 self.new.append(frame)
                 yield frame
 
-    def _matches(self, stream: Iterator[np.ndarray], n: int) -> bool:
-        """Walk ``stream`` through the first ``n`` recorded frames; whether its postures are the recorded ones."""
+    def _first_difference(self, stream: Iterator[np.ndarray], n: int) -> int | None:
+        """Walk ``stream`` through the first ``n`` recorded frames; the first frame whose posture differs, if any."""
         step = 2 if self.config.phase1.flip else 1
         postures = self.recorded.postures  # type: ignore[union-attr]
-        return all(np.array_equal(next(stream, None), postures[i]) for i in range(0, n, step))
+        for i in range(0, n, step):
+            if not np.array_equal(next(stream, None), postures[i]):
+                return i
+        return None
 
     def recording(self) -> StreamRecording | None:
         """The recorded frames with the new ones after them (whole flip pairs only), or ``None`` if nothing new."""

@@ -4,12 +4,13 @@ Each :class:`PyBulletICub` owns one PyBullet DIRECT client (no display, no
 physics steps) holding one iCub loaded from the icub-models URDF with its
 base fixed. Postures are set with ``resetJointState``: exact and instant.
 Only the paper's 10 arm joints move; every other joint stays at 0. Its
-:class:`~mirror_imitation.sim.scene.Camera` renders RGB uint8 images with
+:class:`~mirror_imitation.sim.camera.Camera` renders RGB uint8 images with
 PyBullet's software renderer, deterministically (the same posture gives the
 same pixels); ``mirror=True`` flips the image left-right, which is what a
-real mirror shows. A :class:`~mirror_imitation.sim.scenes.Scene` adds a
-photo background (composited off the robot with PyBullet's segmentation
-mask), lighting, camera jitter, occlusion and sensor noise. Registered in :data:`mirror_imitation.sim.BODIES` as
+real mirror shows. A :class:`~mirror_imitation.sim.scene.Scene` adds a
+photo background (a textured wall behind the robot, or composited off the
+robot with PyBullet's segmentation mask), lighting, camera jitter,
+occlusion and sensor noise. Registered in :data:`mirror_imitation.sim.BODIES` as
 ``pybullet-icub``.
 """
 
@@ -27,9 +28,12 @@ import numpy as np
 from mirror_imitation import fileio
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
+from mirror_imitation.sim.appearance import ICUB_RED, Appearance
+from mirror_imitation.sim.backdrop import default_wall, texture_file
 from mirror_imitation.sim.base import ClosesItself
-from mirror_imitation.sim.scene import ICUB_RED, Appearance, Camera
-from mirror_imitation.sim.scenes import Scene, ScenePainter
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.painter import ScenePainter
+from mirror_imitation.sim.scene import Scene
 
 log = logging.getLogger(__name__)
 
@@ -52,11 +56,12 @@ def _quiet_fds() -> Iterator[None]:
             os.close(fd)
 
 
-def _colored_urdf(color: tuple[float, float, float], *, rebuild: bool = False) -> Path:
+def _colored_urdf(color: tuple[float, float, float]) -> Path:
     """The iCub URDF with its red cover material recoloured, cached by colour.
 
-    A cached file that is not a whole URDF (a crash or a full disk cut it) is
-    written again; ``rebuild`` forces that.
+    The cached file is compared with what it must hold, byte for byte, before
+    PyBullet reads it: one damaged anywhere (a crash, a full disk, an edit) is
+    written again first.
     """
     src = urdf_path()
     if np.allclose(color, ICUB_RED, atol=1e-4):
@@ -64,25 +69,24 @@ def _colored_urdf(color: tuple[float, float, float], *, rebuild: bool = False) -
     rgba = 'rgba="{:.4f} {:.4f} {:.4f} 1"'.format(*color)
     tag = hashlib.sha256(f"{src}|{rgba}".encode()).hexdigest()[:10]
     dest = fileio.cache_dir() / "urdf" / f"icub-{tag}.urdf"
-    if dest.is_file() and not rebuild and not _whole_urdf(dest):
+    text = src.read_text(encoding="utf-8")
+    if _RED_RGBA_TEXT not in text:
+        raise RuntimeError(f"{src} has no red cover material to recolour; is icub-models==3.2.0 installed?")
+    # PyBullet resolves package:// only next to the URDF, so point the meshes at their absolute path.
+    data = text.replace(_RED_RGBA_TEXT, rgba).replace("package://", src.parents[3].as_posix() + "/").encode("utf-8")
+    if _holds(dest, data):
+        return dest
+    if dest.exists():
         log.warning("the cached recoloured URDF %s is damaged; writing it again", dest)
-        rebuild = True
-    if rebuild or not dest.is_file():
-        text = src.read_text(encoding="utf-8")
-        if _RED_RGBA_TEXT not in text:
-            raise RuntimeError(f"{src} has no red cover material to recolour; is icub-models==3.2.0 installed?")
-        # PyBullet resolves package:// only next to the URDF, so point the meshes at their absolute path.
-        text = text.replace(_RED_RGBA_TEXT, rgba).replace("package://", src.parents[3].as_posix() + "/")
-        fileio.write_bytes(dest, text.encode("utf-8"))
+    fileio.check_cache_writable(dest, "the recoloured iCub URDF")
+    fileio.write_bytes(dest, data)
     return dest
 
 
-def _whole_urdf(path: Path) -> bool:
-    """Whether ``path`` ends with the closing ``</robot>`` tag of a URDF."""
+def _holds(path: Path, data: bytes) -> bool:
+    """Whether file ``path`` holds exactly ``data``."""
     try:
-        with path.open("rb") as f:
-            f.seek(max(0, path.stat().st_size - 64))
-            return f.read().rstrip().endswith(b"</robot>")
+        return path.is_file() and path.stat().st_size == len(data) and path.read_bytes() == data
     except OSError:
         return False
 
@@ -123,23 +127,37 @@ class PyBulletICub(ClosesItself):
         self._joints = [index[n] for n in JOINT_NAMES]
         self._posture = REST_POSTURE.copy()
         self._view, self._projection = self._matrices(camera)
+        texture = None if self._painter is None else self._painter.wall_texture()
+        if texture is not None:
+            self._add_wall(texture)
         self.set_posture(REST_POSTURE)
 
+    def _add_wall(self, texture: np.ndarray) -> None:
+        """Put the scene's photo on a wall behind the robot (see :mod:`mirror_imitation.sim.backdrop`)."""
+        pb, cid = self._pb, self._client
+        corners = default_wall().corners.tolist()
+        shape = pb.createVisualShape(
+            pb.GEOM_MESH,
+            vertices=corners,
+            indices=[0, 2, 1, 0, 3, 2],  # wound so that the side facing the camera is drawn
+            uvs=[[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]],  # PyBullet's v runs up the image
+            normals=[[-1.0, 0.0, 0.0]] * 4,
+            physicsClientId=cid,
+        )
+        wall = pb.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, physicsClientId=cid)
+        image = pb.loadTexture(str(texture_file(texture)), physicsClientId=cid)
+        pb.changeVisualShape(wall, -1, textureUniqueId=image, rgbaColor=[1, 1, 1, 1], physicsClientId=cid)
+
     def _load(self, pb: object, path: Path) -> int:
-        """Load the URDF; a cached recoloured file that PyBullet cannot read is written again once."""
+        """Load the URDF (a recoloured one was checked whole by :func:`_colored_urdf`)."""
         flags = self._pb.URDF_MERGE_FIXED_LINKS
         try:
             with _quiet_fds():
                 return int(self._pb.loadURDF(str(path), useFixedBase=True, flags=flags, physicsClientId=self._client))
         except self._pb.error as err:
-            if path == urdf_path():
-                raise RuntimeError(
-                    f"PyBullet cannot load the iCub URDF {path} ({err}); reinstall icub-models==3.2.0"
-                ) from err
-            log.warning("PyBullet cannot load the cached URDF %s (%s); writing it again", path, err)
-            fresh = _colored_urdf(self.appearance.color, rebuild=True)
-            with _quiet_fds():
-                return int(self._pb.loadURDF(str(fresh), useFixedBase=True, flags=flags, physicsClientId=self._client))
+            raise RuntimeError(
+                f"PyBullet cannot load the iCub URDF {path} ({err}); reinstall icub-models==3.2.0"
+            ) from err
 
     def _matrices(self, cam: Camera) -> tuple[list[float], list[float]]:
         eye = np.add(cam.eye, cam.offset).tolist()
