@@ -20,11 +20,6 @@ from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.pybullet_icub import PyBulletICub
 
 
-@pytest.fixture(scope="module")
-def codec() -> PostureCodec:
-    return PostureCodec.default()
-
-
 def _policy(codec: PostureCodec, seed: int, step_deg: float) -> BabblingPolicy:
     return BabblingPolicy(GoalChooser(codec, np.random.default_rng(seed)), step_deg)
 

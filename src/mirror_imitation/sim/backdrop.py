@@ -31,6 +31,7 @@ from __future__ import annotations
 import hashlib
 import io
 import math
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -115,11 +116,17 @@ def wall_texture(tile: np.ndarray) -> np.ndarray:
 
 
 def texture_file(texture: np.ndarray) -> Path:
-    """The texture as a PNG file in the cache, named by its content; written once (atomically)."""
+    """The texture as a PNG file in the cache, named by its content; written once (atomically).
+
+    A cache that cannot be written (read-only) gives the system's temporary folder instead.
+    """
     from PIL import Image
 
     digest = hashlib.sha256(repr(texture.shape).encode() + texture.tobytes()).hexdigest()[:20]
-    path = fileio.cache_dir() / "backdrops" / f"{digest}.png"
+    folder = fileio.cache_dir() / "backdrops"
+    if not (folder / f"{digest}.png").is_file() and not fileio.writable(folder):
+        folder = Path(tempfile.gettempdir()) / "mirror-imitation-backdrops"
+    path = folder / f"{digest}.png"
     if not path.is_file():
         buffer = io.BytesIO()
         Image.fromarray(texture).save(buffer, format="PNG")
@@ -152,7 +159,7 @@ def background_kind(background: str) -> str:
 
 def read_image_file(path: str) -> np.ndarray:
     """An image file as (H, W, 3) uint8 RGB; a one-line error if it is missing or not an image."""
-    from PIL import Image, UnidentifiedImageError
+    from PIL import UnidentifiedImageError
 
     p = Path(path).expanduser()
     if not p.is_file():
@@ -160,8 +167,10 @@ def read_image_file(path: str) -> np.ndarray:
             f"background image file not found: {path!r} (give an existing image file or a photo name)"
         )
     try:
-        with Image.open(p) as im:
+        with fileio.open_image(p) as im:
             return np.asarray(im.convert("RGB"), dtype=np.uint8)
+    except fileio.ImageTooLarge:
+        raise
     except (UnidentifiedImageError, OSError, ValueError) as err:
         raise ValueError(f"background file {path!r} is not an image PIL can read ({err.__class__.__name__})") from err
 
