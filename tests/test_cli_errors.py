@@ -131,7 +131,7 @@ def test_the_frame_cap_bounds_the_finest_step(tmp_path: Path, capsys, postures: 
         (["--t", "6000"], r"--max-frames"),
         (["--t", "1000000"], r"--t.*at most"),
         (["--body", "nope"], "unknown body backend"),
-        (["--twin-scene", "kitchen"], r"unknown scene 'kitchen'; scenes: clean, room, outdoor"),
+        (["--twin-scene", "kitchen"], r"unknown scene 'kitchen'; scenes: clean, cluttered, dim, outdoor, room, shaky"),
         (["--scene", "room:light=9"], r"phase1\.scene \(--scene\): scene light must be in \[0, 2\]"),
         (["--twin-scene", "room:background=lava"], r"unknown background 'lava'.*brick"),
         (["--twin-scene", "room:glow=1"], r"unknown scene key 'glow'.*; keys: background"),

@@ -223,6 +223,10 @@ class Registry(Generic[T]):
         self._read_entry_points()
         return sorted(self._entries)
 
+    def __getitem__(self, name: str) -> T:
+        """``registry[name]``: the same as :meth:`load`."""
+        return self.load(name)
+
     def __contains__(self, name: object) -> bool:
         if not isinstance(name, str):
             return False

@@ -49,7 +49,7 @@ def test_presets_and_overrides_parse() -> None:
 @pytest.mark.parametrize(
     "spec, message",
     [
-        ("kitchen", r"unknown scene 'kitchen'; scenes: clean, room, outdoor"),
+        ("kitchen", r"unknown scene 'kitchen'; scenes: clean, cluttered, dim, outdoor, room, shaky"),
         ("room:glow=1", r"unknown scene key 'glow'.*keys: background, color, light"),
         ("room:background=lava", r"unknown background 'lava'.*brick.*path of an image file"),
         ("room:light=5", r"scene light must be in \[0, 2\], got 5"),
@@ -240,3 +240,14 @@ def test_twin_look_lets_options_at_their_defaults_give_way_to_the_scene() -> Non
     appearance, seen = twin_look(parse_scene("clean"), TWIN_COLOR, "brick")  # a photo: the default colour under it
     assert appearance.background == parse_color(TWIN_BACKGROUND) and seen.background == "brick"
     assert seen.world_backdrop
+
+
+def test_the_named_scenes_are_a_registry_with_docs() -> None:
+    assert all(SCENES.get(name).doc for name in SCENES.names())
+    SCENES.register("lab", Scene(background="#808080", noise=0.02), doc="a grey lab wall")
+    try:
+        assert parse_scene("lab:light=0.7") == Scene(background="#808080", noise=0.02, light=0.7)
+    finally:
+        SCENES.unregister("lab")
+    with pytest.raises(ValueError, match="unknown scene 'lab'"):
+        parse_scene("lab")

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
+from mirror_imitation.registry import Registry
 from mirror_imitation.sim.appearance import Appearance, parse_color
 from mirror_imitation.sim.backdrop import WALL_VERSION, background_kind, read_image_file
 
@@ -174,17 +175,25 @@ class Scene:
         return data
 
 
-SCENES: dict[str, Scene] = {
-    "clean": Scene(),
-    "room": Scene(
-        background="#d9cdb8", light=0.8, ambient=0.5, light_az=50.0, light_el=35.0, noise=0.01, shift=0.01, roll=1.0
-    ),
-    "outdoor": Scene(background="grass", light=1.3, ambient=0.7, light_az=-30.0, light_el=70.0, noise=0.01),
-    "cluttered": Scene(background="coffee", occlusion=0.04, noise=0.01),
-    "dim": Scene(light=0.5, ambient=0.5, noise=0.03),
-    "shaky": Scene(shift=0.03, roll=3.0, zoom=0.05),
-}
-"""Named scenes; :func:`parse_scene` takes overrides on top of them."""
+SCENES: Registry[Scene] = Registry("scene", "mirror_imitation.scenes")
+"""The named scenes a spec ``name[:key=value,...]`` starts from (a package adds one through the
+entry-point group ``mirror_imitation.scenes``)."""
+SCENES.register("clean", Scene(), doc="the paper's look: a plain background; no lighting, noise, jitter or occlusion")
+SCENES.register(
+    "room",
+    Scene(background="#d9cdb8", light=0.8, ambient=0.5, light_az=50.0, light_el=35.0, noise=0.01, shift=0.01, roll=1.0),
+    doc="a beige wall, a lamp to the side, a little sensor noise and camera shake",
+)
+SCENES.register(
+    "outdoor",
+    Scene(background="grass", light=1.3, ambient=0.7, light_az=-30.0, light_el=70.0, noise=0.01),
+    doc="a grass photo behind the robot, bright light from above",
+)
+SCENES.register(
+    "cluttered", Scene(background="coffee", occlusion=0.04, noise=0.01), doc="a busy photo behind it, small occluders"
+)
+SCENES.register("dim", Scene(light=0.5, ambient=0.5, noise=0.03), doc="low light and more sensor noise")
+SCENES.register("shaky", Scene(shift=0.03, roll=3.0, zoom=0.05), doc="the camera shifts, rolls and zooms a little")
 
 _KEYS = tuple(f.name for f in fields(Scene))
 
