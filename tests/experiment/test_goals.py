@@ -9,11 +9,6 @@ from mirror_imitation.posture.codec import IdentityCodec, PostureCodec
 from mirror_imitation.sim.pybullet_icub import PyBulletICub
 
 
-@pytest.fixture(scope="module")
-def codec() -> PostureCodec:
-    return PostureCodec.default()
-
-
 def _stream(body: PyBulletICub, codec: PostureCodec, seed: int, step: float, path: str = "joint", **kw: object):
     chooser = GoalChooser(codec, np.random.default_rng(seed), **kw)  # type: ignore[arg-type]
     return babble(body, BabblingPolicy(chooser, step, path))
