@@ -26,7 +26,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "--render-workers",
         type=int,
         default=0,
-        help="processes that render phase 1 while the main one encodes (same results; default: %(default)s)",
+        help="processes that render (phase 1 and the twin) while the main one encodes (same results; default: %(default)s)",
     )
     p.add_argument(
         "--rerun",
@@ -89,6 +89,13 @@ def cmd_run(args: argparse.Namespace) -> None:
     print(f"results: {out}", file=sys.stderr)
     if args.render_workers < 0:
         raise ValueError(f"--render-workers must be 0 or more, got {args.render_workers}")
+    if args.resume is not None and args.no_cache:
+        print(
+            "note: --no-cache leaves out the key cache only; --resume still reuses the phase 1 saved in "
+            f"{out} if it is whole (to redo phase 1 without the cache, start a new run: "
+            f"--config {out / 'config.json'} --out NEW --no-cache)",
+            file=sys.stderr,
+        )
     result = run_experiment(
         config,
         out,
@@ -96,6 +103,7 @@ def cmd_run(args: argparse.Namespace) -> None:
         resume=args.resume is not None,
         render_workers=args.render_workers,
         rerun=args.rerun,
+        cache=not args.no_cache,
     )
     print(detail_line(result, out))
     print(summary_line(result, config))
@@ -105,4 +113,9 @@ def add_command(sub: argparse._SubParsersAction, parents: list[argparse.Argument
     """Add ``run`` to the subcommands ``sub``."""
     p = sub.add_parser("run", parents=parents, help="run the whole experiment: mirror phase, twin phase, NMAE")
     add_run_arguments(p)
+    p.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="neither read nor write the key cache (phase-1 frames and twin keys of earlier runs and studies)",
+    )
     p.set_defaults(func=cmd_run)

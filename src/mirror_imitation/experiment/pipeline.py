@@ -19,9 +19,11 @@ import numpy as np
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.calibration import calibrate
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.frames import Frame
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser, babble
-from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, run_phase1
-from mirror_imitation.experiment.phase2 import Imitation, TwinSource, imitate
+from mirror_imitation.experiment.keycache import StreamFrames, TwinRecording, load_twin, write_twin
+from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, observe_in, record_frames, run_phase1
+from mirror_imitation.experiment.phase2 import Imitation, answer, twin_keys_kept
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets, build_test_sets
 from mirror_imitation.perception import ImageEncoder, make_encoder
@@ -204,13 +206,27 @@ class Pipeline:
         return babble(learner, self.babbling_policy())
 
     def phase1(
-        self, learner: Body, memory: AssociativeMemory, sinks: Sequence[Sink] = (), render_workers: int = 0
+        self,
+        learner: Body,
+        memory: AssociativeMemory,
+        sinks: Sequence[Sink] = (),
+        render_workers: int = 0,
+        cache: bool = False,
     ) -> Phase1Record:
         """Babble at the mirror until ``memory`` is full (or the frame cap).
 
         ``render_workers`` > 0 renders in that many processes while this one
-        encodes: the same record bit for bit, sooner.
+        encodes: the same record bit for bit, sooner. With ``cache`` the frames
+        recorded in the key cache for this stream are replayed and only the
+        frames beyond them are rendered and encoded (then added to the cache):
+        the same record bit for bit.
         """
+        if cache:
+            frames = StreamFrames(self.config, self.encoder.dim, self.key_name)
+            source = self.stream_frames(learner, frames, self.config.phase1.max_frames, render_workers)
+            record = record_frames(source, memory, sinks, keep_keys=self.config.memory.calibrate == "frames")
+            frames.save()
+            return record
         return run_phase1(
             learner,
             self.stream_encoder(self.learner_focus(learner)),
@@ -226,23 +242,130 @@ class Pipeline:
             masks=self.focus.needs_masks,
         )
 
+    def stream_frames(
+        self, learner: Body, frames: StreamFrames, limit: int, render_workers: int = 0
+    ) -> Iterator[Frame]:
+        """Up to ``limit`` frames of the babbling stream: ``frames``' recorded ones, then new ones observed
+        (behind the focus fitted to this stream)."""
+        encoder = self.stream_encoder(self.learner_focus(learner))
+        start = learner.posture.copy()
+
+        def restart() -> Iterator[np.ndarray]:
+            learner.set_posture(start)
+            return self.babble(learner)
+
+        def observe(stream: Iterator[np.ndarray], n: int) -> Iterator[Frame]:
+            flip, backend = self.config.phase1.flip, self.config.body.backend
+            return observe_in(
+                learner,
+                encoder,
+                self.codec,
+                stream,
+                limit=n,
+                render_workers=render_workers,
+                backend=backend,
+                flip=flip,
+                masks=self.focus.needs_masks,
+            )
+
+        return frames.frames(restart, observe, limit)
+
     def for_phase2(self, memory: AssociativeMemory, record: Phase1Record) -> tuple[AssociativeMemory, float | None]:
         """The memory phase 2 reads (see :func:`for_phase2`) and the scale calibration chose, if any."""
         return for_phase2(self.config, memory, record, self.codec)
 
+    def cached_twin_keys(self) -> dict[str, np.ndarray] | None:
+        """The twin's keys for every test set from the key cache, if they are there and sound."""
+        found = self.cached_twin()
+        return None if found is None else found.keys
+
+    def cached_twin(self) -> TwinRecording | None:
+        """The twin's recording (keys, and behind a focus keep fractions) from the key cache, if sound."""
+        sizes = {key: len(ts.shown) for key, ts in self.test_sets.items()}
+        return load_twin(self.config, sizes, self.encoder.dim)
+
+    def twin_keys(
+        self,
+        progress: Callable[[int], None] | None = None,
+        render_workers: int = 0,
+        cache: bool = False,
+        twin: Body | None = None,
+    ) -> dict[str, np.ndarray]:
+        """The twin's keys for every test set, by set key; with ``cache`` read from (or added to) the key cache.
+
+        ``twin`` is the twin body to render (built here, and closed, if none
+        is given and the keys are not cached). ``render_workers`` > 0 renders
+        it in that many processes while this one encodes (see
+        :func:`~mirror_imitation.experiment.phase2.twin_keys`).
+        """
+        return self.twin_recording(progress, render_workers, cache, twin).keys
+
+    def twin_recording(
+        self,
+        progress: Callable[[int], None] | None = None,
+        render_workers: int = 0,
+        cache: bool = False,
+        twin: Body | None = None,
+        learner: Body | None = None,
+    ) -> TwinRecording:
+        """:meth:`twin_keys` with, behind a focus, each image's keep fraction; ``learner``: phase 1's body,
+        whose stream ``align`` aligns the twin's to (built here when needed and not given)."""
+        sets = self.test_sets
+        found = self.cached_twin() if cache else None
+        if found is not None:
+            if progress:
+                progress(sets.n_shown)
+            return found
+        backend = self.config.body.backend
+        body = twin or self.twin()
+        own = self.learner() if learner is None and self.focus.name == "align" else None
+        try:
+            encoder = self.stream_encoder(self.twin_focus(body, learner or own))
+            kept = {
+                key: twin_keys_kept(
+                    body,
+                    ts.shown,
+                    encoder,
+                    render_workers=render_workers,
+                    backend=backend,
+                    progress=progress,
+                    masks=self.focus.needs_masks,
+                )
+                for key, ts in sets.items()
+            }
+        finally:
+            if twin is None:
+                body.close()
+            if own is not None:
+                own.close()
+        keep = {k: v[1] for k, v in kept.items() if v[1] is not None}
+        recording = TwinRecording({k: v[0] for k, v in kept.items()}, keep or None)
+        if cache:
+            write_twin(self.config, recording)
+        return recording
+
     def phase2(
-        self, twin: Body, imitator: Body, memory: AssociativeMemory, progress: Callable[[int], None] | None = None
+        self,
+        imitator: Body,
+        memory: AssociativeMemory,
+        progress: Callable[[int], None] | None = None,
+        render_workers: int = 0,
+        cache: bool = False,
+        twin: Body | None = None,
     ) -> tuple[dict[str, Imitation], float]:
         """The twin shows every test set; the imitations by set key, and the seconds taken.
 
-        The twin's stream is focused by the focus fitted to its warm-up (the imitator is the learner of phase 1).
+        ``render_workers``, ``cache`` and ``twin`` as for :meth:`twin_keys`; none changes a result. The
+        twin's stream is focused by the focus fitted to its warm-up (``imitator`` is phase 1's learner).
         """
         t0 = time.perf_counter()
+        recording = self.twin_recording(progress, render_workers, cache, twin, imitator)
+        keep = recording.keep or {}
         out = {}
-        encoder = self.stream_encoder(self.twin_focus(twin, imitator))
-        for key, ts in self.test_sets.items():
-            source = TwinSource(twin, ts.shown, self.focus.needs_masks)
-            out[key] = imitate(source, imitator, encoder, self.codec, memory, progress)
+        for key in self.test_sets:
+            out[key] = answer(recording.keys[key], memory, self.codec, keep.get(key))
+            for posture in out[key].taken:
+                imitator.set_posture(posture)
         return out, time.perf_counter() - t0
 
     def score(

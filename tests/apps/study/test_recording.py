@@ -9,17 +9,11 @@ import numpy as np
 import pytest
 
 from mirror_imitation.apps.study.backends import LocalBackend
-from mirror_imitation.apps.study.recording import (
-    load_stream,
-    load_twin,
-    record_stream,
-    record_twin,
-    stream_path,
-    twin_path,
-)
+from mirror_imitation.apps.study.recording import record_stream, record_twin
 from mirror_imitation.apps.study.runner import run_study
 from mirror_imitation.apps.study.spec import StudySpec
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.keycache import load_stream, load_twin, stream_path, twin_path
 from mirror_imitation.fileio import CACHE_ENV, cache_dir
 
 pytestmark = pytest.mark.e2e

@@ -16,17 +16,16 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from mirror_imitation.apps.study.recording import (
+from mirror_imitation.apps.study.recording import record_stream, record_twin
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.keycache import (
     StreamRecording,
     TwinRecording,
     load_stream,
     load_twin,
-    record_stream,
-    record_twin,
     spec_hash,
     twin_spec,
 )
-from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.phase1 import Phase1Recorder, replay
 from mirror_imitation.experiment.phase2 import answer
 from mirror_imitation.experiment.pipeline import for_phase2, load_codec, load_test_sets, make_memory
