@@ -115,7 +115,6 @@ def twin_keys_kept(
     With ``masks`` the twin is rendered here with its robot masks, which the encoder's focus reads.
     """
     postures = np.atleast_2d(postures)
-    found: list[np.ndarray] = []
     if render_workers and not masks:
         from mirror_imitation.experiment.overlap import rendered_chunks
 

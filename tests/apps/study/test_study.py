@@ -242,7 +242,7 @@ def test_a_clean_scene_keeps_the_recording_names_and_another_scene_changes_them(
 
 
 def test_a_focus_names_its_recordings_and_none_keeps_the_old_names() -> None:
-    from mirror_imitation.apps.study.recording import spec_hash, stream_spec, twin_spec
+    from mirror_imitation.experiment.keycache import spec_hash, stream_spec, twin_spec
 
     base = ExperimentConfig.from_preset("imitate")
     none = base.override({"focus": "none"})

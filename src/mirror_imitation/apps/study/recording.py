@@ -49,4 +49,4 @@ def record_stream(
 
 def record_twin(config: ExperimentConfig, pipe: Pipeline | None = None) -> TwinRecording:
     """Record (or read from the cache) the twin's keys for every test set of a config."""
-    return TwinRecording((pipe or build(config)).twin_keys(cache=True))
+    return (pipe or build(config)).twin_recording(cache=True)
