@@ -19,7 +19,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from mirror_imitation.core.joints import N_DOF, PAPER_RANGES_DEG, REST_POSTURE
-from mirror_imitation.registry import Registry
+from mirror_imitation.registry import Accepts, Registry
 from mirror_imitation.sim.appearance import Appearance
 from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.scene import Scene
@@ -69,7 +69,7 @@ BODIES.register("pybullet-icub", "mirror_imitation.sim.pybullet_icub:PyBulletICu
 BODIES.register(
     "mujoco-icub",
     "mirror_imitation.sim.mujoco_icub:MujocoICub",
-    accepts={"extra": "mujoco"},
+    accepts=Accepts(extra="mujoco"),
     doc="the iCub in MuJoCo, rendered offscreen (optional extra: pip install -e '.[mujoco]')",
 )
 
