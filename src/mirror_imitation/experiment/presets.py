@@ -12,8 +12,12 @@ angles themselves as values, one association per arm, babbling in 20-degree
 steps towards postures of the robot's own motor repertoire, each the farthest
 of 8 candidates from the goals so far (chosen on the validation split by
 ``studies/tune-imitate.toml``; there the tuned d = 0.02 beat the robot's own
-choice of d, ``calibrate = "frames"``); ``imitate-vit`` is the same with the
-DINOv2 grid:4 features.
+choice of d, ``calibrate = "frames"``), and it sees through the ``motion`` focus (what
+moves when the robot moves is the robot: chosen on the validation split by
+``studies/focus-tune.toml``; before it, ``imitate`` fell to a constant answer
+before any photo; ``--focus none`` gives the earlier preset and its numbers);
+``imitate-vit`` is the earlier ``imitate`` (no focus) with the DINOv2 grid:4
+features.
 """
 
 from __future__ import annotations
@@ -66,7 +70,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "best": _BEST,
     "best-vit": _BEST_VIT,
     "best-vit-int8": {**_BEST_VIT, "encoder": "dinov2-vits14-int8"},
-    "imitate": _IMITATE,
+    "imitate": {**_IMITATE, "focus": "motion"},
     "imitate-vit": {**_IMITATE, "encoder": "dinov2-vits14", "pooling": "grid:4"},
     "best-vit-block6": {**_BEST_VIT, "encoder": "dinov2-vits14:6"},
 }

@@ -100,7 +100,9 @@ def _moves(postures: np.ndarray, hold: int, between: int) -> np.ndarray:
 def test_the_imitation_game_with_a_video_person(tmp_path, preset) -> None:
     from mirror_imitation.core.joints import REST_POSTURE, as_postures, mirror_posture
 
-    config = ExperimentConfig.from_preset(preset, encoder="pixels:16", t=3, eps=0.0, n_test=2, dataset_n=240)
+    config = ExperimentConfig.from_preset(
+        preset, encoder="pixels:16", t=3, eps=0.0, n_test=2, dataset_n=240, focus="none"
+    )
     pipe = build(config)
     # The robot shows the goals of its babbling policy (G(z) for paper, cover goals of the repertoire for imitate).
     chooser = pipe.goal_chooser(np.random.default_rng(config.phase1.seed), first=False)

@@ -244,7 +244,7 @@ def test_a_clean_scene_keeps_the_recording_names_and_another_scene_changes_them(
 def test_a_focus_names_its_recordings_and_none_keeps_the_old_names() -> None:
     from mirror_imitation.experiment.keycache import spec_hash, stream_spec, twin_spec
 
-    base = ExperimentConfig.from_preset("imitate")
+    base = ExperimentConfig.from_preset("imitate", focus="none")
     none = base.override({"focus": "none"})
     assert spec_hash(stream_spec(none)) == spec_hash(stream_spec(base)) and none.config_hash() == base.config_hash()
     motion = base.override({"focus": "motion"})

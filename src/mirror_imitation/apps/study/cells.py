@@ -31,6 +31,7 @@ from mirror_imitation.experiment.phase2 import answer
 from mirror_imitation.experiment.pipeline import for_phase2, load_codec, load_test_sets, make_memory
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets
+from mirror_imitation.perception.focused import focused_name
 from mirror_imitation.posture.codec import PostureCodec
 
 
@@ -77,13 +78,20 @@ class CellContext:
         return self.test_sets[key]
 
 
+def _key_name(recorded: str, config: ExperimentConfig) -> str:
+    """The keys' name as a run gives it: with the focus (recordings of early versions named the encoder alone)."""
+    if config.perception.focus == "none" or "|focus=" in recorded:
+        return recorded
+    return focused_name(recorded, config.perception.focus)
+
+
 def replay_cell(
     config: ExperimentConfig, stream: StreamRecording, twin: TwinRecording, context: CellContext
 ) -> RunResult | None:
     """Replay one cell; ``None`` if the recording ended before the memory filled (and before the cap)."""
     codec = context.codec(config)
     cap = config.phase1.max_frames
-    memory = make_memory(config, stream.keys.shape[1], codec, stream.encoder)
+    memory = make_memory(config, stream.keys.shape[1], codec, _key_name(stream.encoder, config))
     recorder = Phase1Recorder(keep_keys=config.memory.calibrate == "frames")
     t0 = time.perf_counter()
     replay(stream.frames()[:cap], memory, [recorder])

@@ -33,7 +33,7 @@ def record_stream(
     if cached is not None:
         return cached.head(n_frames)
     pipe = pipe or build(config)
-    frames = StreamFrames(config, pipe.encoder.dim, pipe.encoder.name)
+    frames = StreamFrames(config, pipe.encoder.dim, pipe.key_name)
     want = n_frames + (config.phase1.flip and n_frames % 2)
     body = pipe.learner()
     try:
