@@ -19,6 +19,13 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hold", type=float, default=None, help="seconds the twin holds each test posture (default 2)")
     p.add_argument("--memory", default=None, help="skip phase 1: start phase 2 from this saved memory.npz")
     p.add_argument(
+        "--perception-batch",
+        default=None,
+        metavar="N",
+        help="phase 1: encode the newest mirror frame and up to N-1 unseen ones in one call instead of dropping them "
+        "(default 1: the newest only)",
+    )
+    p.add_argument(
         "--no-showcase",
         action="store_false",
         default=None,
@@ -83,6 +90,7 @@ def cmd_live(args: argparse.Namespace) -> None:
         "game": args.game or None,
         "still_threshold": args.still_threshold,
         "still_frames": args.still_frames,
+        "perception_batch": args.perception_batch,
     }
     live = LiveConfig(**{k: v for k, v in knobs.items() if v is not None})
     out = Path(args.out) if args.out is not None else new_run_dir("runs", f"live-{config.preset}")

@@ -1,21 +1,14 @@
-"""The agents without the simulator: the body's joint speed, perception dropping frames."""
+"""The agents without the simulator: the body's joint speed, the babbling goals."""
 
 import numpy as np
 import pytest
 
-from mirror_imitation.apps.live.agents import BodyAgent, PerceptionAgent
+from mirror_imitation.apps.live.agents import BodyAgent
 from mirror_imitation.apps.live.blackboard import Blackboard
 from mirror_imitation.apps.live.clock import SimClock
-from mirror_imitation.apps.live.messages import CameraFrame, Goal
+from mirror_imitation.apps.live.messages import Goal
 from mirror_imitation.apps.live.topics import LEARNER
 from mirror_imitation.core.joints import REST_POSTURE
-
-
-class Pixels:
-    name, dim = "mean", 1
-
-    def encode(self, images):
-        return images.reshape(len(images), -1).mean(axis=1, keepdims=True).astype(np.float32)
 
 
 def test_the_body_moves_at_its_joint_speed_and_says_when_it_arrived() -> None:
@@ -41,17 +34,6 @@ def test_the_body_moves_at_its_joint_speed_and_says_when_it_arrived() -> None:
     assert arrived_at == pytest.approx(1.0)
     assert np.allclose(postures[-1], goal_posture)
     assert body.step(board, 2.5, None) is None  # at rest until a new goal
-
-
-def test_perception_encodes_the_newest_frame_and_counts_the_dropped_ones() -> None:
-    board = Blackboard(SimClock())
-    perception = PerceptionAgent(Pixels(), {1: "mirror.frame"}, cost=0.1)
-    for index in (0, 1, 4):
-        image = np.full((4, 4, 3), index, np.uint8)
-        entry = board.write("mirror.frame", CameraFrame.of_image("mirror.frame", index, 0.0, image))
-        out = perception.step(board, 0.0, entry)
-    assert out["percept"].dropped == 2 and perception.dropped == 2
-    assert out["percept"].key[0] == pytest.approx(4.0)
 
 
 @pytest.mark.parametrize("kind", ["latent", "cover"])

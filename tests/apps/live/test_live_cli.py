@@ -1,5 +1,6 @@
 """``mirror-imitation live``: one clear error line before anything is written, and a small sim-clock run."""
 
+import json
 import socket
 
 import numpy as np
@@ -28,6 +29,9 @@ def _error(capsys) -> str:
         (["--source", "radio"], "--source"),
         (["--serve", "--port", "70000"], "--port must be in 0..65535"),
         (["--focus", "oracle"], "needs the renderer's masks, which live frames do not carry"),
+        (["--perception-batch", "0"], "--perception-batch (frames encoded in one call; 1: no batching) must be"),
+        (["--perception-batch", "-1"], "must be a whole number >= 1, got -1"),
+        (["--perception-batch", "x"], "must be a whole number >= 1, got 'x'"),
     ],
 )
 def test_bad_input_is_one_error_line_and_no_folder(tmp_path, capsys, extra, message) -> None:
@@ -97,3 +101,16 @@ def test_live_runs_behind_a_running_motion_focus(tmp_path, capsys) -> None:
     assert "5 pairs" in last and "status done" in last
     memory = AssociativeMemory.load(out / "memory.npz")
     assert memory.encoder == "pixels:16|focus=motion:crop=0,open=3,threshold=25,warmup=6"
+
+
+@pytest.mark.e2e
+def test_the_paper_preset_runs_live_with_a_perception_batch(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    argv = ["live", "--clock", "sim", "--preset", "paper", "--t", "10", "--n-test", "2", "--no-showcase", "-q"]
+    assert main([*argv, "--perception-batch", "4", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["live"]["status"] == "done" and metrics["live"]["complete"]
+    assert metrics["pairs"] == 10 and 0 <= metrics["nmae_percent"] < 100
+    assert json.loads((out / "live.json").read_text())["perception_batch"] == 4
+    perception = {a["agent"]: a for a in metrics["live"]["agents"]}["perception"]
+    assert perception["latency_ms"] > 100.0, "some step encoded a batch and was charged more than one image"

@@ -6,12 +6,10 @@ same kinds of agents:
 - :class:`BodyAgent` moves a body towards its latest ``<body>.goal`` at a joint
   speed (deg/s, fastest joint) and writes ``<body>.posture`` and, on arrival,
   ``<body>.arrived``;
-- :class:`CameraAgent` takes a picture of a body and writes the frame with the
-  posture and the time at which it was taken;
-- :class:`PerceptionAgent` encodes the newest frame whenever it is free
-  (frames it had no time for are dropped, as in the paper) and writes ``percept``;
+- the cameras and perception (:mod:`.frames`) take pictures and write ``percept``;
 - :class:`AssociationAgent` runs phase 1's :class:`~mirror_imitation.experiment.phase1.Phase1Step`
-  on each percept of the mirror and, in phase 2, sets the imitator's goal G(A(key));
+  on each percept of the mirror (every frame of a batch, in order) and, in
+  phase 2, sets the imitator's goal G(A(key)) from the newest;
 - :class:`BabblingAgent` gives the learner its next babbling goal when a movement is done;
 - :class:`TwinDriver` moves the twin through the test postures, holding each,
   and records what the imitator did.
@@ -19,7 +17,7 @@ same kinds of agents:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,7 +25,7 @@ import numpy as np
 
 from mirror_imitation.apps.live.blackboard import Entry, Reader
 from mirror_imitation.apps.live.clock import Agent
-from mirror_imitation.apps.live.messages import BodyState, CameraFrame, Goal, Percept
+from mirror_imitation.apps.live.messages import BodyState, Goal, Percept
 from mirror_imitation.apps.live.topics import (
     ANSWER,
     BABBLING_MOVEMENTS,
@@ -48,9 +46,6 @@ from mirror_imitation.apps.live.why import thumbnail
 from mirror_imitation.core.joints import REST_POSTURE, as_posture, mirror_posture, nmae_per_posture
 from mirror_imitation.experiment.goals import BabblingPolicy
 from mirror_imitation.experiment.phase1 import Frame, Phase1Step
-from mirror_imitation.perception import ImageEncoder
-from mirror_imitation.perception.focus import parse_focus
-from mirror_imitation.perception.running import RunningEncoder, RunningFocus
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim.motion import step_at_speed
 
@@ -96,105 +91,16 @@ class BodyAgent(Agent):
         return out
 
 
-class CameraAgent(Agent):
-    """Takes a picture of a body in its latest posture (``render(posture)``) and writes it under ``frame_name``.
-
-    ``eager`` renders at once (the wall clock: the camera's real cost is
-    paid by the camera); otherwise on first use.
-    """
-
-    def __init__(
-        self,
-        name: str,
-        render: Callable[[np.ndarray], np.ndarray],
-        posture_name: str,
-        frame_name: str,
-        *,
-        period: float,
-        cost: float,
-        phases: frozenset[int],
-        eager: bool,
-    ) -> None:
-        self.name = name
-        self.render = render
-        self.posture_name = posture_name
-        self.frame_name = frame_name
-        self.reads, self.writes = frozenset({posture_name}), frozenset({frame_name})
-        self.period, self.cost, self.phases, self.eager = period, cost, phases, eager
-        self.index = 0
-
-    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
-        """One picture of the body as it is now."""
-        state: BodyState | None = board.value(self.posture_name)
-        posture = REST_POSTURE if state is None else state.posture
-        frame = CameraFrame(self.frame_name, self.index, now, posture, 0 if state is None else state.goal_seq)
-        frame.render = self.render
-        self.index += 1
-        if self.eager:
-            frame.image  # noqa: B018 - render now, in the camera's own time
-        return {self.frame_name: frame}
-
-
-class PerceptionAgent(Agent):
-    """Encodes the newest frame of the phase's camera whenever it is free; the frames it missed are dropped.
-
-    With a ``focus`` other than ``none`` each camera's frames are encoded behind a
-    :class:`~mirror_imitation.perception.running.RunningFocus` of that camera (a
-    ring-buffer median of its recent frames); ``align`` aligns the later cameras to phase 1's.
-    """
-
-    name = "perception"
-    writes = frozenset({PERCEPT})
-
-    def __init__(self, encoder: ImageEncoder, sources: Mapping[int, str], cost: float, focus: str = "none") -> None:
-        self.encoder = encoder
-        self.focus = focus
-        if parse_focus(focus).needs_masks:
-            raise ValueError(f"the focus {focus!r} needs the renderer's masks, which live frames do not carry")
-        self.running: dict[str, RunningEncoder] = {}
-        self.sources = dict(sources)
-        self.reads = frozenset(self.sources.values())
-        self.cost = cost
-        self.phases = frozenset(self.sources)
-        self.last_index: dict[str, int] = {}
-        self.dropped = 0
-
-    def trigger_for(self, phase: int) -> str | None:
-        """The frames of the phase's camera."""
-        return self.sources[phase]
-
-    def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
-        """Encode the newest frame."""
-        if trigger is None:
-            raise RuntimeError(f"{self.name} steps only on a new frame (its trigger); it was stepped without one")
-        frame: CameraFrame = trigger.value
-        key = self.encoder_for(frame.source).encode(frame.image[None])[0]
-        dropped = frame.index - self.last_index.get(frame.source, -1) - 1
-        self.last_index[frame.source] = frame.index
-        self.dropped += dropped
-        return {PERCEPT: Percept(key, frame, dropped)}
-
-    def encoder_for(self, source: str) -> ImageEncoder:
-        """The encoder of one camera's frames: the bare encoder, or behind that camera's running focus."""
-        if self.focus == "none":
-            return self.encoder
-        if source not in self.running:
-            first = self.sources.get(min(self.sources))
-
-            def reference() -> np.ndarray | None:
-                mirror = self.running.get(first) if first is not None else None
-                return None if mirror is None else mirror.focus.occupancy
-
-            focus = RunningFocus(self.focus, reference=None if source == first else reference)
-            self.running[source] = RunningEncoder(self.encoder, focus)
-        return self.running[source]
-
-
 class AssociationAgent(Agent):
     """Phase 1: offers each mirror percept's (key, H(posture at the frame's time)); phase 2: the imitator's goal.
 
     Phase 1 is the shared :class:`~mirror_imitation.experiment.phase1.Phase1Step`;
     it ends (``phase`` = 2) when the memory holds its pairs or after ``max_frames`` frames.
+    A batched percept (:meth:`~.messages.Percept.batch`) offers every frame of
+    its batch in time order, and its step costs ``cost`` per frame offered. In
+    phase 2 only the newest percept of a batch sets the goal: the older frames
+    are stale, and a goal written for each would be replaced before the body
+    read it (one value per topic per step), so it is the same goal.
     It keeps a small thumbnail of each kept frame (:attr:`thumbnails`, in memory order) for the dashboard.
     """
 
@@ -210,20 +116,22 @@ class AssociationAgent(Agent):
         self.frames = 0
         self.frames_per_goal: dict[int, int] = {}
         self.thumbnails: list[np.ndarray] = []
+        self.offered = 0
 
     def trigger_for(self, phase: int) -> str | None:
         """Every percept."""
         return PERCEPT
 
     def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
-        """Decide one percept."""
+        """Decide one percept (in phase 1, every frame of its batch)."""
         if trigger is None:
             raise RuntimeError(f"{self.name} steps only on a new percept (its trigger); it was stepped without one")
         percept: Percept = trigger.value
+        self.offered = 0
         if board.value(PHASE, 1) == 1:
             if percept.frame.source != MIRROR_FRAME or self.phase1.done:
                 return None
-            return self._learn(percept)
+            return self._learn(percept.batch())
         if percept.frame.source == MIRROR_FRAME:
             return None
         answer, _ = self.phase1.memory.query(percept.key)
@@ -232,19 +140,31 @@ class AssociationAgent(Agent):
         )
         return {LEARNER.goal: goal, ANSWER: answer}
 
-    def _learn(self, percept: Percept) -> Mapping[str, Any]:
-        frame = percept.frame
-        value = self.codec.encode(frame.posture)
-        event = self.phase1(Frame(self.frames, frame.posture, value, percept.key))
-        self.frames += 1
-        self.frames_per_goal[frame.goal_seq] = self.frames_per_goal.get(frame.goal_seq, 0) + 1
-        if event.kept:
-            self.thumbnails.append(thumbnail(frame.image))
+    def step_cost(self) -> float:
+        """The simulated seconds of the last step: ``cost`` for each frame it offered (at least one)."""
+        return self.cost * max(1, self.offered)
+
+    def _learn(self, batch: tuple[Percept, ...]) -> Mapping[str, Any]:
+        events: list[dict[str, Any]] = []
+        ended = False
+        for percept in batch:
+            frame = percept.frame
+            value = self.codec.encode(frame.posture)
+            event = self.phase1(Frame(self.frames, frame.posture, value, percept.key))
+            self.frames += 1
+            self.offered += 1
+            self.frames_per_goal[frame.goal_seq] = self.frames_per_goal.get(frame.goal_seq, 0) + 1
+            if event.kept:
+                self.thumbnails.append(thumbnail(frame.image))
+            events.append({"value": value.tolist(), "kept": event.kept, "pairs": event.pairs})
+            ended = event.full or self.frames >= self.max_frames
+            if ended:
+                break
         out: dict[str, Any] = {
-            PAIRS: event.pairs,
-            PHASE1_EVENT: {"value": value.tolist(), "kept": event.kept, "pairs": event.pairs},
+            PAIRS: events[-1]["pairs"],
+            PHASE1_EVENT: {**events[-1], "earlier": events[:-1]} if len(events) > 1 else events[-1],
         }
-        if event.full or self.frames >= self.max_frames:
+        if ended:
             out[PHASE] = 2
         return out
 

@@ -11,7 +11,7 @@ its ``phases``.
   overlap as on the robot; a step lasts what it lasts.
 - :class:`SimClockRunner` runs the same agents one step at a time in one
   thread, on a simulated clock in which each step lasts the agent's
-  configured ``cost``. Events are ordered by (time, order of scheduling), so
+  configured ``cost`` (:meth:`Agent.step_cost`; a batch: :class:`BatchCost`). Events are ordered by (time, order of scheduling), so
   a run is repeatable bit for bit and runs as fast as the machine allows.
 
 Each agent declares the topics it ``reads`` and ``writes`` (names from
@@ -65,6 +65,31 @@ class Agent:
     def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Do one step at clock time ``now``; the values to publish (name -> value) or None."""
         raise NotImplementedError
+
+    def step_cost(self) -> float:
+        """The simulated seconds of the step just done: ``cost``, unless a step's work varies (a batch)."""
+        return self.cost
+
+
+@dataclass(frozen=True)
+class BatchCost:
+    """The simulated seconds of a step that handles ``n`` items in one call (a linear model).
+
+    ``cost(n) = first_s * (1 + marginal * (n - 1))``: each item after the
+    first adds ``marginal`` times the first one's cost. ``marginal`` 1 means
+    batching saves nothing (an encoder that runs one image per call); for
+    the fp32 ViT the bench gives about 0.71 (see
+    :data:`~mirror_imitation.apps.live.frames.FP32_BATCH_MARGINAL`). A batch of one costs ``first_s`` exactly.
+    """
+
+    first_s: float
+    marginal: float = 1.0
+
+    def __call__(self, n: int) -> float:
+        """The seconds of a batch of ``n`` (>= 1) items."""
+        if n <= 1:
+            return self.first_s
+        return self.first_s * (1.0 + self.marginal * (n - 1))
 
 
 @dataclass(frozen=True)
@@ -253,9 +278,10 @@ class SimClockRunner(Runner):
         except Exception as err:  # noqa: BLE001 - any agent error stops the run and is reported by name
             self._fail(agent, err)
             return
-        self.stats[agent.name].record(at, agent.cost, time.perf_counter() - t0)
-        self._schedule(at + agent.cost, index, outputs)
-        self._next_start[index] = at + max(agent.period, agent.cost)
+        cost = agent.step_cost()
+        self.stats[agent.name].record(at, cost, time.perf_counter() - t0)
+        self._schedule(at + cost, index, outputs)
+        self._next_start[index] = at + max(agent.period, cost)
 
     def _finish(self, index: int, at: float, outputs: Mapping[str, Any]) -> None:
         self._publish(outputs, at)

@@ -54,12 +54,40 @@ class BodyView:
             return self.body.render()
 
 
-@dataclass
+class Picture:
+    """A camera's image of one posture, rendered on first use and kept (thread-safe).
+
+    A picture is a pure function of the posture, so with the simulated clock
+    pictures that no agent looks at cost nothing.
+    """
+
+    def __init__(
+        self,
+        render: Callable[[np.ndarray], np.ndarray] | None,
+        posture: np.ndarray,
+        image: np.ndarray | None = None,
+    ) -> None:
+        self._render, self._posture, self._image = render, posture, image
+        self._lock = threading.Lock()
+
+    def get(self, what: str) -> np.ndarray:
+        """The RGB uint8 image (``what`` names the frame in the error when there is none)."""
+        with self._lock:
+            if self._image is None:
+                if self._render is None:
+                    raise RuntimeError(f"{what} has no image")
+                self._image = self._render(self._posture)
+            return self._image
+
+
+@dataclass(frozen=True)
 class CameraFrame:
     """A picture: its ``index`` (per camera), the ``time`` and ``posture`` at which it was taken.
 
-    The image is rendered on first use (a picture is a pure function of the
-    posture), so with the simulated clock frames that no agent looks at cost nothing.
+    The image is the frame's :class:`Picture`, rendered on first use. ``earlier``
+    holds the camera's frames just before this one that it keeps reachable
+    (oldest first, each with no ``earlier`` of its own, so the memory stays
+    bounded): perception batches those it has not seen yet.
     """
 
     source: str
@@ -67,30 +95,35 @@ class CameraFrame:
     time: float
     posture: np.ndarray
     goal_seq: int
-    render: Callable[[np.ndarray], np.ndarray] | None = None
-    _image: np.ndarray | None = field(default=None, repr=False)
-    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    picture: Picture = field(repr=False)
+    earlier: tuple[CameraFrame, ...] = field(default=(), repr=False)
 
     @property
     def image(self) -> np.ndarray:
         """The frame's RGB uint8 image."""
-        with self._lock:
-            if self._image is None:
-                if self.render is None:
-                    raise RuntimeError(f"frame {self.index} of {self.source} has no image")
-                self._image = self.render(self.posture)
-            return self._image
+        return self.picture.get(f"frame {self.index} of {self.source}")
 
     @classmethod
     def of_image(cls, source: str, index: int, time: float, image: np.ndarray) -> CameraFrame:
         """A frame of a given image (a video or a webcam: no posture is known)."""
-        return cls(source, index, time, np.full(10, np.nan), 0, None, image)
+        posture = np.full(10, np.nan)
+        return cls(source, index, time, posture, 0, Picture(None, posture, image))
 
 
 @dataclass(frozen=True)
 class Percept:
-    """A frame's key F(image), the ``frame`` and how many frames of its source were ``dropped`` before it."""
+    """A frame's key F(image), the ``frame`` and how many frames of its source were ``dropped`` just before it.
+
+    ``earlier`` holds the percepts of the older frames encoded in the same
+    batch (oldest first, each with no ``earlier`` of its own); :meth:`batch`
+    is all of them in time order.
+    """
 
     key: np.ndarray
     frame: CameraFrame
     dropped: int
+    earlier: tuple[Percept, ...] = ()
+
+    def batch(self) -> tuple[Percept, ...]:
+        """The percepts of this step's batch in time order, this one (the newest) last."""
+        return (*self.earlier, self)

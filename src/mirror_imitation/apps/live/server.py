@@ -140,8 +140,8 @@ class Dashboard:
         with self._lock:
             for entry in self._sub.drain():
                 if entry.name == PHASE1_EVENT:
-                    v = entry.value
-                    self._story.points.append([round(v["value"][0], 4), round(v["value"][1], 4), int(v["kept"])])
+                    for v in [*entry.value.get("earlier", []), entry.value]:
+                        self._story.points.append([round(v["value"][0], 4), round(v["value"][1], 4), int(v["kept"])])
                 elif entry.name == PHASE2_RESULT:
                     self._story.results.append(entry.value)
                 elif entry.name == PHASE2_ERROR:

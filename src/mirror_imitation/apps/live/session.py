@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -23,25 +24,19 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.apps.live.agents import (
-    AssociationAgent,
-    BabblingAgent,
-    BodyAgent,
-    CameraAgent,
-    PerceptionAgent,
-    Shown,
-    TwinDriver,
-)
+from mirror_imitation.apps.live.agents import AssociationAgent, BabblingAgent, BodyAgent, Shown, TwinDriver
 from mirror_imitation.apps.live.blackboard import Blackboard
 from mirror_imitation.apps.live.clock import (
     CLOCKS,
     Agent,
+    BatchCost,
     Runner,
     SimClock,
     SimClockRunner,
     WallClock,
     WallClockRunner,
 )
+from mirror_imitation.apps.live.frames import CameraAgent, PerceptionAgent, batch_cost
 from mirror_imitation.apps.live.messages import BodyView
 from mirror_imitation.apps.live.outcome import LiveOutcome
 from mirror_imitation.apps.live.sources import FrameSource
@@ -54,19 +49,28 @@ from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Pha
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.pipeline import Pipeline
 from mirror_imitation.experiment.testsets import TestSets
+from mirror_imitation.perception import ImageEncoder
 
 log = logging.getLogger(__name__)
 
 DEFAULT_JOINT_SPEED = 45.0
+"""Degrees per second of the fastest joint of a movement (the default)."""
 MIN_JOINT_SPEED = 0.1
 """The slowest joint speed a live run may ask for (deg/s): a slower one never gets anywhere."""
-"""Degrees per second of the fastest joint of a movement (the default)."""
 
 
 def _positive(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
         raise ValueError(f"{name} must be a positive number, got {value!r}")
     return float(value)
+
+
+def _whole(name: str, value: object) -> int:
+    if isinstance(value, str) and re.fullmatch(r"\s*[+-]?\d+\s*", value):
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+    return value
 
 
 @dataclass(frozen=True)
@@ -85,9 +89,10 @@ class LiveConfig:
     PyBullet holds the GIL while it renders), and the simulated
     seconds of each agent's step (measured on this machine, 2 shared cores):
     ``camera_s`` (a render), ``perception_s`` (an encoding; None: 0.1 s for a
-    ViT, 0.005 s for pixels), ``association_s``, ``babbling_s``,
+    ViT, 0.005 s for pixels; a batch: :meth:`perception_cost`), ``association_s``, ``babbling_s``,
     ``body_period_s`` (the control tick) and ``driver_period_s`` (how often the
-    imitation is sampled).
+    imitation is sampled). ``perception_batch`` N > 1: in phase 1 perception encodes the mirror's
+    newest frame and up to N - 1 unseen ones in one call (:mod:`.frames`; phase 2 wants only the newest).
     """
 
     joint_speed: float = DEFAULT_JOINT_SPEED
@@ -106,6 +111,7 @@ class LiveConfig:
     babbling_s: float = 0.001
     body_period_s: float = 0.02
     driver_period_s: float = 0.05
+    perception_batch: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -122,14 +128,14 @@ class LiveConfig:
         if self.perception_s is not None:
             _positive("perception_s", self.perception_s)
         _positive("--still-threshold", self.still_threshold)
-        if isinstance(self.still_frames, bool) or not isinstance(self.still_frames, int) or self.still_frames < 1:
-            raise ValueError(f"--still-frames must be a whole number >= 1, got {self.still_frames!r}")
+        object.__setattr__(self, "still_frames", _whole("--still-frames", self.still_frames))
+        batch = _whole("--perception-batch (frames encoded in one call; 1: no batching)", self.perception_batch)
+        object.__setattr__(self, "perception_batch", batch)
 
-    def perception_cost(self, encoder_name: str) -> float:
-        """The simulated seconds of one encoding by ``encoder_name``."""
-        if self.perception_s is not None:
-            return self.perception_s
-        return 0.005 if encoder_name.startswith("pixels") else 0.1
+    def perception_cost(self, encoder: ImageEncoder) -> BatchCost:
+        """Simulated seconds of n images in one call (:func:`~.frames.batch_cost`; one: ``perception_s``)."""
+        pixels = encoder.name.startswith("pixels")
+        return batch_cost(encoder, self.perception_s or (0.005 if pixels else 0.1))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready data."""
@@ -184,8 +190,9 @@ class LiveSession:
         self.perception = PerceptionAgent(
             pipe.encoder,
             {1: TWIN_FRAME if live.game else MIRROR_FRAME, 2: TWIN_FRAME},
-            live.perception_cost(pipe.encoder.name),
+            live.perception_cost(pipe.encoder),
             pipe.config.perception.focus,
+            batch=live.perception_batch,
         )
         learner_view = BodyView(self.learner)
         self.agents: list[Agent] = [
@@ -254,6 +261,7 @@ class LiveSession:
             cost=live.camera_s,
             phases=frozenset({1}),
             eager=self.eager,
+            window=live.perception_batch,
         )
         return [babbling, camera]
 
