@@ -11,7 +11,7 @@ import pytest
 
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser
-from mirror_imitation.experiment.overlap import RenderWorkerError, RenderWorkers
+from mirror_imitation.experiment.overlap import RenderWorkerError, RenderWorkers, rendered_chunks
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Recorder, run_phase1
 from mirror_imitation.experiment.phase2 import twin_keys
 from mirror_imitation.perception import make_encoder
@@ -147,3 +147,60 @@ def test_the_twin_rendered_by_workers_gives_the_keys_of_the_twin_rendered_here(s
         twin.close()
     assert here.shape == (11, encoder.dim) and sum(seen) == 11
     np.testing.assert_array_equal(here, there)
+
+
+@pytest.mark.e2e
+def test_one_pool_serves_phase1_stopped_early_and_then_the_twin(codec: PostureCodec) -> None:
+    """A pool shared by the phases: phase 1 stops with chunks in flight (the memory fills), which are dropped, and
+    the same pool then renders the twin's view; every key is the one of rendering in this process."""
+    encoder = make_encoder("pixels:24")
+    postures = np.stack([np.linspace(-30, 30, 10) + 7 * i for i in range(11)])
+    twin = make_body(appearance=Appearance(color="blue"), camera=Camera())
+    try:
+        here = twin_keys(twin, postures, encoder)
+        with RenderWorkers(2, "pybullet-icub") as pool:
+            assert len(pool) == 2
+            learner = make_body(camera=Camera(mirror=True))
+            memory = AssociativeMemory(encoder.dim, codec.latent_dim, rule="cosine", d=0.05, eps=0.05, capacity=6)
+            try:
+                record = run_phase1(
+                    learner, encoder, codec, memory, policy=_policy(codec, 4, 12.0), max_frames=40, render_workers=pool
+                )
+            finally:
+                learner.close()
+            there = twin_keys(twin, postures, encoder, render_workers=pool)
+            again = twin_keys(twin, postures, encoder, render_workers=pool)
+            assert pool.view_of(twin) == 1  # the mirror view was 0, the twin's is built once
+    finally:
+        twin.close()
+    alone = _run(codec, 0, 6)
+    np.testing.assert_array_equal(record.postures, alone["postures"][: len(record.postures)])
+    np.testing.assert_array_equal(memory.keys, alone["memory_keys"])
+    np.testing.assert_array_equal(here, there)
+    np.testing.assert_array_equal(here, again)
+
+
+def test_closing_a_pool_with_a_chunk_in_flight_stops_the_worker_at_once() -> None:
+    """Images nobody will read are not waited for: the busy worker is terminated, an idle one asked to stop."""
+    pool = RenderWorkers(2, "pybullet-icub", Appearance(), Camera())
+    procs = list(pool._procs)
+    pool.submit([np.zeros(10)] * 8)  # worker 0 renders; worker 1 is idle
+    pool.close()
+    assert procs[0].exitcode == -signal.SIGTERM
+    assert procs[1].exitcode == 0
+    pool.close()  # idempotent
+
+
+def test_a_pool_started_without_a_view_needs_one_and_renders_the_backend_it_was_started_for() -> None:
+    with RenderWorkers(1, "pybullet-icub") as pool:
+        with pytest.raises(ValueError, match=r"pool.view"):
+            pool.submit([np.zeros(10)])
+        body = make_body(camera=Camera())
+        try:
+            images = next(iter(rendered_chunks(body, "pybullet-icub", np.zeros((3, 10)), chunk=8, workers=pool)))
+            body.set_posture(np.zeros(10))
+            np.testing.assert_array_equal(images[0], body.render())
+            with pytest.raises(ValueError, match="renders 'pybullet-icub', not 'mujoco-icub'"):
+                next(iter(rendered_chunks(body, "mujoco-icub", np.zeros((3, 10)), chunk=8, workers=pool)))
+        finally:
+            body.close()

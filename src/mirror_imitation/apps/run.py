@@ -18,8 +18,10 @@ import json
 import logging
 import sys
 import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +42,9 @@ from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Record
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.pipeline import Pipeline, build
 from mirror_imitation.experiment.results import RunResult
+
+if TYPE_CHECKING:
+    from mirror_imitation.experiment.overlap import Workers
 
 log = logging.getLogger(__name__)
 
@@ -126,7 +131,7 @@ def run_experiment(
     *,
     progress: bool = True,
     resume: bool = False,
-    render_workers: int = 0,
+    render_workers: Workers = 0,
     cache: bool = False,
     rerun: str | Path | None = None,
 ) -> RunResult:
@@ -155,13 +160,27 @@ def run_experiment(
         rerun = check_recording(rerun)
     out = Path(out) if resume else check_new_out(out, "run")
     cache = cache and cache_usable()
-    pipe = build(config)
-    out.mkdir(parents=True, exist_ok=True)
-    with locked(out):
-        try:
-            return _run(pipe, out, progress, resume, render_workers, cache, rerun)
-        except KeyboardInterrupt:
-            raise RunInterrupted(out) from None
+    with _render_pool(render_workers, config.body.backend) as workers:
+        pipe = build(config)
+        out.mkdir(parents=True, exist_ok=True)
+        with locked(out):
+            try:
+                return _run(pipe, out, progress, resume, workers, cache, rerun)
+            except KeyboardInterrupt:
+                raise RunInterrupted(out) from None
+
+
+@contextmanager
+def _render_pool(render_workers: Workers, backend: str) -> Iterator[Workers]:
+    """One pool of ``render_workers`` processes for both phases, started now (it starts in the background while
+    the pipeline is built); a pool given is used as it is, 0 renders here."""
+    from mirror_imitation.experiment.overlap import RenderWorkers
+
+    if isinstance(render_workers, RenderWorkers) or not render_workers:
+        yield render_workers
+        return
+    with RenderWorkers(render_workers, backend) as pool:
+        yield pool
 
 
 def _run(
@@ -169,7 +188,7 @@ def _run(
     out: Path,
     progress: bool,
     resume: bool,
-    render_workers: int,
+    render_workers: Workers,
     cache: bool,
     rerun: Path | None = None,
 ) -> RunResult:
@@ -180,6 +199,10 @@ def _run(
     learner = pipe.learner()
     cached_twin = cache and rerun is None and pipe.cached_twin_keys() is not None  # a Rerun recording draws the twin
     twin = None if cached_twin else pipe.twin()  # built now: it checks the simulator's cache before phase 1
+    if not isinstance(render_workers, int):
+        for body in (learner, twin):
+            if body is not None:
+                render_workers.view_of(body)  # the workers build their bodies while this process goes on
     try:
         saved = _load_phase1(out, config, pipe) if resume else None
         if saved is not None:

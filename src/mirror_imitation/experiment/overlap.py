@@ -18,6 +18,14 @@ where it would have.
 :func:`rendered_chunks` renders a fixed list of postures the same way (the
 twin's test postures in phase 2).
 
+Both take ``workers`` as a count (a pool is started and closed around the
+phase) or as a running :class:`RenderWorkers` pool: ``run`` starts one pool
+before it builds the pipeline, so the workers start while the encoder loads,
+build the learner's and the twin's bodies in the background, and serve both
+phases without starting again. Chunks still in flight when phase 1 stops are
+dropped (:meth:`RenderWorkers.abandon`), and closing terminates a worker that
+is still rendering rather than waiting for images nobody reads.
+
 A worker that dies (killed, out of memory) or fails stops the phase with a
 :class:`RenderWorkerError` naming it; nothing has been written by then.
 Workers ignore Ctrl-C: the main process stops them and says how to resume.
@@ -27,9 +35,11 @@ from __future__ import annotations
 
 import multiprocessing
 import multiprocessing.connection
+import pickle
 import signal
 from collections import deque
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -50,36 +60,43 @@ class RenderWorkerError(RuntimeError):
     """A render worker died or failed; phase 1 cannot go on."""
 
 
-def _render_loop(
-    conn: multiprocessing.connection.Connection,
-    backend: str,
-    appearance: Appearance,
-    camera: Camera,
-    scene: Scene | None = None,
-) -> None:
-    """A worker's life: build the body, then render each chunk of postures it receives until ``None``.
+View = tuple[Appearance, Camera, "Scene | None"]
+"""What a worker's body looks like and how it is seen: (appearance, camera, scene)."""
 
-    The worker ignores Ctrl-C (SIGINT, which a terminal sends to the whole
-    process group): the main process handles it and stops the worker, which
-    also ends when the main process goes away (its pipe closes).
+
+def _render_loop(conn: multiprocessing.connection.Connection, backend: str) -> None:
+    """A worker's life: build a body for each view it is sent, render each chunk of postures, until ``None``.
+
+    Messages in: ``("view", id, appearance, camera, scene)`` builds a body
+    (answered ``("built", id)``), ``("render", id, postures)`` renders with
+    that body (answered ``("images", array)``), ``None`` ends. The worker
+    ignores Ctrl-C (SIGINT, which a terminal sends to the whole process
+    group): the main process handles it and stops the worker, which also ends
+    when the main process goes away (its pipe closes).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        body = make_body(backend, appearance, camera, scene)
-    except Exception as err:
-        conn.send(("error", f"could not build body {backend!r}: {err}"))
-        return
-    conn.send(("ready", camera.size))
+    bodies: dict[int, Body] = {}
+    conn.send(("ready", None))
     try:
         while True:
-            postures = conn.recv()
-            if postures is None:
+            message = conn.recv()
+            if message is None:
                 return
+            if message[0] == "view":
+                _, view, appearance, camera, scene = message
+                try:
+                    bodies[view] = make_body(backend, appearance, camera, scene)
+                except Exception as err:
+                    conn.send(("error", f"could not build body {backend!r}: {err}"))
+                    return
+                conn.send(("built", view))
+                continue
+            _, view, postures = message
             try:
                 images = []
                 for posture in postures:
-                    body.set_posture(posture)
-                    images.append(body.render())
+                    bodies[view].set_posture(posture)
+                    images.append(bodies[view].render())
                 conn.send(("images", np.stack(images)))
             except Exception as err:
                 conn.send(("error", f"rendering failed: {err}"))
@@ -87,50 +104,85 @@ def _render_loop(
     except (EOFError, OSError):
         return
     finally:
-        body.close()
+        for body in bodies.values():
+            body.close()
 
 
 class RenderWorkers:
-    """``n`` render processes, each with its own body; chunks go to them in turn (round robin).
+    """``n`` render processes of one body ``backend``; chunks go to them in turn (round robin).
+
+    Each worker keeps a body per *view* (appearance, camera, scene): a pool
+    started once serves phase 1's mirror view and phase 2's twin alike
+    (:meth:`view` registers one and has every worker build it). Given a view
+    at construction, the pool waits until every worker has built it (so a
+    body that cannot be built fails here) and :meth:`submit` uses it by
+    default; without one, construction returns at once and the workers start
+    in the background (start a pool early, then use it).
 
     Use as a context manager; :meth:`submit` sends a chunk of postures to the
-    next worker and :meth:`collect` takes the images of the oldest chunk sent.
+    next worker, :meth:`collect` takes the images of the oldest chunk sent and
+    :meth:`abandon` drops the chunks still in flight (their images are read
+    and thrown away later, so the pool can be used again at once).
     """
 
     def __init__(
-        self, n: int, backend: str, appearance: Appearance, camera: Camera, scene: Scene | None = None
+        self,
+        n: int,
+        backend: str,
+        appearance: Appearance | None = None,
+        camera: Camera | None = None,
+        scene: Scene | None = None,
     ) -> None:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ValueError(f"render workers must be a positive integer, got {n!r}")
         ctx = multiprocessing.get_context("spawn")
         self._conns: list[multiprocessing.connection.Connection] = []
         self._procs: list[Any] = []
+        self._replies: list[deque[str]] = []
         self._pending: deque[int] = deque()
+        self._views: dict[bytes, int] = {}
         self._next = 0
         self.backend = backend
+        self.default_view: int | None = None
         try:
             for i in range(n):
                 parent, child = ctx.Pipe()
                 proc = ctx.Process(
-                    target=_render_loop,
-                    args=(child, backend, appearance, camera, scene),
-                    name=f"mirror-imitation-render-{i}",
-                    daemon=True,
+                    target=_render_loop, args=(child, backend), name=f"mirror-imitation-render-{i}", daemon=True
                 )
                 proc.start()
                 child.close()
                 self._conns.append(parent)
                 self._procs.append(proc)
-            for i in range(n):
-                self._receive(i, "ready")
+                self._replies.append(deque(["ready"]))
+            if camera is not None:
+                self.default_view = self.view(appearance or Appearance(), camera, scene)
+                for i in range(n):
+                    self._drain(i)
         except BaseException:
             self.close()
             raise
+
+    def __len__(self) -> int:
+        return len(self._procs)
 
     @property
     def pids(self) -> list[int]:
         """The workers' process ids."""
         return [int(p.pid) for p in self._procs]
+
+    def view(self, appearance: Appearance, camera: Camera, scene: Scene | None = None) -> int:
+        """The id of a view (every worker builds its body, once, in the background)."""
+        key = pickle.dumps((appearance, camera, scene))
+        if key not in self._views:
+            self._views[key] = len(self._views)
+            for i in range(len(self._conns)):
+                self._send(i, ("view", self._views[key], appearance, camera, scene), "built")
+        return self._views[key]
+
+    def view_of(self, body: Body) -> int:
+        """The id of ``body``'s view (its appearance, camera and scene)."""
+        return self.view(body.appearance, body.camera, getattr(body, "scene", None))
 
     def _dead(self, i: int) -> RenderWorkerError:
         proc = self._procs[i]
@@ -142,24 +194,42 @@ class RenderWorkers:
             + "; the run stopped and nothing was saved; run again (or with --render-workers 0)"
         )
 
-    def _receive(self, i: int, kind: str) -> Any:
+    def _send(self, i: int, message: Any, reply: str) -> None:
+        try:
+            self._conns[i].send(message)
+        except (BrokenPipeError, OSError):
+            raise self._dead(i) from None
+        self._replies[i].append(reply)
+
+    def _receive(self, i: int) -> Any:
+        """Worker ``i``'s next reply, checked against the one expected."""
+        kind = self._replies[i].popleft()
         try:
             tag, payload = self._conns[i].recv()
         except (EOFError, OSError):
             raise self._dead(i) from None
         if tag == "error":
             raise RenderWorkerError(f"render worker {i} (body {self.backend!r}): {payload}")
-        if tag != kind:
+        if tag != kind.removeprefix("dropped "):
             raise RenderWorkerError(f"render worker {i} sent {tag!r} where {kind!r} was expected")
         return payload
 
-    def submit(self, postures: list[np.ndarray]) -> None:
-        """Send a chunk of postures to the next worker."""
+    def _drain(self, i: int, until_images: bool = False) -> Any:
+        """Read worker ``i``'s replies up to (with ``until_images``) its next wanted images, or all of them."""
+        while self._replies[i]:
+            wanted = self._replies[i][0] == "images"
+            payload = self._receive(i)
+            if wanted and until_images:
+                return payload
+        return None
+
+    def submit(self, postures: list[np.ndarray], view: int | None = None) -> None:
+        """Send a chunk of postures to the next worker, to be rendered in ``view`` (default: the pool's)."""
+        view = self.default_view if view is None else view
+        if view is None:
+            raise ValueError("this pool was started without a view: pass view=pool.view(...)")
         i = self._next
-        try:
-            self._conns[i].send(postures)
-        except (BrokenPipeError, OSError):
-            raise self._dead(i) from None
+        self._send(i, ("render", view, postures), "images")
         self._pending.append(i)
         self._next = (i + 1) % len(self._conns)
 
@@ -167,13 +237,25 @@ class RenderWorkers:
         """The rendered images (N, H, W, 3) uint8 of the oldest chunk submitted."""
         if not self._pending:
             raise RuntimeError("no chunk was submitted")
-        return np.asarray(self._receive(self._pending.popleft(), "images"))
+        return np.asarray(self._drain(self._pending.popleft(), until_images=True))
+
+    def abandon(self) -> None:
+        """Forget the chunks still in flight: their images are read (and dropped) before the next ones."""
+        for i in self._pending:
+            replies = self._replies[i]
+            index = next(k for k, r in enumerate(replies) if r == "images")
+            replies[index] = "dropped images"
+        self._pending.clear()
 
     def close(self) -> None:
-        """Stop every worker (idempotent): ask, wait, then terminate any that is still running."""
-        for conn in self._conns:
+        """Stop every worker (idempotent): ask one that is idle, terminate one still starting, building or
+        rendering (what it would send is not wanted)."""
+        for i, conn in enumerate(self._conns):
             try:
-                conn.send(None)
+                if self._replies[i]:
+                    self._procs[i].terminate()
+                else:
+                    conn.send(None)
             except (BrokenPipeError, OSError):
                 pass
         for proc in self._procs:
@@ -183,7 +265,7 @@ class RenderWorkers:
                 proc.join(timeout=JOIN_SECONDS)
         for conn in self._conns:
             conn.close()
-        self._conns, self._procs = [], []
+        self._conns, self._procs, self._replies = [], [], []
         self._pending.clear()
 
     def __enter__(self) -> RenderWorkers:
@@ -193,28 +275,48 @@ class RenderWorkers:
         self.close()
 
 
+Workers = int | RenderWorkers
+"""Render workers as the phases take them: a count (a pool of that many is started and closed) or a
+running :class:`RenderWorkers` pool shared by the phases (0: render in this process)."""
+
+
+@contextmanager
+def pool_for(workers: Workers, backend: str, body: Body) -> Iterator[tuple[RenderWorkers, int]]:
+    """A pool to render ``body``'s view and that view's id: ``workers`` itself, or a new pool of that many."""
+    if isinstance(workers, RenderWorkers):
+        if workers.backend != backend:
+            raise ValueError(f"the render pool renders {workers.backend!r}, not {backend!r}")
+        yield workers, workers.view_of(body)
+        return
+    with RenderWorkers(workers, backend, body.appearance, body.camera, getattr(body, "scene", None)) as pool:
+        yield pool, 0
+
+
 def rendered_chunks(
-    body: Body, backend: str, postures: np.ndarray, *, chunk: int, workers: int = 1
+    body: Body, backend: str, postures: np.ndarray, *, chunk: int, workers: Workers = 1
 ) -> Iterator[np.ndarray]:
     """The images (n, H, W, 3) of ``postures``, ``chunk`` at a time, rendered by ``workers`` ``backend`` processes.
 
-    Each worker builds a body with ``body``'s appearance, camera and scene
-    (``body`` itself renders nothing); up to ``workers`` chunks are rendered
+    Each worker renders with a body of ``body``'s appearance, camera and scene
+    (``body`` itself renders nothing); up to one chunk a worker is rendered
     ahead of the one the caller is working on. The images are those ``body``
     would render, bit for bit.
     """
     parts = [list(postures[i : i + chunk]) for i in range(0, len(postures), chunk)]
-    with RenderWorkers(workers, backend, body.appearance, body.camera, getattr(body, "scene", None)) as pool:
+    with pool_for(workers, backend, body) as (pool, view):
         sent = 0
-        for part in parts[: workers + 1]:
-            pool.submit(part)
-            sent += 1
-        for _ in parts:
-            images = pool.collect()
-            if sent < len(parts):
-                pool.submit(parts[sent])
+        try:
+            for part in parts[: len(pool) + 1]:
+                pool.submit(part, view)
                 sent += 1
-            yield images
+            for _ in parts:
+                images = pool.collect()
+                if sent < len(parts):
+                    pool.submit(parts[sent], view)
+                    sent += 1
+                yield images
+        finally:
+            pool.abandon()
 
 
 def _chunks(stream: Iterator[np.ndarray], limit: int, chunk: int) -> Iterator[list[np.ndarray]]:
@@ -241,25 +343,25 @@ def observe_overlapped(
     *,
     limit: int,
     chunk: int,
-    workers: int = 1,
+    workers: Workers = 1,
     flip: bool = False,
 ) -> Iterator[Frame]:
     """The frames of :func:`~mirror_imitation.experiment.phase1.observe`, rendered by ``workers`` processes.
 
     ``body`` is the main process's body (the posture stream moves it); each
-    worker builds a ``backend`` body with ``body``'s appearance, camera and scene.
-    Up to ``workers`` chunks are rendered ahead of the one being encoded.
+    worker renders with a ``backend`` body of ``body``'s appearance, camera and
+    scene. Up to one chunk a worker is rendered ahead of the one being encoded.
     """
     chunks = _chunks(iter(postures), limit, chunk)
     sent: deque[list[np.ndarray]] = deque()
     index = 0
     current: list[np.ndarray] | None = None
-    with RenderWorkers(workers, backend, body.appearance, body.camera, getattr(body, "scene", None)) as pool:
+    with pool_for(workers, backend, body) as (pool, view):
         try:
             for batch in chunks:
                 sent.append(batch)
-                pool.submit(batch)
-                if len(sent) > workers:
+                pool.submit(batch, view)
+                if len(sent) > len(pool):
                     break
             while sent:
                 current = sent.popleft()
@@ -267,12 +369,13 @@ def observe_overlapped(
                 ahead = next(chunks, None)
                 if ahead is not None:
                     sent.append(ahead)
-                    pool.submit(ahead)
+                    pool.submit(ahead, view)
                 for frame in encode_frames(index, current, images, encoder, codec, flip):
                     if frame.index >= limit:
                         return
                     yield frame
                     index += 1
         finally:
+            pool.abandon()
             if current is not None and sent:
                 body.set_posture(current[-1])

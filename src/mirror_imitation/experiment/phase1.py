@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import closing
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,6 +31,9 @@ from mirror_imitation.experiment.goals import BabblingPolicy, babble
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import DEFAULT_BODY, Body
+
+if TYPE_CHECKING:
+    from mirror_imitation.experiment.overlap import Workers
 
 ENCODE_CHUNK = 8
 """Frames rendered before they are encoded together (does not change any result)."""
@@ -181,7 +185,7 @@ def observe_in(
     postures: Iterable[np.ndarray],
     *,
     limit: int,
-    render_workers: int = 0,
+    render_workers: Workers = 0,
     backend: str = DEFAULT_BODY,
     flip: bool = False,
     masks: bool = False,
@@ -230,7 +234,7 @@ def run_phase1(
     policy: BabblingPolicy,
     max_frames: int,
     sinks: Sequence[Sink] = (),
-    render_workers: int = 0,
+    render_workers: Workers = 0,
     backend: str = DEFAULT_BODY,
     keep_keys: bool = False,
     flip: bool = False,

@@ -15,7 +15,7 @@ import logging
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from itertools import islice
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -26,6 +26,9 @@ from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.perception.focused import encode_kept
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import DEFAULT_BODY, Body, background_fraction
+
+if TYPE_CHECKING:
+    from mirror_imitation.experiment.overlap import Workers
 
 log = logging.getLogger(__name__)
 
@@ -87,7 +90,7 @@ def twin_keys(
     postures: np.ndarray,
     encoder: ImageEncoder,
     *,
-    render_workers: int = 0,
+    render_workers: Workers = 0,
     backend: str = DEFAULT_BODY,
     progress: Callable[[int], None] | None = None,
 ) -> np.ndarray:
@@ -105,7 +108,7 @@ def twin_keys_kept(
     postures: np.ndarray,
     encoder: ImageEncoder,
     *,
-    render_workers: int = 0,
+    render_workers: Workers = 0,
     backend: str = DEFAULT_BODY,
     progress: Callable[[int], None] | None = None,
     masks: bool = False,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,6 +36,9 @@ from mirror_imitation.posture.models import make_codec
 from mirror_imitation.sim import Body, make_body
 from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.scene import look, parse_scene, twin_look
+
+if TYPE_CHECKING:
+    from mirror_imitation.experiment.overlap import Workers
 
 
 def build_encoder(config: ExperimentConfig) -> ImageEncoder:
@@ -210,7 +214,7 @@ class Pipeline:
         learner: Body,
         memory: AssociativeMemory,
         sinks: Sequence[Sink] = (),
-        render_workers: int = 0,
+        render_workers: Workers = 0,
         cache: bool = False,
     ) -> Phase1Record:
         """Babble at the mirror until ``memory`` is full (or the frame cap).
@@ -243,7 +247,7 @@ class Pipeline:
         )
 
     def stream_frames(
-        self, learner: Body, frames: StreamFrames, limit: int, render_workers: int = 0
+        self, learner: Body, frames: StreamFrames, limit: int, render_workers: Workers = 0
     ) -> Iterator[Frame]:
         """Up to ``limit`` frames of the babbling stream: ``frames``' recorded ones, then new ones observed
         (behind the focus fitted to this stream)."""
@@ -287,7 +291,7 @@ class Pipeline:
     def twin_keys(
         self,
         progress: Callable[[int], None] | None = None,
-        render_workers: int = 0,
+        render_workers: Workers = 0,
         cache: bool = False,
         twin: Body | None = None,
     ) -> dict[str, np.ndarray]:
@@ -303,7 +307,7 @@ class Pipeline:
     def twin_recording(
         self,
         progress: Callable[[int], None] | None = None,
-        render_workers: int = 0,
+        render_workers: Workers = 0,
         cache: bool = False,
         twin: Body | None = None,
         learner: Body | None = None,
@@ -349,7 +353,7 @@ class Pipeline:
         imitator: Body,
         memory: AssociativeMemory,
         progress: Callable[[int], None] | None = None,
-        render_workers: int = 0,
+        render_workers: Workers = 0,
         cache: bool = False,
         twin: Body | None = None,
     ) -> tuple[dict[str, Imitation], float]:

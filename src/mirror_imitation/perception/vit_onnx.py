@@ -72,6 +72,7 @@ class SessionSettings:
     optimization: str = "all"
     arena: bool = True
     parallel: bool = False
+    spinning: bool = True
 
     def __post_init__(self) -> None:
         for name in ("threads", "inter_threads"):
@@ -87,6 +88,7 @@ class SessionSettings:
         return (
             f"threads={self.threads or 'auto'}{inter},opt={self.optimization},"
             f"{'arena' if self.arena else 'no-arena'},{'parallel' if self.parallel else 'sequential'}"
+            + ("" if self.spinning else ",no-spin")
         )
 
     def options(self) -> Any:
@@ -106,6 +108,9 @@ class SessionSettings:
         options.enable_cpu_mem_arena = self.arena
         options.execution_mode = ort.ExecutionMode.ORT_PARALLEL if self.parallel else ort.ExecutionMode.ORT_SEQUENTIAL
         options.log_severity_level = 3
+        if not self.spinning:
+            options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+            options.add_session_config_entry("session.inter_op.allow_spinning", "0")
         return options
 
 
