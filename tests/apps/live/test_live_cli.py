@@ -29,7 +29,7 @@ def _error(capsys) -> str:
         (["--source", "radio"], "--source"),
         (["--serve", "--port", "70000"], "--port must be in 0..65535"),
         (["--focus", "oracle"], "needs the renderer's masks, which live frames do not carry"),
-        (["--perception-batch", "0"], "--perception-batch (frames encoded in one call; 1: no batching) must be"),
+        (["--perception-batch", "0"], "--perception-batch (frames per call) must be a whole number >= 1, got 0"),
         (["--perception-batch", "-1"], "must be a whole number >= 1, got -1"),
         (["--perception-batch", "x"], "must be a whole number >= 1, got 'x'"),
     ],
@@ -114,3 +114,4 @@ def test_the_paper_preset_runs_live_with_a_perception_batch(tmp_path, capsys) ->
     assert json.loads((out / "live.json").read_text())["perception_batch"] == 4
     perception = {a["agent"]: a for a in metrics["live"]["agents"]}["perception"]
     assert perception["latency_ms"] > 100.0, "some step encoded a batch and was charged more than one image"
+    assert metrics["live"]["perceived_frames"] > perception["steps"], "some step encoded more than one frame"

@@ -42,6 +42,7 @@ class LiveOutcome:
     source_postures: np.ndarray = field(default_factory=lambda: np.zeros((0, 10)))
     source_latents: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     thumbnails: list[np.ndarray] = field(default_factory=list)
+    perceived_frames: int = 0
 
     @property
     def complete(self) -> bool:
@@ -83,6 +84,7 @@ class LiveOutcome:
             "frames_per_movement_median": float(np.median(fpm)) if fpm else None,
             "movements": len(fpm),
             "dropped_frames": self.dropped_frames,
+            "perceived_frames": self.perceived_frames,
             "lag_s": self.lag_s(),
             "frame_to_goal_latency_ms": round(1000 * float(np.mean(self.goal_latencies_s)), 2)
             if self.goal_latencies_s

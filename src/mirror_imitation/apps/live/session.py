@@ -87,11 +87,10 @@ class LiveConfig:
     ``still_frames`` frames), ``render_process``
     (with the wall clock, the cameras render in child processes, because
     PyBullet holds the GIL while it renders), and the simulated
-    seconds of each agent's step (measured on this machine, 2 shared cores):
-    ``camera_s`` (a render), ``perception_s`` (an encoding; None: 0.1 s for a
-    ViT, 0.005 s for pixels; a batch: :meth:`perception_cost`), ``association_s``, ``babbling_s``,
-    ``body_period_s`` (the control tick) and ``driver_period_s`` (how often the
-    imitation is sampled). ``perception_batch`` N > 1: in phase 1 perception encodes the mirror's
+    seconds of each agent's step (measured on this machine, 2 shared cores): ``camera_s`` (a render),
+    ``perception_s`` (an encoding; None: 0.1 s for a ViT, 0.005 s for pixels; a batch: :meth:`perception_cost`),
+    ``association_s``, ``babbling_s``, ``body_period_s`` (the control tick) and ``driver_period_s`` (how
+    often the imitation is sampled). ``perception_batch`` N > 1: in phase 1 perception encodes the mirror's
     newest frame and up to N - 1 unseen ones in one call (:mod:`.frames`; phase 2 wants only the newest).
     """
 
@@ -129,8 +128,8 @@ class LiveConfig:
             _positive("perception_s", self.perception_s)
         _positive("--still-threshold", self.still_threshold)
         object.__setattr__(self, "still_frames", _whole("--still-frames", self.still_frames))
-        batch = _whole("--perception-batch (frames encoded in one call; 1: no batching)", self.perception_batch)
-        object.__setattr__(self, "perception_batch", batch)
+        batch = self.perception_batch
+        object.__setattr__(self, "perception_batch", _whole("--perception-batch (frames per call)", batch))
 
     def perception_cost(self, encoder: ImageEncoder) -> BatchCost:
         """Simulated seconds of n images in one call (:func:`~.frames.batch_cost`; one: ``perception_s``)."""
@@ -375,6 +374,7 @@ class LiveSession:
             agents=self.runner.agent_summary(),
             frames_per_movement=fpm,
             dropped_frames=self.perception.dropped,
+            perceived_frames=self.perception.encoded,
             goal_latencies_s=latencies,
             trace_t=np.array([t for t, _, _ in trace]),
             trace_target=np.array([p for _, p, _ in trace]).reshape(-1, 10),
