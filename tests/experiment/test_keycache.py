@@ -45,7 +45,7 @@ def _no_rendering(monkeypatch: pytest.MonkeyPatch) -> None:
         raise AssertionError("a cached run rendered or encoded")
 
     monkeypatch.setattr(phase1, "observe", refuse)
-    monkeypatch.setattr(pipeline, "twin_keys_kept", refuse)
+    monkeypatch.setattr(pipeline, "twin_sets_kept", refuse)
 
 
 def test_a_repeated_run_renders_nothing_and_gives_the_same_metrics(

@@ -13,7 +13,7 @@ from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser
 from mirror_imitation.experiment.overlap import RenderWorkerError, RenderWorkers, rendered_chunks
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Recorder, run_phase1
-from mirror_imitation.experiment.phase2 import twin_keys
+from mirror_imitation.experiment.phase2 import twin_keys, twin_sets_kept
 from mirror_imitation.perception import make_encoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import make_body
@@ -204,3 +204,21 @@ def test_a_pool_started_without_a_view_needs_one_and_renders_the_backend_it_was_
                 next(iter(rendered_chunks(body, "mujoco-icub", np.zeros((3, 10)), chunk=8, workers=pool)))
         finally:
             body.close()
+
+
+def test_the_twin_sets_rendered_as_one_stream_give_each_set_its_own_keys() -> None:
+    """Phase 2's sets go through the workers as one stream; each set's keys (and chunks) are its own."""
+    encoder = make_encoder("pixels:24")
+    first = np.stack([np.linspace(-30, 30, 10) + 7 * i for i in range(11)])
+    second = np.stack([np.linspace(20, -20, 10) - 5 * i for i in range(3)])
+    twin = make_body(camera=Camera())
+    seen: list[int] = []
+    try:
+        alone = [twin_keys(twin, postures, encoder) for postures in (first, second)]
+        both = twin_sets_kept(twin, [first, second], encoder, render_workers=1, progress=seen.append)
+    finally:
+        twin.close()
+    assert seen == [8, 3, 3]  # each set cut into its own chunks
+    for (keys, keep), expected in zip(both, alone, strict=True):
+        assert keep is None
+        np.testing.assert_array_equal(keys, expected)

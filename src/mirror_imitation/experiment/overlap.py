@@ -38,7 +38,7 @@ import multiprocessing.connection
 import pickle
 import signal
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
@@ -302,19 +302,30 @@ def rendered_chunks(
     ahead of the one the caller is working on. The images are those ``body``
     would render, bit for bit.
     """
-    parts = [list(postures[i : i + chunk]) for i in range(0, len(postures), chunk)]
+    return (images for _, images in rendered_sets(body, backend, [postures], chunk=chunk, workers=workers))
+
+
+def rendered_sets(
+    body: Body, backend: str, sets: Sequence[np.ndarray], *, chunk: int, workers: Workers = 1
+) -> Iterator[tuple[int, np.ndarray]]:
+    """:func:`rendered_chunks` of several posture sets in one stream: (set index, images) of each set's
+    chunks in order, the next set's first chunks rendered while the last ones of a set are encoded (chunks
+    are cut within each set, so each set's chunks are those of :func:`rendered_chunks`)."""
+    parts = [
+        (k, list(postures[i : i + chunk])) for k, postures in enumerate(sets) for i in range(0, len(postures), chunk)
+    ]
     with pool_for(workers, backend, body) as (pool, view):
         sent = 0
         try:
-            for part in parts[: len(pool) + 1]:
+            for _, part in parts[: len(pool) + 1]:
                 pool.submit(part, view)
                 sent += 1
-            for _ in parts:
+            for k, _ in parts:
                 images = pool.collect()
                 if sent < len(parts):
-                    pool.submit(parts[sent], view)
+                    pool.submit(parts[sent][1], view)
                     sent += 1
-                yield images
+                yield k, images
         finally:
             pool.abandon()
 

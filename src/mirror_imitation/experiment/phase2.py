@@ -12,7 +12,7 @@ render worker processes when asked, while this one encodes), and
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from itertools import islice
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
@@ -117,30 +117,63 @@ def twin_keys_kept(
 
     With ``masks`` the twin is rendered here with its robot masks, which the encoder's focus reads.
     """
-    postures = np.atleast_2d(postures)
-    if render_workers and not masks:
-        from mirror_imitation.experiment.overlap import rendered_chunks
+    return twin_sets_kept(
+        twin, [postures], encoder, render_workers=render_workers, backend=backend, progress=progress, masks=masks
+    )[0]
 
-        chunks: Iterable[np.ndarray] = rendered_chunks(
-            twin, backend, postures, chunk=ENCODE_CHUNK, workers=render_workers
+
+def twin_sets_kept(
+    twin: Body,
+    sets: Sequence[np.ndarray],
+    encoder: ImageEncoder,
+    *,
+    render_workers: Workers = 0,
+    backend: str = DEFAULT_BODY,
+    progress: Callable[[int], None] | None = None,
+    masks: bool = False,
+) -> list[tuple[np.ndarray, np.ndarray | None]]:
+    """:func:`twin_keys_kept` of each posture set in ``sets``, the sets shown one after the other.
+
+    With ``render_workers`` the sets are rendered as one stream (the workers
+    go on to the next set while this process encodes the end of one), each
+    set still cut into its own chunks: each set's keys are those of
+    :func:`twin_keys_kept` of it alone, bit for bit.
+    """
+    sets = [np.atleast_2d(postures) for postures in sets]
+    if render_workers and not masks:
+        from mirror_imitation.experiment.overlap import rendered_sets
+
+        chunks = (
+            (k, images, None)
+            for k, images in rendered_sets(twin, backend, sets, chunk=ENCODE_CHUNK, workers=render_workers)
         )
+        warned = False
     else:
-        shown = TwinSource(twin, postures, masks)
-        source = iter(shown)
-        chunks = (np.stack(list(islice(source, ENCODE_CHUNK))) for _ in range(0, len(postures), ENCODE_CHUNK))
-    keys, kept, warned = [], [], render_workers == 0 or masks
-    done = 0
-    for images in chunks:
+        chunks = _rendered_here(twin, sets, masks)
+        warned = True  # a TwinSource warns itself
+    keys: list[list[np.ndarray]] = [[] for _ in sets]
+    kept: list[list[np.ndarray]] = [[] for _ in sets]
+    for k, images, chunk_masks in chunks:
         warned = warned or any(_warn_if_out_of_view(twin, image) for image in images)
-        chunk_masks = np.stack(shown.masks[done : done + len(images)]) if masks else None
-        done += len(images)
         chunk_keys, chunk_keep = encode_kept(encoder, images, chunk_masks)
-        keys.append(chunk_keys)
+        keys[k].append(chunk_keys)
         if chunk_keep is not None:
-            kept.append(chunk_keep)
+            kept[k].append(chunk_keep)
         if progress:
             progress(len(images))
-    return np.concatenate(keys), (np.concatenate(kept) if kept else None)
+    return [(np.concatenate(ks), np.concatenate(kp) if kp else None) for ks, kp in zip(keys, kept, strict=True)]
+
+
+def _rendered_here(
+    twin: Body, sets: Sequence[np.ndarray], masks: bool
+) -> Iterator[tuple[int, np.ndarray, np.ndarray | None]]:
+    """(set index, images, robot masks with ``masks``) of each set's ``ENCODE_CHUNK`` chunks, rendered here."""
+    for k, postures in enumerate(sets):
+        shown = TwinSource(twin, postures, masks)
+        source = iter(shown)
+        for start in range(0, len(postures), ENCODE_CHUNK):
+            images = np.stack(list(islice(source, ENCODE_CHUNK)))
+            yield k, images, np.stack(shown.masks[start : start + len(images)]) if masks else None
 
 
 @dataclass(frozen=True)

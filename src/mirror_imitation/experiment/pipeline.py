@@ -24,7 +24,7 @@ from mirror_imitation.experiment.frames import Frame
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser, babble
 from mirror_imitation.experiment.keycache import StreamFrames, TwinRecording, load_twin, write_twin
 from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, observe_in, record_frames, run_phase1
-from mirror_imitation.experiment.phase2 import Imitation, answer, twin_keys_kept
+from mirror_imitation.experiment.phase2 import Imitation, answer, twin_sets_kept
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets, build_test_sets
 from mirror_imitation.perception import ImageEncoder, make_encoder
@@ -325,18 +325,16 @@ class Pipeline:
         own = self.learner() if learner is None and self.focus.name == "align" else None
         try:
             encoder = self.stream_encoder(self.twin_focus(body, learner or own))
-            kept = {
-                key: twin_keys_kept(
-                    body,
-                    ts.shown,
-                    encoder,
-                    render_workers=render_workers,
-                    backend=backend,
-                    progress=progress,
-                    masks=self.focus.needs_masks,
-                )
-                for key, ts in sets.items()
-            }
+            shown = twin_sets_kept(
+                body,
+                [ts.shown for _, ts in sets.items()],
+                encoder,
+                render_workers=render_workers,
+                backend=backend,
+                progress=progress,
+                masks=self.focus.needs_masks,
+            )
+            kept = dict(zip(list(sets), shown, strict=True))
         finally:
             if twin is None:
                 body.close()
