@@ -14,6 +14,7 @@ import pytest
 
 from mirror_imitation.apps.bench import BenchConfig, parse_list
 from mirror_imitation.apps.bench_limits import vit_gmac
+from mirror_imitation.apps.bench_stages import overlap_bound
 from mirror_imitation.apps.run import run_experiment
 from mirror_imitation.cli import main
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -71,6 +72,8 @@ def test_bench_writes_every_stage_for_every_option(tmp_path: Path, capsys: pytes
     assert phase2["dinov2-vits14", 0]["ratio_to_limit"] > 0
     sessions = {r["settings"]: r for r in data["sessions"]}
     assert sessions["threads=auto,opt=all,arena,sequential"]["same_keys"] and len(sessions) >= 5
+    assert sessions["threads=auto,opt=all,arena,sequential,no-spin"]["same_keys"]  # spinning is only scheduling
+    assert phase2["dinov2-vits14", 1]["bound_ratio"] > 0 and phase1["pixels:16", 1]["bound_ratio"] is None
     run = data["run"]
     assert run["preset"] == "best" and run["twin_postures"] == 2 + 8 and run["wall_s"] > run["phase1_s"] > 0
     assert run["ratio_to_limit"] is None  # best encodes pixels: no multiply-adds counted
@@ -118,3 +121,13 @@ def test_a_run_whose_render_worker_dies_stops_and_saves_no_phase1(tmp_path: Path
         killer.join()
     assert sorted(p.name for p in out.iterdir()) == [".lock", "config.json"]
     assert not [c for c in multiprocessing.active_children() if c.name.startswith("mirror-imitation-render")]
+
+
+def test_the_overlap_bound_is_the_slowest_of_encoder_renderer_and_the_cores() -> None:
+    render = {"ms_per_frame": 60.0, "cpu_ms_per_frame": 60.0}
+    encode = {"ms_per_image": 55.0, "cpu_ms_per_image": 110.0, "limit_ms": 50.0}
+    assert overlap_bound(render, encode, 0, 2) == pytest.approx((60 + 55) / 50)  # render and encode take turns
+    assert overlap_bound(render, encode, 1, 2) == pytest.approx((60 + 110) / 2 / 50)  # the two cores are the limit
+    assert overlap_bound(render, encode, 1, 8) == pytest.approx(60 / 50)  # one worker renders too slowly
+    assert overlap_bound(render, encode, 2, 8) == pytest.approx(55 / 50)  # the encoder is the limit
+    assert overlap_bound(render, encode | {"limit_ms": None}, 1, 2) is None

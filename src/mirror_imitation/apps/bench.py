@@ -10,10 +10,12 @@ round after round, and the median of the rounds is kept):
 - ``encode``: milliseconds an image for each encoder at each batch size,
   with the ViT's multiply-adds and the ratio to the limit;
 - ``sessions``: the first ONNX encoder under other onnxruntime settings
-  (threads, graph optimisation, memory arena, execution mode);
+  (threads, graph optimisation, memory arena, execution mode, spinning);
 - ``value`` / ``decode``: the posture codec H and G; ``query``: one memory read per rule;
 - ``phase1``: phase 1 end to end for each body, encoder and number of render
-  workers: frames a second and ``ratio_to_limit``;
+  workers (a pool started beforehand, as ``run`` starts one): frames a
+  second, ``ratio_to_limit`` and ``bound_ratio``, the best ratio the measured
+  render and encode times allow (:func:`~.bench_stages.overlap_bound`);
 - ``phase2``: the twin's images rendered and encoded, likewise;
 - ``run``: one whole ``run`` of a preset (no key cache): its phase 1, phase 2
   and wall clock, each with ``ratio_to_limit``;
@@ -204,12 +206,18 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
     say("posture codec and memory")
     out["codec"] = stages.bench_codec_and_query(codec, postures, config.rules, config.t, config.repeats)
     say("phase 1 end to end")
-    out["phase1"] = stages.bench_phase1(
-        config.bodies, warm, config.workers, codec, config.frames, limits, config.repeats
-    )
-    say("phase 2: the twin rendered and encoded")
-    twin = stages.random_postures(config.twin_postures, seed=1)
-    out["phase2"] = stages.bench_phase2(config.bodies, warm, config.workers, twin, limits, config.repeats)
+    pools = stages.start_pools(config.bodies, config.workers)
+    try:
+        out["phase1"] = stages.bench_phase1(
+            config.bodies, warm, config.workers, codec, config.frames, limits, config.repeats, pools
+        )
+        say("phase 2: the twin rendered and encoded")
+        twin = stages.random_postures(config.twin_postures, seed=1)
+        out["phase2"] = stages.bench_phase2(config.bodies, warm, config.workers, twin, limits, config.repeats, pools)
+    finally:
+        for pool in pools.values():
+            pool.close()
+    _add_bounds(out, int(info["cpus"] or 1))
     if config.run_preset is not None:
         say(f"a whole run of {config.run_preset}")
         out["run"] = _whole_run(config, limits, warm)
@@ -219,6 +227,23 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
     out["focus_iou"] = iou_table(foci, config.focus_iou) if config.focus_iou else []
     info["load_after"] = list(os.getloadavg())
     return BenchResult(config, info, limits, out, time.perf_counter() - start, notes)
+
+
+def _add_bounds(out: dict[str, Any], cores: int) -> None:
+    """Each phase row's ``bound_ratio``: the best ratio its measured render and encode allow (the encode at the
+    phases' batch of 8, else at the largest batch measured)."""
+    renders = {r["body"]: r for r in out["render"]}
+    encodes: dict[str, dict[str, Any]] = {}
+    for r in sorted(out["encode"], key=lambda r: (r["batch"] == 8, r["batch"])):
+        encodes[r["encoder"]] = r
+    for row in out["phase1"] + out["phase2"]:
+        render, encode = renders.get(row["body"]), encodes.get(row["encoder"])
+        bound = (
+            None
+            if render is None or encode is None
+            else stages.overlap_bound(render, encode, row["render_workers"], cores)
+        )
+        row["bound_ratio"] = bound
 
 
 def _whole_run(config: BenchConfig, limits: dict[str, float], warm: dict[str, ImageEncoder]) -> dict[str, Any]:
@@ -234,6 +259,10 @@ def _ratio(value: float | None) -> str:
     return "" if value is None else f"  {value:.2f}x limit"
 
 
+def _bound(value: float | None) -> str:
+    return "" if value is None else f" (bound {value:.2f}x)"
+
+
 def table(result: BenchResult) -> str:
     """The result as a few lines of text for the terminal."""
     m, lim, st = result.machine, result.limits, result.stages
@@ -242,7 +271,10 @@ def table(result: BenchResult) -> str:
         f"limit: onnxruntime fp32 {lim['ort_fp32_gflops']:.0f} GFLOP/s, int8 {lim['ort_int8_gops']:.0f} GOP/s, "
         f"numpy sgemm {lim['numpy_sgemm_gflops']:.0f} GFLOP/s"
     ]
-    lines += [f"render  {r['body']:<28} {r['ms_per_frame']:7.1f} ms/frame" for r in st["render"]]
+    lines += [
+        f"render  {r['body']:<28} {r['ms_per_frame']:7.1f} ms/frame ({r['cpu_ms_per_frame']:.1f} ms of CPU)"
+        for r in st["render"]
+    ]
     for r in st["encode"]:
         at = "" if r["limit_ms"] is None else f" ({r['limit_ms']:.1f} ms)"
         lines.append(
@@ -261,12 +293,12 @@ def table(result: BenchResult) -> str:
     for r in st["phase1"]:
         lines.append(
             f"phase 1 {r['body']:<14} {r['encoder']:<20} workers {r['render_workers']}  "
-            f"{r['frames_per_s']:6.2f} frames/s{_ratio(r['ratio_to_limit'])}"
+            f"{r['frames_per_s']:6.2f} frames/s{_ratio(r['ratio_to_limit'])}{_bound(r.get('bound_ratio'))}"
         )
     for r in st["phase2"]:
         lines.append(
             f"phase 2 {r['body']:<14} {r['encoder']:<20} workers {r['render_workers']}  "
-            f"{r['postures_per_s']:6.2f} postures/s{_ratio(r['ratio_to_limit'])}"
+            f"{r['postures_per_s']:6.2f} postures/s{_ratio(r['ratio_to_limit'])}{_bound(r.get('bound_ratio'))}"
         )
     if "run" in st:
         r = st["run"]

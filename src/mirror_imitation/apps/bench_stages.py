@@ -24,6 +24,7 @@ from mirror_imitation.apps.bench_limits import limit_ms, median_ms, ratio
 from mirror_imitation.core.joints import PAPER_RANGES_DEG
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser
+from mirror_imitation.experiment.overlap import RenderWorkers
 from mirror_imitation.experiment.phase1 import run_phase1
 from mirror_imitation.experiment.phase2 import twin_keys
 from mirror_imitation.perception import ImageEncoder
@@ -41,6 +42,7 @@ SESSION_SETTINGS = (
     SessionSettings(optimization="basic"),
     SessionSettings(arena=False),
     SessionSettings(parallel=True, inter_threads=2),
+    SessionSettings(spinning=False),
 )
 """The onnxruntime settings compared: the defaults, then one change at a time."""
 
@@ -63,9 +65,11 @@ def _limited(row: dict[str, Any], runs_s: list[float], images: int, per_image: f
 
 
 def bench_render(bodies: Sequence[str], postures: np.ndarray, repeats: int) -> tuple[list[dict[str, Any]], np.ndarray]:
-    """ms a frame per body backend (mirror camera), interleaved; also the first backend's images."""
+    """ms a frame per body backend (mirror camera), wall clock and this process's CPU time (a renderer's own
+    threads included), interleaved; also the first backend's images."""
     built = {name: make_body(name, Appearance(), Camera(mirror=True)) for name in bodies}
     runs: dict[str, list[float]] = {name: [] for name in built}
+    cpu_runs: dict[str, list[float]] = {name: [] for name in built}
     images: list[np.ndarray] = []
     try:
         first = next(iter(built.values()))
@@ -80,22 +84,36 @@ def bench_render(bodies: Sequence[str], postures: np.ndarray, repeats: int) -> t
                         body.set_posture(p)
                         body.render()
 
+                cpu = time.process_time()
                 runs[name].append(median_ms(frames, 1)[0] / len(postures))
+                cpu_runs[name].append(1000.0 * (time.process_time() - cpu) / len(postures))
     finally:
         for body in built.values():
             body.close()
-    rows = [{"body": n, "ms_per_frame": statistics.median(r), "runs_ms": r} for n, r in runs.items()]
+    rows = [
+        {
+            "body": n,
+            "ms_per_frame": statistics.median(r),
+            "cpu_ms_per_frame": statistics.median(cpu_runs[n]),
+            "runs_ms": r,
+        }
+        for n, r in runs.items()
+    ]
     return rows, np.stack(images)
 
 
 def bench_encode(
     encoders: Mapping[tuple[str, int], ImageEncoder], images: np.ndarray, limits: dict[str, float], repeats: int
 ) -> list[dict[str, Any]]:
-    """ms an image per (encoder spec, batch size), interleaved rounds, with the ratio to the compute limit."""
+    """ms an image per (encoder spec, batch size), interleaved rounds, with the ratio to the compute limit and
+    the CPU time an image takes (every onnxruntime thread's)."""
     runs: dict[tuple[str, int], list[float]] = {key: [] for key in encoders}
+    cpu_runs: dict[tuple[str, int], list[float]] = {key: [] for key in encoders}
     for _ in range(repeats):
         for key, encoder in encoders.items():
+            cpu = time.process_time()
             runs[key].append(median_ms(lambda e=encoder: e.encode(images), 1)[0] / 1000.0)
+            cpu_runs[key].append(1000.0 * (time.process_time() - cpu) / len(images))
     rows = []
     for (spec, batch), r in runs.items():
         encoder = encoders[spec, batch]
@@ -106,6 +124,7 @@ def bench_encode(
             "batch": batch,
             "runs_per_call": int(getattr(encoder, "batch_size", batch)),
             "ms_per_image": 1000.0 * statistics.median(r) / len(images),
+            "cpu_ms_per_image": statistics.median(cpu_runs[spec, batch]),
             "runs_ms": [1000.0 * s / len(images) for s in r],
             "gmac": gmac,
             "best_ms_per_image": 1000.0 * min(r) / len(images),
@@ -179,9 +198,13 @@ def bench_phase1(
     frames: int,
     limits: dict[str, float],
     repeats: int,
+    pools: Mapping[tuple[str, int], RenderWorkers] | None = None,
 ) -> list[dict[str, Any]]:
     """Phase 1 end to end (babbling, rendering, encoding, H, the memory's decision) per body, encoder and
-    render-worker count: frames a second and the ratio to the limit for the frames encoded."""
+    render-worker count: frames a second and the ratio to the limit for the frames encoded.
+
+    ``pools``: running render pools by (body, worker count), used (as ``run`` uses its pool) instead of
+    starting workers inside the timed phase."""
     settings = [(b, e, w) for b in bodies for e in encoders for w in workers]
     runs: dict[tuple[str, str, int], list[float]] = {key: [] for key in settings}
     seen: dict[tuple[str, str, int], int] = {}
@@ -198,7 +221,7 @@ def bench_phase1(
                     memory,
                     policy=BabblingPolicy(GoalChooser(codec, np.random.default_rng(0)), step_deg=3.0),
                     max_frames=frames,
-                    render_workers=n_workers,
+                    render_workers=(pools or {}).get((body_name, n_workers), n_workers),
                     backend=body_name,
                 )
             finally:
@@ -221,8 +244,10 @@ def bench_phase2(
     postures: np.ndarray,
     limits: dict[str, float],
     repeats: int,
+    pools: Mapping[tuple[str, int], RenderWorkers] | None = None,
 ) -> list[dict[str, Any]]:
-    """Phase 2's twin (rendering and encoding each test posture) per body, encoder and render-worker count."""
+    """Phase 2's twin (rendering and encoding each test posture) per body, encoder and render-worker count
+    (``pools`` as for :func:`bench_phase1`)."""
     settings = [(b, e, w) for b in bodies for e in encoders for w in workers]
     runs: dict[tuple[str, str, int], list[float]] = {key: [] for key in settings}
     for _ in range(repeats):
@@ -230,7 +255,8 @@ def bench_phase2(
             twin = make_body(body_name, Appearance(), Camera())
             try:
                 start = time.perf_counter()
-                twin_keys(twin, postures, encoders[spec], render_workers=n_workers, backend=body_name)
+                workers = (pools or {}).get((body_name, n_workers), n_workers)
+                twin_keys(twin, postures, encoders[spec], render_workers=workers, backend=body_name)
                 runs[body_name, spec, n_workers].append(time.perf_counter() - start)
             finally:
                 twin.close()
@@ -278,3 +304,46 @@ def bench_run(
         "ratio_to_limit": ratio(wall, frames + shown, per_image),
         "nmae_percent": metrics["nmae_percent"],
     }
+
+
+def start_pools(bodies: Sequence[str], workers: Sequence[int]) -> dict[tuple[str, int], RenderWorkers]:
+    """A running render pool per (body, worker count > 0), every worker started with the mirror's and the
+    twin's bodies built (as ``run`` starts its pool before the pipeline); close each when done."""
+    pools: dict[tuple[str, int], RenderWorkers] = {}
+    try:
+        for name in bodies:
+            views = [make_body(name, Appearance(), Camera(mirror=True)), make_body(name, Appearance(), Camera())]
+            try:
+                for n in sorted({w for w in workers if w > 0}):
+                    pools[name, n] = pool = RenderWorkers(n, name)
+                    for body in views:
+                        pool.view_of(body)
+                    pool.wait()
+            finally:
+                for body in views:
+                    body.close()
+    except BaseException:
+        for pool in pools.values():
+            pool.close()
+        raise
+    return pools
+
+
+def overlap_bound(
+    render_row: Mapping[str, Any], encode_row: Mapping[str, Any], workers: int, cores: int
+) -> float | None:
+    """The best ``ratio_to_limit`` a phase can reach with these stage costs (``None`` if not counted).
+
+    Without a worker the render and the encode take turns: (render + encode)
+    wall time. With ``workers`` they overlap, so a frame takes at least the
+    encoder's wall time, the render's wall time over the workers, and the CPU
+    time both need over the ``cores``.
+    """
+    limit = encode_row.get("limit_ms")
+    if not limit:
+        return None
+    render, encode = float(render_row["ms_per_frame"]), float(encode_row["ms_per_image"])
+    if workers == 0:
+        return (render + encode) / limit
+    cpu = float(render_row["cpu_ms_per_frame"]) + float(encode_row["cpu_ms_per_image"])
+    return max(encode, render / workers, cpu / cores) / limit

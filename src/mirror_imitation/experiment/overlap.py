@@ -157,8 +157,7 @@ class RenderWorkers:
                 self._replies.append(deque(["ready"]))
             if camera is not None:
                 self.default_view = self.view(appearance or Appearance(), camera, scene)
-                for i in range(n):
-                    self._drain(i)
+                self.wait()
         except BaseException:
             self.close()
             raise
@@ -183,6 +182,14 @@ class RenderWorkers:
     def view_of(self, body: Body) -> int:
         """The id of ``body``'s view (its appearance, camera and scene)."""
         return self.view(body.appearance, body.camera, getattr(body, "scene", None))
+
+    def wait(self) -> None:
+        """Block until every worker has started and built the views registered so far (a body that cannot be
+        built fails here); nothing may be in flight."""
+        if self._pending:
+            raise RuntimeError("collect or abandon the chunks in flight before waiting")
+        for i in range(len(self._conns)):
+            self._drain(i)
 
     def _dead(self, i: int) -> RenderWorkerError:
         proc = self._procs[i]
