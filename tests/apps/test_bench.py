@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from mirror_imitation.apps.bench import BenchConfig, parse_list
-from mirror_imitation.apps.bench_limits import vit_gmac
+from mirror_imitation.apps.bench_limits import best_limits, rescale_to, vit_gmac
 from mirror_imitation.apps.bench_stages import overlap_bound
 from mirror_imitation.apps.run import run_experiment
 from mirror_imitation.cli import main
@@ -131,3 +131,21 @@ def test_the_overlap_bound_is_the_slowest_of_encoder_renderer_and_the_cores() ->
     assert overlap_bound(render, encode, 1, 8) == pytest.approx(60 / 50)  # one worker renders too slowly
     assert overlap_bound(render, encode, 2, 8) == pytest.approx(55 / 50)  # the encoder is the limit
     assert overlap_bound(render, encode | {"limit_ms": None}, 1, 2) is None
+
+
+def test_ratios_are_restated_against_the_best_limit_sample() -> None:
+    first = {"ort_fp32_gflops": 200.0, "ort_int8_gops": 1000.0, "numpy_sgemm_gflops": 100.0}
+    late = {"ort_fp32_gflops": 300.0, "ort_int8_gops": 900.0, "numpy_sgemm_gflops": 90.0}
+    best = best_limits([first, late])
+    assert best["ort_fp32_gflops"] == 300.0 and best["ort_int8_gops"] == 1000.0
+    assert best["samples_ort_fp32_gflops"] == [200.0, 300.0]
+    rows = [
+        {"encoder": "dinov2-vits14", "limit_ms": 60.0, "ratio_to_limit": 1.0, "bound_ratio": 0.8},
+        {"encoder": "dinov2-vits14-int8", "limit_ms": 10.0, "ratio_to_limit": 2.0},
+        {"encoder": "pixels:16", "limit_ms": None, "ratio_to_limit": None},
+    ]
+    rescale_to(rows, first, best)
+    assert rows[0] == pytest.approx(
+        {"encoder": "dinov2-vits14", "limit_ms": 40.0, "ratio_to_limit": 1.5, "bound_ratio": 1.2}
+    )
+    assert rows[1]["ratio_to_limit"] == 2.0 and rows[2]["ratio_to_limit"] is None

@@ -5,7 +5,9 @@ a background load hits every option alike (options are timed interleaved,
 round after round, and the median of the rounds is kept):
 
 - the compute limit of this machine as the encoders' runtime reaches it (see
-  :mod:`~mirror_imitation.apps.bench_limits`);
+  :mod:`~mirror_imitation.apps.bench_limits`), sampled at the start, middle
+  and end; the best sample is the limit every ratio is stated against (the
+  rate drifts on a shared machine), and every sample is kept;
 - ``render``: milliseconds a frame for each body backend;
 - ``encode``: milliseconds an image for each encoder at each batch size,
   with the ViT's multiply-adds and the ratio to the limit;
@@ -41,7 +43,7 @@ from typing import Any
 
 from mirror_imitation import __version__, fileio
 from mirror_imitation.apps import bench_stages as stages
-from mirror_imitation.apps.bench_limits import measure_limits
+from mirror_imitation.apps.bench_limits import best_limits, measure_limits, rescale_to
 from mirror_imitation.apps.focusbench import bench_foci, focus_lines, iou_table
 from mirror_imitation.perception import ENCODERS, ImageEncoder, make_encoder
 from mirror_imitation.perception.focus import parse_focus
@@ -185,7 +187,8 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
     config = config.resolved()
     info, notes = machine(), []
     say("measuring the compute limit (matrix products)")
-    limits = measure_limits(config.gemm_size, config.repeats)
+    samples = [measure_limits(config.gemm_size, config.repeats)]
+    limits = samples[0]  # the stages divide by the first sample; all are restated against the best at the end
     postures = stages.random_postures(config.images)
     say(f"rendering ({', '.join(config.bodies)})")
     render, images = stages.bench_render(config.bodies, postures, config.repeats)
@@ -202,6 +205,7 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
     if onnx:
         say(f"onnxruntime settings ({onnx[0]})")
         out["sessions"] = stages.bench_sessions(onnx[0], warm[onnx[0]], images, limits, config.repeats)  # type: ignore[arg-type]
+    samples.append(measure_limits(config.gemm_size, config.repeats))
     codec = PostureCodec.default()
     say("posture codec and memory")
     out["codec"] = stages.bench_codec_and_query(codec, postures, config.rules, config.t, config.repeats)
@@ -221,6 +225,14 @@ def run_bench(config: BenchConfig, log: Callable[[str], None] | None = None) -> 
     if config.run_preset is not None:
         say(f"a whole run of {config.run_preset}")
         out["run"] = _whole_run(config, limits, warm)
+    say("the compute limit again")
+    samples.append(measure_limits(config.gemm_size, config.repeats))
+    limits = best_limits(samples)
+    for rows in out.values():
+        if isinstance(rows, list):
+            rescale_to(rows, samples[0], limits)
+        elif isinstance(rows, dict):
+            rescale_to([rows], samples[0], limits)
     say("foci")
     out["focus"] = bench_foci(config.foci, images, config.repeats)
     foci = [f for f in config.foci if f != "none"] + ["none"]
@@ -259,6 +271,11 @@ def _ratio(value: float | None) -> str:
     return "" if value is None else f"  {value:.2f}x limit"
 
 
+def _samples(limits: dict[str, Any], key: str) -> str:
+    samples = limits.get(f"samples_{key}", [])
+    return f" (best of {', '.join(f'{v:.0f}' for v in samples)})" if len(samples) > 1 else ""
+
+
 def _bound(value: float | None) -> str:
     return "" if value is None else f" (bound {value:.2f}x)"
 
@@ -268,7 +285,8 @@ def table(result: BenchResult) -> str:
     m, lim, st = result.machine, result.limits, result.stages
     lines = [
         f"load {m['load_before'][0]:.2f} -> {m['load_after'][0]:.2f} on {m['cpus']} cpus; "
-        f"limit: onnxruntime fp32 {lim['ort_fp32_gflops']:.0f} GFLOP/s, int8 {lim['ort_int8_gops']:.0f} GOP/s, "
+        f"limit: onnxruntime fp32 {lim['ort_fp32_gflops']:.0f} GFLOP/s{_samples(lim, 'ort_fp32_gflops')}, "
+        f"int8 {lim['ort_int8_gops']:.0f} GOP/s, "
         f"numpy sgemm {lim['numpy_sgemm_gflops']:.0f} GFLOP/s"
     ]
     lines += [

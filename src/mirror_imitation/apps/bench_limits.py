@@ -126,3 +126,43 @@ def ratio(seconds: float, images: int, per_image_ms: float | None) -> float | No
     if per_image_ms is None or images == 0:
         return None
     return seconds / (images * per_image_ms / 1000.0)
+
+
+RATIO_FIELDS = (
+    "ratio_to_limit",
+    "best_ratio_to_limit",
+    "bound_ratio",
+    "phase1_ratio_to_limit",
+    "phase2_ratio_to_limit",
+)
+"""The fields of a bench row that are measured over the limit's time (so scale with the rate)."""
+
+
+def best_limits(samples: list[dict[str, float]]) -> dict[str, float]:
+    """The best of each rate over several samples of :func:`measure_limits`, with every sample kept.
+
+    A shared machine's matrix-product rate drifts (by half in one session
+    here), so the limit is sampled at the start, middle and end of a bench
+    and the best sample is the limit: a ratio to it is never flattered by a
+    sample taken in a slow moment.
+    """
+    out = dict(samples[0])
+    for key in ("ort_fp32_gflops", "ort_int8_gops", "numpy_sgemm_gflops"):
+        out[key] = max(s[key] for s in samples)
+        out[f"samples_{key}"] = [s[key] for s in samples]  # type: ignore[assignment]
+    return out
+
+
+def rescale_to(rows: list[dict[str, object]], first: dict[str, float], best: dict[str, float]) -> None:
+    """Restate ``rows`` (measured against the ``first`` limit sample) against the ``best`` one, in place."""
+    for row in rows:
+        spec, per_image = row.get("encoder"), row.get("limit_ms")
+        if not isinstance(spec, str) or not isinstance(per_image, float):
+            continue
+        key = "ort_int8_gops" if spec.partition(":")[0] in INT8_ENCODERS else "ort_fp32_gflops"
+        factor = best[key] / first[key]
+        row["limit_ms"] = per_image / factor
+        for field in RATIO_FIELDS:
+            value = row.get(field)
+            if isinstance(value, float):
+                row[field] = value * factor
