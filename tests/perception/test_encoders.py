@@ -256,3 +256,17 @@ def test_time_encoder(images: np.ndarray) -> None:
     timing = time_encoder(PixelEncoder(8), images, repeats=2)
     assert timing.dim == 192 and timing.n_images == 3 and len(timing.ms_per_image_runs) == 2
     assert timing.ms_per_image > 0
+
+
+@pytest.mark.e2e
+def test_the_folded_position_embedding_gives_the_unfolded_graphs_keys_bit_for_bit() -> None:
+    """The cut backbone stores its resized position embedding (no Resize left); its keys are the graph's as cut."""
+    import onnx
+
+    from mirror_imitation.perception.vit_onnx import OnnxEncoder, dinov2_backbone_path
+
+    folded, plain = dinov2_backbone_path(), dinov2_backbone_path(folded=False)
+    assert folded != plain
+    assert "Resize" not in {n.op_type for n in onnx.load(str(folded), load_external_data=False).graph.node}
+    images = (np.random.default_rng(3).random((3, 224, 224, 3)) * 255).astype(np.uint8)
+    np.testing.assert_array_equal(OnnxEncoder(folded).encode(images), OnnxEncoder(plain).encode(images))
