@@ -32,10 +32,9 @@ def _render(posture: np.ndarray) -> np.ndarray:
     return image
 
 
-def _stream(batch: int, frames: int, every: int) -> tuple[list, PerceptionAgent]:
-    """A camera writing ``frames`` frames (posture joint 1 = 0, 1, 2, ...) and perception free every ``every`` frames."""
-    board = Blackboard(SimClock())
-    camera = CameraAgent(
+def _camera(window: int) -> CameraAgent:
+    """The mirror camera of phase 1, every 0.05 s, keeping its last ``window`` frames."""
+    return CameraAgent(
         "mirror-camera",
         _render,
         LEARNER.posture,
@@ -44,8 +43,14 @@ def _stream(batch: int, frames: int, every: int) -> tuple[list, PerceptionAgent]
         cost=0.05,
         phases=frozenset({1}),
         eager=False,
-        window=batch,
+        window=window,
     )
+
+
+def _stream(batch: int, frames: int, every: int) -> tuple[list, PerceptionAgent]:
+    """A camera writing ``frames`` frames (posture joint 1 = 0, 1, 2, ...) and perception free every ``every`` frames."""
+    board = Blackboard(SimClock())
+    camera = _camera(batch)
     perception = PerceptionAgent(make_encoder("pixels:32"), {1: MIRROR_FRAME}, cost=0.1, batch=batch)
     percepts = []
     for i in range(frames):
@@ -109,17 +114,7 @@ def test_a_batch_costs_the_encoders_batch_cost() -> None:
 def test_the_simulated_clock_charges_each_batch_its_cost() -> None:
     clock = SimClock()
     board = Blackboard(clock)
-    camera = CameraAgent(
-        "mirror-camera",
-        _render,
-        LEARNER.posture,
-        MIRROR_FRAME,
-        period=0.05,
-        cost=0.05,
-        phases=frozenset({1}),
-        eager=False,
-        window=4,
-    )
+    camera = _camera(4)
     perception = PerceptionAgent(make_encoder("pixels:8"), {1: MIRROR_FRAME}, cost=BatchCost(0.1, 0.5), batch=4)
     seen: list = []
     board.listen(lambda e: seen.append(e) if e.name == PERCEPT else None)
