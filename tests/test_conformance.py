@@ -13,7 +13,7 @@ ENCODER_SPECS = {"dinov2-vits14": "dinov2-vits14", "random-vit": "random-vit", "
 
 def _spec(name: str) -> str:
     if name == "onnx":
-        from mirror_imitation.perception.vit_onnx import dinov2_backbone_path
+        from mirror_imitation.perception.vit_files import dinov2_backbone_path
 
         return f"onnx:{dinov2_backbone_path()}"
     return ENCODER_SPECS.get(name, name)

@@ -18,6 +18,7 @@ from mirror_imitation.perception import (
     load_images,
     make_encoder,
     time_encoder,
+    vit_files,
     vit_onnx,
 )
 from mirror_imitation.perception.pixels import PixelEncoder
@@ -218,10 +219,10 @@ def test_random_vit_differs_from_dinov2(images: np.ndarray, linked_cache) -> Non
     assert encoder.dim == 384 and encoder.name == "random-vit[cls,seed=0]"
     feats = check_features(encoder, images)
     assert not np.allclose(feats, make_encoder("dinov2-vits14").encode(images), rtol=0.1)
-    path = vit_onnx.random_vit_path(0)
+    path = vit_files.random_vit_path(0)
     made = path.read_bytes()
     private = linked_cache("remade", without=(path.name,))  # made again from the seed alone: the same weights
-    assert vit_onnx.random_vit_path(0) == private / path.name and (private / path.name).read_bytes() == made
+    assert vit_files.random_vit_path(0) == private / path.name and (private / path.name).read_bytes() == made
     with pytest.raises(ValueError, match="seed"):
         make_encoder("random-vit", seed=-1)
 
@@ -263,7 +264,8 @@ def test_the_folded_position_embedding_gives_the_unfolded_graphs_keys_bit_for_bi
     """The cut backbone stores its resized position embedding (no Resize left); its keys are the graph's as cut."""
     import onnx
 
-    from mirror_imitation.perception.vit_onnx import OnnxEncoder, dinov2_backbone_path
+    from mirror_imitation.perception.vit_files import dinov2_backbone_path
+    from mirror_imitation.perception.vit_onnx import OnnxEncoder
 
     folded, plain = dinov2_backbone_path(), dinov2_backbone_path(folded=False)
     assert folded != plain

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mirror_imitation.experiment.config import ExperimentConfig
-from mirror_imitation.perception import ENCODERS, check_encoder, make_encoder, quantized, vit_onnx
+from mirror_imitation.perception import ENCODERS, check_encoder, make_encoder, quantized, vit_files
 from mirror_imitation.sim import make_body
 from mirror_imitation.sim.camera import Camera
 
@@ -56,7 +56,7 @@ def test_one_image_alone_or_among_others_gives_the_same_features(renders: np.nda
 
 
 def test_int8_model_is_cached_and_remade_when_damaged(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    fp32 = vit_onnx.dinov2_backbone_path()
+    fp32 = vit_files.dinov2_backbone_path()
     (tmp_path / fp32.name).symlink_to(fp32)  # the fp32 cut is not under test here: reuse it
     monkeypatch.setenv("MIRROR_IMITATION_CACHE", str(tmp_path))
     path = quantized.dinov2_int8_path()
