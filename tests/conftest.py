@@ -14,13 +14,27 @@ same bytes.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Collection
+import logging
+from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 
 import pytest
 
 from mirror_imitation.fileio import CACHE_ENV, cache_dir
 from mirror_imitation.posture.codec import PostureCodec
+
+
+@pytest.fixture(autouse=True)
+def _package_logger_restored() -> Iterator[None]:
+    """Put the package's logger back as it was after each test: a CLI run in this process (``-q`` sets it to
+    errors only) would otherwise hide the warnings a later test on the same worker checks with ``caplog``."""
+    logger = logging.getLogger("mirror_imitation")
+    level, handlers = logger.level, list(logger.handlers)
+    yield
+    logger.setLevel(level)
+    for handler in list(logger.handlers):
+        if handler not in handlers:
+            logger.removeHandler(handler)
 
 
 @pytest.hookimpl(tryfirst=True)

@@ -60,10 +60,6 @@ class RenderWorkerError(RuntimeError):
     """A render worker died or failed; phase 1 cannot go on."""
 
 
-View = tuple[Appearance, Camera, "Scene | None"]
-"""What a worker's body looks like and how it is seen: (appearance, camera, scene)."""
-
-
 def _render_loop(conn: multiprocessing.connection.Connection, backend: str) -> None:
     """A worker's life: build a body for each view it is sent, render each chunk of postures, until ``None``.
 
