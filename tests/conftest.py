@@ -76,3 +76,106 @@ def linked_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Callable[..
         return private
 
     return make
+
+
+GOLDEN_FILE = Path(__file__).resolve().parent / "data" / "golden_metrics.json"
+"""Small runs of each preset and what they gave (``python tests/experiment/test_golden.py`` records them)."""
+
+
+def instruction_set() -> dict[str, object]:
+    """What the numbers of a run depend on across machines: the CPU, numpy's kernels and OpenBLAS's settings.
+
+    numpy and onnxruntime pick their kernels by the instruction set (AVX-512, AVX2, ...), so floats
+    agree bit for bit on one machine but only to the last bits across CPUs.
+    """
+    import os
+    import platform
+
+    import numpy as np
+
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # numpy < 2
+        from numpy.core._multiarray_umath import __cpu_features__ as features
+    model = ""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        for line in cpuinfo.read_text(errors="replace").splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    simd = [name for name in ("AVX512F", "AVX2", "AVX", "SSE42") if features.get(name)]
+    return {
+        "machine": platform.machine(),
+        "cpu": model,
+        "widest_simd": simd[0] if simd else "none",
+        "numpy": np.__version__,
+        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE", ""),
+    }
+
+
+class Golden:
+    """The recorded small runs, and the one rule for comparing a run against them.
+
+    Across machines, integers, flags and names (pairs, frames, the frame cap, the encoder) must be
+    exact, and floats must agree within ``REL`` relative (``ROUNDED`` lists, stored to 4 decimals,
+    within one unit of their last place). On one machine a run is repeatable bit for bit: that is
+    checked by running a case twice, not against this file.
+    """
+
+    REL = 1e-5
+    TIMES = frozenset({"seconds_phase1", "seconds_phase2"})
+    """Metrics that are times, not results: the only ones two runs on one machine may differ in."""
+    ROUNDED = 1.5e-4
+    THRESHOLD_NOTE = {
+        "pairs": "a novelty decision (||v - A(k)|| > eps) near eps flipped",
+        "frames": "a novelty decision near eps flipped, so phase 1 needed another number of frames",
+        "frame_cap_hit": "phase 1 reached its frame cap on one machine only",
+    }
+
+    def __init__(self, path: Path = GOLDEN_FILE) -> None:
+        import json
+
+        data = json.loads(path.read_text())
+        self.recorded_on: dict[str, object] = data["recorded_on"]
+        self.cases: dict[str, dict[str, object]] = data["cases"]
+
+    def config(self, case: str):  # type: ignore[no-untyped-def]
+        """The ExperimentConfig of a recorded case."""
+        from mirror_imitation.experiment.config import ExperimentConfig
+
+        spec = self.cases[case]
+        overrides = dict(spec["overrides"])  # type: ignore[call-overload]
+        if "camera_offset" in overrides:
+            overrides["camera_offset"] = tuple(overrides["camera_offset"])
+        return ExperimentConfig.from_preset(spec["preset"], **overrides)  # type: ignore[arg-type]
+
+    def mismatches(self, case: str, metrics: dict[str, object]) -> list[str]:
+        """Every recorded metric of ``case`` that ``metrics`` does not match, each said with its rule."""
+        import math
+
+        here = instruction_set()
+        where = f"(recorded on {self.recorded_on.get('cpu')} {self.recorded_on.get('widest_simd')}, here {here['cpu']} {here['widest_simd']})"
+        out = []
+        for key, want in self.cases[case]["metrics"].items():  # type: ignore[attr-defined]
+            got = metrics[key]
+            if isinstance(want, float) and isinstance(got, float):
+                if not math.isclose(got, want, rel_tol=self.REL, abs_tol=0.0):
+                    out.append(
+                        f"{case}: {key} {got!r} differs from {want!r} by more than {self.REL:g} relative {where}"
+                    )
+            elif isinstance(want, list) and all(isinstance(v, float) for v in want):
+                if not isinstance(got, list) or len(got) != len(want):
+                    out.append(f"{case}: {key} has {got!r}, recorded {want!r}")
+                elif any(abs(g - w) > self.ROUNDED for g, w in zip(got, want, strict=True)):
+                    out.append(f"{case}: {key} {got!r} differs from {want!r} by more than {self.ROUNDED:g} {where}")
+            elif got != want:
+                why = self.THRESHOLD_NOTE.get(key, "exact values must match on every machine")
+                out.append(f"{case}: {key} is {got!r}, recorded {want!r}: {why} {where}")
+        return out
+
+
+@pytest.fixture(scope="session")
+def golden() -> Golden:
+    """The recorded small runs of each preset (tests/data/golden_metrics.json) and how to compare against them."""
+    return Golden()

@@ -20,8 +20,6 @@ from mirror_imitation.cli import main
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.overlap import RenderWorkerError
 
-GOLDEN = json.loads((Path(__file__).parent.parent / "data" / "golden_metrics.json").read_text())
-
 
 def test_vit_s14_work_is_counted_from_its_shape() -> None:
     assert vit_gmac(224) == pytest.approx(6.12, abs=0.01)  # 257 tokens, 12 blocks of width 384
@@ -87,12 +85,14 @@ def test_bench_refuses_a_folder_as_output(tmp_path: Path, capsys: pytest.Capture
 
 
 @pytest.mark.e2e
-def test_a_run_with_a_render_worker_gives_the_golden_metrics(tmp_path: Path) -> None:
-    spec = GOLDEN["paper"]
-    config = ExperimentConfig.from_preset(spec["preset"], **spec["overrides"])
+def test_a_run_with_a_render_worker_gives_the_metrics_of_one_without(tmp_path: Path, golden) -> None:  # type: ignore[no-untyped-def]
+    config = golden.config("paper")
+    here = run_experiment(config, tmp_path / "here", progress=False).metrics()
     metrics = run_experiment(config, tmp_path / "run", progress=False, render_workers=1).metrics()
-    for key, value in spec["metrics"].items():
-        assert metrics[key] == value, f"{key} changed from {value!r} to {metrics[key]!r} with a render worker"
+    differ = [f"{k} {metrics[k]!r} vs {here[k]!r}" for k in here if metrics[k] != here[k] and k not in golden.TIMES]
+    assert not differ, "with a render worker: " + ", ".join(differ)
+    problems = golden.mismatches("paper", metrics)
+    assert not problems, "\n".join(problems)
 
 
 def _kill_the_first_render_worker(stop: threading.Event) -> None:

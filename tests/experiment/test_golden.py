@@ -1,30 +1,72 @@
-"""The numbers must not change: small runs of each preset give the metrics recorded before the restructuring.
+"""The numbers must not change: small runs of each preset give the metrics recorded in ``tests/data/golden_metrics.json``.
 
-``tests/data/golden_metrics.json`` was written by the flat code of version
-0.1.0 (commit "Record small-run metrics of each preset before the
-restructuring"); every metric it holds must come out bit for bit the same.
+What holds where (docs/testing.md):
+- on one machine a run is repeatable bit for bit: each case runs twice and both runs must agree
+  exactly, every float to the last bit;
+- across machines the recorded file holds: integers, flags and names exactly, floats within
+  1e-5 relative (numpy's and onnxruntime's kernels depend on the instruction set, which the file
+  records under ``recorded_on``). A count that differs says which threshold decision flipped.
+
+Run this module as a script to record the file again on this machine (after a change that is
+meant to move the numbers): ``.venv/bin/python tests/experiment/test_golden.py``.
 """
 
+from __future__ import annotations
+
 import json
+import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
 from mirror_imitation.apps.run import run_experiment
-from mirror_imitation.experiment.config import ExperimentConfig
 
 pytestmark = pytest.mark.e2e
 
-GOLDEN = json.loads((Path(__file__).parent.parent / "data" / "golden_metrics.json").read_text())
+CASES = sorted(
+    json.loads((Path(__file__).resolve().parent.parent / "data" / "golden_metrics.json").read_text())["cases"]
+)
 
 
-@pytest.mark.parametrize("case", sorted(GOLDEN))
-def test_preset_metrics_are_bit_for_bit_those_recorded(case: str, tmp_path: Path) -> None:
-    spec = GOLDEN[case]
-    overrides = dict(spec["overrides"])
-    if "camera_offset" in overrides:
-        overrides["camera_offset"] = tuple(overrides["camera_offset"])
-    config = ExperimentConfig.from_preset(spec["preset"], **overrides)
-    metrics = run_experiment(config, tmp_path / case, progress=False).metrics()
-    for key, value in spec["metrics"].items():
-        assert metrics[key] == value, f"{case}: {key} changed from {value!r} to {metrics[key]!r}"
+@pytest.mark.parametrize("case", CASES)
+def test_preset_metrics_repeat_bit_for_bit_and_match_the_recorded_ones(case: str, tmp_path: Path, golden) -> None:  # type: ignore[no-untyped-def]
+    config = golden.config(case)
+    first = run_experiment(config, tmp_path / "first", progress=False).metrics()
+    again = run_experiment(config, tmp_path / "again", progress=False).metrics()
+    differ = [f"{k} {first[k]!r} vs {again[k]!r}" for k in first if first[k] != again[k] and k not in golden.TIMES]
+    assert not differ, f"{case}: two runs on this machine differ: " + ", ".join(differ)
+    problems = golden.mismatches(case, first)
+    assert not problems, "\n".join(problems)
+
+
+def test_the_comparison_is_exact_for_counts_and_tolerant_only_in_the_last_bits(golden) -> None:  # type: ignore[no-untyped-def]
+    case = CASES[0]
+    recorded = dict(golden.cases[case]["metrics"])
+    assert golden.mismatches(case, recorded) == []
+    nudged = {k: (v * (1 + 5e-6) if isinstance(v, float) else v) for k, v in recorded.items()}
+    assert golden.mismatches(case, nudged) == []
+    moved = dict(recorded, nmae_raw_percent=recorded["nmae_raw_percent"] * (1 + 1e-4))
+    assert any("nmae_raw_percent" in p for p in golden.mismatches(case, moved))
+    flipped = dict(recorded, pairs=recorded["pairs"] + 1)
+    assert any("novelty decision" in p for p in golden.mismatches(case, flipped))
+
+
+def _record() -> None:
+    """Run every case on this machine and write the file again, with the instruction set it was written on."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from conftest import GOLDEN_FILE, Golden, instruction_set  # type: ignore[import-not-found]
+    from mirror_imitation.fileio import write_bytes
+
+    golden = Golden()
+    cases = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for case, spec in golden.cases.items():
+            metrics = run_experiment(golden.config(case), Path(tmp) / case, progress=False).metrics()
+            cases[case] = {**spec, "metrics": {k: metrics[k] for k in spec["metrics"]}}  # type: ignore[dict-item]
+            print(case, {k: metrics[k] for k in ("nmae_percent", "nmae_raw_percent", "pairs", "frames")})
+    write_bytes(GOLDEN_FILE, (json.dumps({"recorded_on": instruction_set(), "cases": cases}, indent=1) + "\n").encode())
+
+
+if __name__ == "__main__":
+    _record()
