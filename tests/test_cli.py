@@ -130,5 +130,5 @@ def test_render_shows_a_scene(tmp_path, capsys) -> None:
         main(["render", f"--posture={POSE}", "--scene", "outdoor", "--background", "brick", "--out", str(scene)]) == 0
     )
     with Image.open(plain) as a, Image.open(scene) as b:
-        assert np.asarray(a)[0, 0].tolist() == [230, 230, 230]  # the render command's white, as before scenes
+        assert np.asarray(a)[0, 0].tolist() == [255, 255, 255]  # the twin's white: the mirror's own
         assert np.asarray(a).shape == np.asarray(b).shape and not np.array_equal(np.asarray(a), np.asarray(b))

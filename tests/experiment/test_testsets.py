@@ -10,6 +10,23 @@ from mirror_imitation.experiment.testsets import build_test_sets, heldout_indice
 from mirror_imitation.posture.codec import PostureCodec
 
 
+@pytest.mark.parametrize("n_split", [7, 240, 10_000])
+def test_test_and_validation_never_overlap_for_any_n(n_split: int) -> None:
+    largest = heldout_indices(n_split, n_split // 2, test_seed=3)
+    for n in range(1, n_split // 2 + 1, max(1, n_split // 200)):
+        sets = heldout_indices(n_split, n, test_seed=3)
+        assert not set(sets["test"]) & set(sets["validation"]), f"n={n}"
+        assert len(sets["test"]) == len(sets["validation"]) == n
+        assert set(sets["validation"]) <= set(largest["validation"]), "validation is one fixed half for every n"
+        assert set(sets["test"]) <= set(largest["test"]), "test is one fixed half for every n"
+
+
+def test_the_test_set_is_the_one_drawn_before_the_fixed_partition() -> None:
+    order = np.random.default_rng(0).permutation(10_000)
+    for n in (3, 30, 100):
+        np.testing.assert_array_equal(heldout_indices(10_000, n, 0)["test"], np.sort(order[:n]))
+
+
 def test_heldout_and_validation_sets_are_disjoint() -> None:
     sets = heldout_indices(10_000, 100, test_seed=0)
     assert len(set(sets["test"]) | set(sets["validation"])) == 200

@@ -14,6 +14,7 @@ from mirror_imitation.perception.focus import (
     canonical_focus,
     fit_focus,
     parse_focus,
+    reference_of,
 )
 from mirror_imitation.perception.focused import FocusedEncoder, encode_kept, flipped_encoder
 from mirror_imitation.perception.halves import HalvesEncoder
@@ -107,18 +108,57 @@ def test_the_flipped_focus_is_the_focus_of_the_flipped_stream() -> None:
     np.testing.assert_allclose(a.split, 48 - b.split)
 
 
-def test_align_finds_and_undoes_a_fixed_shift() -> None:
-    ref_images, _ = _scene()
-    moved, _ = _scene(dx=5, seed=0)
-    reference = fit_focus("align:warmup=12,open=1", ref_images)
-    aligned = fit_focus("align:warmup=12,open=1", moved, reference=reference.occupancy)
-    assert aligned.shift == (0, -5)
-    out, ref_out = aligned.apply(moved), reference.apply(ref_images)
-    inner = slice(6, 42)
-    kept = np.any(out.images[:, :, inner] != 255, -1)
-    ref_kept = np.any(ref_out.images[:, :, inner] != 255, -1)
-    assert (kept & ref_kept).sum() / (kept | ref_kept).sum() > 0.9
-    assert best_shift(reference.occupancy, reference.occupancy, 10) == (0, 0)
+def _body_scene(dy: int = 0, dx: int = 0, textured: bool = False, n: int = 12) -> np.ndarray:
+    """A still 'torso and head' (grey blocks) with two moving 'arms' on a white field (or a random texture),
+    all moved by (dy, dx): a stream the way ``align`` sees one."""
+    size = 64
+    rng = np.random.default_rng(1)
+    field = (
+        rng.integers(0, 256, (size, size, 3), dtype=np.uint8) if textured else np.full((size, size, 3), 255, np.uint8)
+    )
+    images = []
+    for i in range(n):
+        image = field.copy()
+        image[20 + dy : 44 + dy, 26 + dx : 38 + dx] = 90  # torso
+        image[10 + dy : 19 + dy, 28 + dx : 36 + dx] = 140  # head
+        for side in (-1, 1):
+            x = 32 + dx + side * (10 + (i * 5 + (side > 0) * 3) % 12)
+            y = 16 + dy + (i * 7) % 24
+            image[y : y + 6, x - 2 : x + 2] = (20, 20, 200)
+        images.append(image)
+    return np.stack(images)
+
+
+@pytest.mark.parametrize("textured", [False, True])
+def test_align_finds_a_fixed_shift_by_the_still_body_even_before_a_photo(textured: bool) -> None:
+    reference = fit_focus("align:warmup=12,open=1", _body_scene())
+    moved = _body_scene(dy=-3, dx=5, textured=textured)
+    aligned = fit_focus("align:warmup=12,open=1", moved, reference=reference_of(reference))
+    assert aligned.shift == (3, -5) and not aligned.unaligned and aligned.peak > 0.8
+    assert aligned.alignment() == {"dy": 3, "dx": -5, "peak": round(aligned.peak, 6), "unaligned": 0}
+    if not textured:
+        out, ref_out = aligned.apply(moved), reference.apply(_body_scene())
+        kept, ref_kept = (np.any(o.images != 255, -1) for o in (out, ref_out))
+        assert (kept & ref_kept).sum() / (kept | ref_kept).sum() > 0.9
+    assert fit_focus("align:warmup=12,open=1", _body_scene(), reference=reference_of(reference)).shift == (0, 0)
+
+
+def test_align_falls_back_with_a_warning_when_the_still_bodies_do_not_match(caplog) -> None:
+    reference = fit_focus("align:warmup=12,open=1", _body_scene())
+    noise = np.random.default_rng(2).integers(0, 256, (12, 64, 64, 3), dtype=np.uint8)
+    with caplog.at_level("WARNING", logger="mirror_imitation"):
+        fitted = fit_focus("align:warmup=12,open=1", noise, reference=reference_of(reference))
+    assert fitted.shift == (0, 0) and fitted.unaligned and fitted.peak < 0.3
+    assert "only weakly" in caplog.text and fitted.alignment()["unaligned"] == 1
+    far = fit_focus("align:warmup=12,open=1,max_shift=2", _body_scene(dx=6), reference=reference_of(reference))
+    assert far.shift == (0, 0) and far.unaligned, "a shift beyond max_shift is not trusted"
+
+
+def test_best_shift_is_the_plain_correlation_peak() -> None:
+    occupancy = np.zeros((32, 32))
+    occupancy[10:14, 8:20] = 1
+    assert best_shift(occupancy, occupancy, 10) == (0, 0)
+    assert best_shift(occupancy, np.roll(occupancy, (2, -3), axis=(0, 1)), 10) == (2, -3)
 
 
 def test_crop_cuts_to_the_mask_box_and_the_split_follows() -> None:

@@ -239,8 +239,9 @@ def test_twin_look_lets_options_at_their_defaults_give_way_to_the_scene() -> Non
     assert appearance == Appearance(color=parse_color("blue"), background=parse_color("black"))
     appearance, _ = twin_look(scene, "yellow", "green")  # options: they win
     assert appearance == Appearance(color=parse_color("yellow"), background=parse_color("green"))
-    appearance, seen = twin_look(parse_scene("clean"), TWIN_COLOR, "brick")  # a photo: the default colour under it
-    assert appearance.background == parse_color(TWIN_BACKGROUND) and seen.background == "brick"
+    appearance, seen = twin_look(parse_scene("clean"), TWIN_COLOR, "brick")  # a photo: the robot's own white under it
+    assert appearance.background == Appearance().background and seen.background == "brick"
+    assert twin_look(parse_scene("clean"))[0].background == (1.0, 1.0, 1.0), "the mirror's white, not the grey 'white'"
     assert seen.world_backdrop
 
 

@@ -44,7 +44,9 @@ from mirror_imitation.sim.scene import Scene, parse_scene, twin_look
 
 log = logging.getLogger(__name__)
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""The version of how recorded frames are made: 2 since the twin stands on the mirror's white (255, not 230) and
+PyBullet's projection is centred on its pixels (a flip no longer moves the image by one pixel)."""
 WARMUP_DRAW = 2
 """The version of how a focus's warm-up postures are drawn (part of a focused recording's name)."""
 
@@ -177,6 +179,8 @@ class TwinRecording:
 
     keys: dict[str, np.ndarray]
     keep: dict[str, np.ndarray] | None = None
+    alignment: dict[str, float] | None = None
+    """How ``align`` aligned the twin's stream (see :meth:`~mirror_imitation.perception.fitted.FittedFocus.alignment`)."""
 
 
 def stream_path(config: ExperimentConfig) -> Path:
@@ -302,13 +306,16 @@ def load_twin(
         _rejected(path, problem)
         return None
     keep = {k.removeprefix("keep/"): v for k, v in data.items() if k.startswith("keep/")}
-    return TwinRecording(keys, keep or None)
+    alignment = json.loads(str(data["alignment"])) if "alignment" in data else None
+    return TwinRecording(keys, keep or None, alignment)
 
 
 def write_twin(config: ExperimentConfig, recording: TwinRecording) -> None:
     """Write a config's twin recording (atomically)."""
     arrays = {f"keys/{k}": v for k, v in recording.keys.items()}
     arrays |= {f"keep/{k}": v for k, v in (recording.keep or {}).items()}
+    if recording.alignment is not None:
+        arrays["alignment"] = np.array(json.dumps(recording.alignment, sort_keys=True))
     fileio.write_npz(twin_path(config), spec=np.array(_spec_text(twin_spec(config))), **arrays)
 
 

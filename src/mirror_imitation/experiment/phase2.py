@@ -179,19 +179,25 @@ def _rendered_here(
 @dataclass(frozen=True)
 class Imitation:
     """What the imitator did for each image: the memory's ``answers`` (latent) and the postures ``taken``;
-    behind a focus, ``keep`` is the share of each image's pixels the focus kept."""
+    behind a focus, ``keep`` is the share of each image's pixels the focus kept, and behind ``align`` the
+    stream's ``alignment`` (its shift, peak and whether it fell back)."""
 
     answers: np.ndarray
     taken: np.ndarray
     keep: np.ndarray | None = None
+    alignment: dict[str, float] | None = None
 
 
 def answer(
-    keys: np.ndarray, memory: AssociativeMemory, codec: PostureCodec, keep: np.ndarray | None = None
+    keys: np.ndarray,
+    memory: AssociativeMemory,
+    codec: PostureCodec,
+    keep: np.ndarray | None = None,
+    alignment: dict[str, float] | None = None,
 ) -> Imitation:
     """What the memory answers for keys (N, n): the latents A(q) and the postures G(A(q)), clamped into range.
 
-    ``keep``: the focus's keep fraction of each key's image, carried along for the metrics.
+    ``keep`` and ``alignment``: what the focus did to the stream, carried along for the metrics.
     """
     answers, _ = memory.query(keys)
-    return Imitation(answers, as_postures(codec.decode(answers)), keep)
+    return Imitation(answers, as_postures(codec.decode(answers)), keep, alignment)

@@ -28,7 +28,7 @@ from mirror_imitation.experiment.phase2 import Imitation, answer, twin_sets_kept
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets, build_test_sets
 from mirror_imitation.perception import ImageEncoder, make_encoder
-from mirror_imitation.perception.focus import FittedFocus, FocusSpec, fit_focus, parse_focus
+from mirror_imitation.perception.focus import FittedFocus, FocusSpec, fit_focus, parse_focus, reference_of
 from mirror_imitation.perception.focused import FocusedEncoder, focused_name
 from mirror_imitation.perception.halves import HalvesEncoder
 from mirror_imitation.posture.codec import PostureCodec
@@ -157,7 +157,7 @@ class Pipeline:
         if spec.name == "align":
             if learner is None:
                 raise ValueError("the align focus needs phase 1's learner to align the twin's view to")
-            reference = self.learner_focus(learner).occupancy
+            reference = reference_of(self.learner_focus(learner))
         return fit_focus(spec, images, masks, reference)
 
     def stream_encoder(self, fitted: FittedFocus) -> ImageEncoder:
@@ -324,7 +324,8 @@ class Pipeline:
         body = twin or self.twin()
         own = self.learner() if learner is None and self.focus.name == "align" else None
         try:
-            encoder = self.stream_encoder(self.twin_focus(body, learner or own))
+            fitted = self.twin_focus(body, learner or own)
+            encoder = self.stream_encoder(fitted)
             shown = twin_sets_kept(
                 body,
                 [ts.shown for _, ts in sets.items()],
@@ -341,7 +342,7 @@ class Pipeline:
             if own is not None:
                 own.close()
         keep = {k: v[1] for k, v in kept.items() if v[1] is not None}
-        recording = TwinRecording({k: v[0] for k, v in kept.items()}, keep or None)
+        recording = TwinRecording({k: v[0] for k, v in kept.items()}, keep or None, fitted.alignment())
         if cache:
             write_twin(self.config, recording)
         return recording
@@ -365,7 +366,7 @@ class Pipeline:
         keep = recording.keep or {}
         out = {}
         for key in self.test_sets:
-            out[key] = answer(recording.keys[key], memory, self.codec, keep.get(key))
+            out[key] = answer(recording.keys[key], memory, self.codec, keep.get(key), recording.alignment)
             for posture in out[key].taken:
                 imitator.set_posture(posture)
         return out, time.perf_counter() - t0

@@ -19,7 +19,9 @@ version :data:`SCHEMA_VERSION`):
   ``frames`` focused, how many kept no pixel (``empty``) or every pixel
   (``full``: also every frame of a stream whose warm-up saw nothing move, which
   falls back to the unfocused image), and ``mean_keep``, the mean share of the
-  pixels kept.
+  pixels kept; behind ``align``, ``phase2.align``: the twin stream's shift
+  ``dy``, ``dx`` (pixels), the ``peak`` correlation that found it, and
+  ``unaligned`` (1: the peak was weaker than ``min_peak``, so no shift).
 """
 
 from __future__ import annotations
@@ -147,6 +149,9 @@ def focus_stats(record: Phase1Record, imitations: dict[str, Imitation]) -> dict[
         out["phase1"] = keep_stats(record.focus_keep)
     if twin:
         out["phase2"] = keep_stats(np.concatenate(twin))
+        alignment = next((i.alignment for i in imitations.values() if i.alignment is not None), None)
+        if alignment is not None:
+            out["phase2"]["align"] = alignment  # type: ignore[assignment]
     return out
 
 

@@ -94,14 +94,21 @@ def load_postures_file(path: str | Path) -> np.ndarray:
 
 
 def heldout_indices(n_split: int, n: int, test_seed: int) -> dict[str, np.ndarray]:
-    """Disjoint indices into the babbling test split: ``test`` and ``validation`` sets of ``n`` each."""
-    if 2 * n > n_split:
+    """Indices into the babbling test split: ``test`` and ``validation`` sets of ``n`` each, never overlapping.
+
+    One fixed partition of the split, whatever ``n``: a permutation drawn from ``test_seed`` is cut
+    in halves; ``test`` is the first ``n`` of the first half and ``validation`` the first ``n`` of the
+    second. So the two sets are disjoint for every ``n`` (a small validation set is never made of
+    test postures), and the test set is the one earlier versions drew (``order[:n]``), bit for bit.
+    """
+    half = n_split // 2
+    if n > half:
         raise ValueError(
             f"n_test={n} (--n-test) needs {2 * n} postures in the babbling test split, which has {n_split}; "
-            f"use --n-test {n_split // 2} or less"
+            f"use --n-test {half} or less"
         )
     order = np.random.default_rng(test_seed).permutation(n_split)
-    return {"test": np.sort(order[:n]), "validation": np.sort(order[n : 2 * n])}
+    return {"test": np.sort(order[:n]), "validation": np.sort(order[half : half + n])}
 
 
 def _from_targets(

@@ -136,7 +136,9 @@ class FittedFocus:
     Subclasses give :meth:`masks`; the rest (opening, alignment, paste, crop,
     split) is shared. ``occupancy`` is the stream's mean warm-up mask (the
     reference another stream aligns to); ``column`` the body's column, or
-    ``None`` for a focus that finds it per frame.
+    ``None`` for a focus that finds it per frame. An aligned stream (``align``)
+    carries its ``shift``, the ``peak`` correlation that found it, and whether the
+    peak was too weak to trust (``unaligned``: then no shift).
     """
 
     def __init__(
@@ -147,12 +149,16 @@ class FittedFocus:
         column: float | None = None,
         shift: tuple[int, int] = (0, 0),
         fallback: bool = False,
+        peak: float | None = None,
+        unaligned: bool = False,
     ) -> None:
         self.spec = spec
         self.occupancy = occupancy
         self.column = column
         self.shift = shift
         self.fallback = fallback
+        self.peak = peak
+        self.unaligned = unaligned
 
     @property
     def identity(self) -> bool:
@@ -187,6 +193,13 @@ class FittedFocus:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.spec.canonical}, shift={self.shift}, fallback={self.fallback})"
+
+    def alignment(self) -> dict[str, float] | None:
+        """How this stream was aligned, for ``metrics.json`` (``None`` unless it was): ``dy``, ``dx``, ``peak``,
+        ``unaligned`` (1 when the peak was too weak and the stream was left as it is)."""
+        if self.peak is None:
+            return None
+        return {"dy": self.shift[0], "dx": self.shift[1], "peak": round(self.peak, 6), "unaligned": int(self.unaligned)}
 
 
 class Unfocused(FittedFocus):

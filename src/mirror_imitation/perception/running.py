@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from mirror_imitation.perception.fitted import FittedFocus, FocusOutput, FocusSpec
-from mirror_imitation.perception.focus import fit_focus, parse_focus
+from mirror_imitation.perception.focus import fit_focus, parse_focus, reference_of
 from mirror_imitation.perception.focused import FocusedEncoder, focused_name
 from mirror_imitation.perception.images import as_image_batch
 
@@ -31,7 +31,8 @@ class RunningFocus:
     Args:
         spec: the focus spec (``oracle`` is refused: live frames carry no renderer mask).
         every: frames between refits (>= 1).
-        reference: a callable giving the occupancy to align to (``align``), or ``None``.
+        reference: a callable giving the median image to align to (``align``; see
+            :func:`~mirror_imitation.perception.focus.reference_of`), or ``None``.
     """
 
     def __init__(
@@ -63,6 +64,11 @@ class RunningFocus:
     def occupancy(self) -> np.ndarray | None:
         """The occupancy of the latest fit (``None`` before one)."""
         return self.fitted.occupancy
+
+    @property
+    def median_image(self) -> np.ndarray | None:
+        """What another stream aligns to this one by: the latest fit's median image (``None`` before one)."""
+        return reference_of(self.fitted)
 
     def apply(self, image: np.ndarray) -> FocusOutput:
         """Push one frame and focus it with the latest fit."""

@@ -91,6 +91,21 @@ def _holds(path: Path, data: bytes) -> bool:
         return False
 
 
+def centred(projection: Sequence[float], size: int) -> list[float]:
+    """``projection`` (OpenGL, column-major) moved half a pixel left, onto TinyRenderer's pixel centres.
+
+    TinyRenderer samples a pixel at its corner, not its centre, so its picture of a body on the
+    optical axis sits half a pixel right of the image's middle, and a left-right flip (a mirror)
+    moves it a whole pixel: the twin's image of a posture stood 1 px right of the mirror's image
+    of the same posture (mask IoU 0.90). Shifting clip-space x by half a pixel (``-1/size`` in NDC,
+    times w = -z) puts the optical axis on the middle, as MuJoCo has it, so flipped and unflipped
+    views agree (IoU 0.99).
+    """
+    out = list(projection)
+    out[8] += 1.0 / size
+    return out
+
+
 class PyBulletICub(ClosesItself):
     """One iCub in its own headless PyBullet client: a :class:`~mirror_imitation.sim.Body`.
 
@@ -164,7 +179,7 @@ class PyBulletICub(ClosesItself):
         target = np.add(cam.target, cam.offset).tolist()
         view = self._pb.computeViewMatrix(eye, target, [0.0, 0.0, 1.0], physicsClientId=self._client)
         proj = self._pb.computeProjectionMatrixFOV(cam.fov_deg, 1.0, 0.05, 10.0, physicsClientId=self._client)
-        return view, proj
+        return view, centred(proj, cam.size)
 
     @property
     def posture(self) -> np.ndarray:
@@ -248,7 +263,7 @@ class PyBulletICub(ClosesItself):
         if painter.jitters:
             eye, target, up, fov = painter.view(rng)
             view = pb.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist(), physicsClientId=cid)
-            projection = pb.computeProjectionMatrixFOV(fov, 1.0, 0.05, 10.0, physicsClientId=cid)
+            projection = centred(pb.computeProjectionMatrixFOV(fov, 1.0, 0.05, 10.0, physicsClientId=cid), size)
         _, _, rgba, _, seg = pb.getCameraImage(
             size,
             size,

@@ -31,7 +31,11 @@ from mirror_imitation.sim.backdrop import WALL_VERSION, background_kind, read_im
 TWIN_COLOR = "red"
 """The twin's cover colour when no option names one (the robot's own)."""
 TWIN_BACKGROUND = "white"
-"""The twin's background when no option names one (the colour ``white``, a light grey)."""
+"""The twin's background when no option names one: the mirror's own white (255), as the learner sees itself.
+
+(The colour *named* ``white``, 0.9, is a light grey; until recording format 2 the twin stood on that grey,
+230, while the mirror showed 255, so the clean twin differed from the clean mirror in every pixel
+around it.)"""
 
 RANGES: dict[str, tuple[float, float]] = {
     "light": (0.0, 2.0),
@@ -303,13 +307,15 @@ def twin_look(scene: Scene, color: str = TWIN_COLOR, background: str = TWIN_BACK
     An option other than its default (:data:`TWIN_COLOR`, :data:`TWIN_BACKGROUND`)
     wins over the scene's own (see :func:`look`); an option at its default
     gives way to the scene. The robot's own look under the scene is the
-    options' colours (``background`` if it is a colour, else the default's).
+    options' colours: ``color``, and ``background`` if it is a colour other than the default; at the
+    default (or under a photo) the background is the robot's own white (255), the mirror's.
 
     Raises:
         ValueError: a colour or background that is not one (one line).
     """
-    back = background if background_kind(background) == "color" else TWIN_BACKGROUND
-    base = Appearance(color=parse_color(color), background=parse_color(back))
+    own = Appearance().background
+    chosen = background != TWIN_BACKGROUND and background_kind(background) == "color"
+    base = Appearance(color=parse_color(color), background=parse_color(background) if chosen else own)
     return look(
         scene,
         base,

@@ -184,7 +184,7 @@ class PerceptionAgent(Agent):
 
             def reference() -> np.ndarray | None:
                 mirror = self.running.get(first) if first is not None else None
-                return None if mirror is None else mirror.focus.occupancy
+                return None if mirror is None else mirror.focus.median_image
 
             focus = RunningFocus(self.focus, reference=None if source == first else reference)
             self.running[source] = RunningEncoder(self.encoder, focus)

@@ -102,7 +102,7 @@ def replay_cell(
     sets = context.sets(config)
     reader, calibrated = for_phase2(config, memory, record, codec)
     keep = twin.keep or {}
-    imitations = {key: answer(twin.keys[key], reader, codec, keep.get(key)) for key in sets}
+    imitations = {key: answer(twin.keys[key], reader, codec, keep.get(key), twin.alignment) for key in sets}
     seconds = time.perf_counter() - t2
     return make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated)
 
