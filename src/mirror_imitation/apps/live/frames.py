@@ -32,7 +32,9 @@ from mirror_imitation.apps.live.messages import BodyState, CameraFrame, Percept,
 from mirror_imitation.apps.live.topics import PERCEPT
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.perception import ImageEncoder
+from mirror_imitation.perception.fitted import FittedFocus
 from mirror_imitation.perception.focus import parse_focus
+from mirror_imitation.perception.focused import FocusedEncoder
 from mirror_imitation.perception.running import RunningEncoder, RunningFocus
 
 FP32_BATCH_MARGINAL = 0.71
@@ -112,9 +114,13 @@ class PerceptionAgent(Agent):
     Only frames neither encoded nor batched count as :attr:`dropped`. A step
     lasts ``cost(n)`` simulated seconds for a batch of n (:meth:`step_cost`).
 
-    With a ``focus`` other than ``none`` each camera's frames are encoded behind a
-    :class:`~mirror_imitation.perception.running.RunningFocus` of that camera (a
-    ring-buffer median of its recent frames); ``align`` aligns the later cameras to phase 1's.
+    With a ``focus`` other than ``none`` each camera's frames are encoded behind the focus
+    ``fitted`` gives for that camera, fitted from a warm-up exactly as the batch run fits it
+    (so the same image gives the same key in both paths); a camera it gives none for (a person
+    on a webcam, a video) is encoded behind a
+    :class:`~mirror_imitation.perception.running.RunningFocus` (a ring-buffer median of its
+    recent frames); ``align`` aligns the later cameras to phase 1's. ``fitted`` is asked again at
+    every frame, so a camera whose scene changed (the dashboard) gets its new fit.
     """
 
     name = "perception"
@@ -127,6 +133,7 @@ class PerceptionAgent(Agent):
         cost: BatchCost | float,
         focus: str = "none",
         batch: int = 1,
+        fitted: Callable[[str], FittedFocus | None] | None = None,
     ) -> None:
         if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
             raise ValueError(f"a perception batch is a whole number of frames >= 1, got {batch!r}")
@@ -135,6 +142,8 @@ class PerceptionAgent(Agent):
         if parse_focus(focus).needs_masks:
             raise ValueError(f"the focus {focus!r} needs the renderer's masks, which live frames do not carry")
         self.running: dict[str, RunningEncoder] = {}
+        self.fitted = fitted
+        self.fixed: dict[str, tuple[FittedFocus, ImageEncoder]] = {}
         self.sources = dict(sources)
         self.reads = frozenset(self.sources.values())
         self.batch_cost = cost if isinstance(cost, BatchCost) else BatchCost(float(cost))
@@ -176,9 +185,14 @@ class PerceptionAgent(Agent):
         return self.batch_cost(self.batched)
 
     def encoder_for(self, source: str) -> ImageEncoder:
-        """The encoder of one camera's frames: the bare encoder, or behind that camera's running focus."""
+        """The encoder of one camera's frames: the bare encoder, or behind that camera's fitted (or running) focus."""
         if self.focus == "none":
             return self.encoder
+        fitted = self.fitted(source) if self.fitted is not None else None
+        if fitted is not None:
+            if source not in self.fixed or self.fixed[source][0] is not fitted:
+                self.fixed[source] = (fitted, FocusedEncoder(self.encoder, fitted))
+            return self.fixed[source][1]
         if source not in self.running:
             first = self.sources.get(min(self.sources))
 

@@ -50,6 +50,7 @@ from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.pipeline import Pipeline
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.perception import ImageEncoder
+from mirror_imitation.perception.fitted import FittedFocus
 
 log = logging.getLogger(__name__)
 
@@ -192,7 +193,10 @@ class LiveSession:
             live.perception_cost(pipe.encoder),
             pipe.config.perception.focus,
             batch=live.perception_batch,
+            fitted=self._fitted_focus,
         )
+        for frame in (MIRROR_FRAME, TWIN_FRAME):  # fitted before the clock starts, as the batch run does
+            self._fitted_focus(frame)
         learner_view = BodyView(self.learner)
         self.agents: list[Agent] = [
             BodyAgent("learner", REST_POSTURE, live.joint_speed, live.body_period_s, frozenset({1, 2})),
@@ -224,6 +228,17 @@ class LiveSession:
                 self.association.thumbnails = load_thumbnails(beside, len(self.memory))
         self.runner: Runner = self._runner()
         self.status = "running"
+
+    def _fitted_focus(self, frame: str) -> FittedFocus | None:
+        """The focus of a simulated camera, fitted from a warm-up as the batch run fits it: the mirror's from the
+        learner's babbling warm-up, the twin's from the twin's (``None`` for a person: a running focus)."""
+        if self.pipe.focus.name == "none" or self.live.game:
+            return None
+        if frame == MIRROR_FRAME:
+            return self.pipe.learner_focus(self.learner)
+        if frame == TWIN_FRAME and self.twin is not None:
+            return self.twin.focus(self.learner)
+        return None
 
     def _render(self, view: BodyView) -> Callable[[np.ndarray], np.ndarray]:
         """Renders a body's posture: in a child process with the wall clock (PyBullet holds the GIL)."""

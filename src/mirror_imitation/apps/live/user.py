@@ -28,6 +28,7 @@ from mirror_imitation.apps.live.commands import Command, CommandError
 from mirror_imitation.apps.live.messages import BodyView, Goal
 from mirror_imitation.apps.live.topics import TWIN, USER_TWIN
 from mirror_imitation.experiment.pipeline import Pipeline
+from mirror_imitation.perception.fitted import FittedFocus
 from mirror_imitation.sim.backdrop import background_kind
 
 log = logging.getLogger(__name__)
@@ -45,6 +46,16 @@ class TwinLook:
         self.pipe, self.process = pipe, process
         self._lock = threading.Lock()
         self._body, self._render, self._close = self._build(pipe)
+        self._focus: FittedFocus | None = None
+
+    def focus(self, learner: Any) -> FittedFocus:
+        """The focus of the twin's stream as it looks now, fitted from the same warm-up the batch run's twin
+        shows (:meth:`~mirror_imitation.experiment.pipeline.Pipeline.twin_focus`; aligned to ``learner``'s
+        stream for ``align``); fitted once per look, again after :meth:`change`."""
+        with self._lock:
+            if self._focus is None:
+                self._focus = self.pipe.twin_focus(self._body, learner)
+            return self._focus
 
     def _build(self, pipe: Pipeline) -> tuple[Any, Callable[[np.ndarray], np.ndarray], Callable[[], None]]:
         body = pipe.twin()
@@ -95,6 +106,7 @@ class TwinLook:
         with self._lock:
             old = self._close
             self.pipe, (self._body, self._render, self._close) = pipe, built
+            self._focus = None
         old()
 
     def close(self) -> None:
