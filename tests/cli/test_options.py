@@ -30,6 +30,7 @@ def _describe(action: argparse.Action) -> dict[str, Any]:
         json.dumps(
             {
                 "kind": type(action).__name__,
+                "type": getattr(action.type, "__name__", None),
                 "default": action.default,
                 "choices": sorted(action.choices) if action.choices is not None else None,
                 "nargs": action.nargs,
