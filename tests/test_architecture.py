@@ -11,6 +11,7 @@ ROOT = Path(mirror_imitation.__file__).parent
 LAYERS = {
     "mirror_imitation": 0,
     "mirror_imitation.registry": 0,
+    "mirror_imitation.knobs": 0,
     "mirror_imitation.fileio": 0,
     "mirror_imitation.core": 0,
     "mirror_imitation.sim": 1,
@@ -123,3 +124,13 @@ def test_the_package_checks_with_errors_not_asserts() -> None:
         if isinstance(node, ast.Assert)
     ]
     assert not found, f"asserts in the package (raise an error that says what to fix instead): {found}"
+
+
+def test_the_knobs_use_only_the_standard_library() -> None:
+    import sys
+
+    tree = ast.parse((ROOT / "knobs.py").read_text(encoding="utf-8"))
+    names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    outside = sorted(n for n in names if n.split(".")[0] not in sys.stdlib_module_names)
+    assert outside == [], f"knobs.py is the ground floor of every layer; it imports {outside}"

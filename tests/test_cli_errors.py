@@ -141,7 +141,11 @@ def test_an_infinite_step_fails_at_once_instead_of_hanging(tmp_path: Path, capsy
     "command, extra, pattern",
     [
         ("run", ["--step-deg", "1e-300"], r"step_deg \(--step-deg\) must be in \[0\.01, 360\] degrees"),
-        ("live", ["--clock", "sim", "--joint-speed", "1e-300"], r"--joint-speed must be at least 0\.1 deg/s"),
+        (
+            "live",
+            ["--clock", "sim", "--joint-speed", "1e-300"],
+            r"live\.joint_speed \(--joint-speed\) must be >= 0\.1, got 1e-300",
+        ),
         ("run", ["--seed", "-1"], r"phase1\.seed \(--seed\) must be >= 0, got -1"),
         ("run", ["--test-seed", "-1"], r"phase2\.test_seed \(--test-seed\) must be >= 0"),
     ],
@@ -327,3 +331,26 @@ def test_a_read_only_cache_or_out_is_refused_before_any_work(
     )
     assert "building the babbling dataset" not in err, "the cache is checked before the dataset is built"
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    "extra, pattern",
+    [
+        (["--kl-weight", "nan"], r"vae\.kl_weight \(--kl-weight\) must be a finite number, got nan"),
+        (["--cycle-weight", "inf"], r"vae\.cycle_weight \(--cycle-weight\) must be a finite number, got inf"),
+        (["--epochs", "0"], r"vae\.epochs \(--epochs\) must be >= 1, got 0"),
+    ],
+)
+def test_train_vae_refuses_a_weight_that_is_no_number_before_it_trains(
+    extra: list[str], pattern: str, tmp_path: Path, capsys
+) -> None:
+    out = tmp_path / "vae"
+    _fails(["train-vae", "--out", str(out), *extra], capsys, pattern)
+    assert not out.exists()
+
+
+def test_bench_refuses_a_bad_preset_or_count_before_it_measures(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "b.json"
+    _fails(["bench", "--out", str(out), "--run-preset", "nope"], capsys, r"--run-preset 'nope' is no preset")
+    _fails(["bench", "--out", str(out), "--frames", "0"], capsys, r"bench\.frames \(--frames\) must be >= 1, got 0")
+    assert not out.exists()

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from mirror_imitation.apps.bench import BenchConfig, parse_list
+from mirror_imitation.apps.bench_config import BenchConfig, parse_list
 from mirror_imitation.apps.bench_limits import best_limits, rescale_to, vit_gmac
 from mirror_imitation.apps.bench_stages import overlap_bound
 from mirror_imitation.apps.run import run_experiment

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field, fields
 import pytest
 
 from mirror_imitation.experiment.config import FIELDS, LATER_DEFAULTS, SECTIONS
-from mirror_imitation.experiment.knobs import (
+from mirror_imitation.knobs import (
     check_knobs,
     flat_fields,
     knob,

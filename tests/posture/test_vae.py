@@ -82,3 +82,7 @@ def test_bad_knobs() -> None:
         VAEConfig(latent_dim=3, per_arm=True)
     with pytest.raises(ValueError, match="lr"):
         VAEConfig(lr=0.0)
+    for name in ("kl_weight", "cycle_weight", "noise_std"):  # NaN weights trained NaN models (issue 25)
+        for bad in (float("nan"), float("inf")):
+            with pytest.raises(ValueError, match=f"vae.{name} must be a finite number"):
+                VAEConfig(**{name: bad})

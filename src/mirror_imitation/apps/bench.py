@@ -36,89 +36,19 @@ import importlib.metadata
 import os
 import platform
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from mirror_imitation import __version__, fileio
 from mirror_imitation.apps import bench_stages as stages
+from mirror_imitation.apps.bench_config import BenchConfig
 from mirror_imitation.apps.bench_limits import best_limits, measure_limits, rescale_to
 from mirror_imitation.apps.focusbench import bench_foci, focus_lines, iou_table
-from mirror_imitation.perception import ENCODERS, ImageEncoder, make_encoder
-from mirror_imitation.perception.focus import parse_focus
+from mirror_imitation.perception import ImageEncoder, make_encoder
 from mirror_imitation.perception.vit_onnx import OnnxEncoder
 from mirror_imitation.posture.codec import PostureCodec
-from mirror_imitation.sim import BODIES, make_body
-from mirror_imitation.sim.scene import check_scene_spec
-
-
-def installed_bodies() -> tuple[str, ...]:
-    """The body backends that can be built here (an optional one whose extra is missing is left out)."""
-    found = []
-    for name in BODIES:
-        try:
-            make_body(name).close()
-        except (ModuleNotFoundError, ImportError, RuntimeError, OSError):
-            continue
-        found.append(name)
-    return tuple(found)
-
-
-def default_encoders() -> tuple[str, ...]:
-    """Every registered encoder that takes no argument, and every encoder spec a preset names."""
-    from mirror_imitation.experiment.config import PRESETS
-
-    names = {name for name in ENCODERS if not ENCODERS.get(name).accepts.needs_arg}
-    names |= {str(p["encoder"]) for p in PRESETS.values() if "encoder" in p}
-    return tuple(sorted(names))
-
-
-@dataclass(frozen=True)
-class BenchConfig:
-    """What ``bench`` measures: the options to compare and how long to measure each.
-
-    ``bodies`` and ``encoders`` empty mean every installed one (see the module doc);
-    ``run_preset`` ``None`` leaves the whole run out.
-    """
-
-    bodies: tuple[str, ...] = ()
-    encoders: tuple[str, ...] = ()
-    batch_sizes: tuple[int, ...] = (1, 8)
-    workers: tuple[int, ...] = (0, 1)
-    pooling: str = "cls"
-    images: int = 8
-    frames: int = 48
-    twin_postures: int = 24
-    repeats: int = 3
-    rules: tuple[str, ...] = ("dot", "cosine")
-    t: int = 100
-    gemm_size: int = 768
-    run_preset: str | None = "paper"
-    run_overrides: dict[str, Any] = field(default_factory=dict)
-    run_workers: int = 1
-    foci: tuple[str, ...] = ("none", "motion", "align", "saliency")
-    focus_iou: tuple[str, ...] = ()
-
-    def __post_init__(self) -> None:
-        for name in ("images", "frames", "twin_postures", "repeats", "t", "gemm_size"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"bench {name} must be a positive integer, got {value!r}")
-        if not self.batch_sizes or not self.workers:
-            raise ValueError("bench needs at least one batch size and worker count")
-        if any(b < 1 for b in self.batch_sizes) or any(w < 0 for w in self.workers) or self.run_workers < 0:
-            raise ValueError("batch sizes must be >= 1 and worker counts >= 0")
-        for focus in self.foci:
-            parse_focus(focus)
-        for scene in self.focus_iou:
-            check_scene_spec(scene, "a focus IoU scene")
-
-    def resolved(self) -> BenchConfig:
-        """This config with empty ``bodies`` / ``encoders`` replaced by every installed one."""
-        from dataclasses import replace
-
-        return replace(self, bodies=self.bodies or installed_bodies(), encoders=self.encoders or default_encoders())
 
 
 def machine() -> dict[str, Any]:
@@ -262,9 +192,9 @@ def _whole_run(config: BenchConfig, limits: dict[str, float], warm: dict[str, Im
     from mirror_imitation.experiment.config import ExperimentConfig
 
     preset = str(config.run_preset)
-    spec = ExperimentConfig.from_preset(preset, **config.run_overrides).perception.encoder
+    spec = ExperimentConfig.from_preset(preset, **config.run_settings()).perception.encoder
     encoder = warm.get(spec) or make_encoder(spec)
-    return stages.bench_run(preset, dict(config.run_overrides), config.run_workers, limits, encoder)
+    return stages.bench_run(preset, config.run_settings(), config.run_workers, limits, encoder)
 
 
 def _ratio(value: float | None) -> str:
@@ -335,18 +265,3 @@ def write_bench(result: BenchResult, out: str | Path) -> Path:
     path = Path(out)
     fileio.write_json(path, result.to_dict())
     return path
-
-
-def parse_list(text: str, cast: Callable[[str], Any] = str) -> tuple[Any, ...]:
-    """``"a,b"`` -> ``("a", "b")`` (each item through ``cast``)."""
-    items = tuple(cast(p.strip()) for p in text.split(",") if p.strip())
-    if not items:
-        raise ValueError(f"expected a comma-separated list, got {text!r}")
-    return items
-
-
-def options_from_lists(
-    values: dict[str, str | None], ints: Sequence[str] = ("batch_sizes", "workers")
-) -> dict[str, Any]:
-    """Command-line list options (comma-separated strings, None = default) as BenchConfig fields."""
-    return {k: parse_list(v, int if k in ints else str) for k, v in values.items() if v is not None}

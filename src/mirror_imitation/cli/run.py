@@ -1,39 +1,81 @@
-"""``mirror-imitation run``: one experiment; its config options are generated from the config's knobs."""
+"""``mirror-imitation run``: one experiment; its options are generated from the config's knobs and :class:`RunOptions`."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from mirror_imitation.cli.options import add_config_options, config_overrides, given_config_flags, name_the_option
+from mirror_imitation.cli.options import (
+    add_config_options,
+    add_options,
+    config_overrides,
+    given_config_flags,
+    name_the_option,
+)
 from mirror_imitation.experiment.config import PRESETS, ExperimentConfig
+from mirror_imitation.knobs import knob
 
 
-def add_run_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``mirror-imitation run`` (``live`` has them too): a preset, every config knob, the run's own."""
-    p.add_argument("--preset", default=None, choices=sorted(PRESETS), help="base setting (default: paper)")
-    p.add_argument("--out", default=None, help="results folder (default: a new one under runs/); never overwritten")
-    add_config_options(p)
-    p.add_argument("--config", default=None, dest="config_file", help="repeat the run of a saved config.json")
-    p.add_argument(
-        "--resume",
-        default=None,
-        help="finish an interrupted run in this folder from its config.json (no other options)",
+@dataclass(frozen=True)
+class RunOptions:
+    """The options of ``run`` (``live`` has them too, but ``no_cache``) that are not config fields."""
+
+    preset: str | None = field(
+        default=None, metadata=knob("--preset", help="base setting", choices=sorted(PRESETS), unset="paper")
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument(
-        "--render-workers",
-        type=int,
+    out: str | None = field(
+        default=None,
+        metadata=knob("--out", help="results folder; never overwritten", unset="a new one under runs/"),
+    )
+    config_file: str | None = field(
+        default=None, metadata=knob("--config", help="repeat the run of a saved config.json", metavar="CONFIG_FILE")
+    )
+    resume: str | None = field(
+        default=None,
+        metadata=knob(
+            "--resume",
+            help="finish an interrupted run in this folder from its config.json (no other options)",
+            metavar="RESUME",
+        ),
+    )
+    no_progress: bool = field(
+        default=False, metadata=knob("--no-progress", help="no progress bars", option_default=True)
+    )
+    render_workers: int = field(
         default=0,
-        help="processes that render (phase 1 and the twin) while the main one encodes (same results; default: %(default)s)",
+        metadata=knob(
+            "--render-workers",
+            help="processes that render (phase 1 and the twin) while the main one encodes (same results)",
+            option_default=True,
+        ),
     )
-    p.add_argument(
-        "--rerun",
+    rerun: str | None = field(
         default=None,
-        metavar="FILE.rrd",
-        help="also write a Rerun recording (frames, joints, pairs, answers, errors); needs the viz extra",
+        metadata=knob(
+            "--rerun",
+            metavar="FILE.rrd",
+            help="also write a Rerun recording (frames, joints, pairs, answers, errors); needs the viz extra",
+        ),
     )
+    no_cache: bool = field(
+        default=False,
+        metadata=knob(
+            "--no-cache",
+            help="neither read nor write the key cache (phase-1 frames and twin keys of earlier runs and studies)",
+            option_default=True,
+        ),
+    )
+
+
+def add_run_arguments(p: argparse.ArgumentParser, *, skip: tuple[str, ...] = ()) -> None:
+    """The options of ``mirror-imitation run`` (``live`` has them too): a preset, every config knob, the run's own."""
+    add_options(
+        p, RunOptions, "run", skip=("config_file", "resume", "no_progress", "render_workers", "rerun", "no_cache")
+    )
+    add_config_options(p)
+    add_options(p, RunOptions, "run", skip=("preset", "out", *skip))
 
 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
@@ -113,9 +155,4 @@ def add_command(sub: argparse._SubParsersAction, parents: list[argparse.Argument
     """Add ``run`` to the subcommands ``sub``."""
     p = sub.add_parser("run", parents=parents, help="run the whole experiment: mirror phase, twin phase, NMAE")
     add_run_arguments(p)
-    p.add_argument(
-        "--no-cache",
-        action="store_true",
-        help="neither read nor write the key cache (phase-1 frames and twin keys of earlier runs and studies)",
-    )
     p.set_defaults(func=cmd_run)

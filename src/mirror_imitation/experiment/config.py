@@ -3,7 +3,7 @@
 :class:`ExperimentConfig` holds one section per component (memory,
 perception, body, phase 1 at the mirror, phase 2 with the twin, the posture
 model), each checking its own fields' types and ranges when it is built.
-Each field is defined once, with its :func:`~mirror_imitation.experiment.knobs.knob`
+Each field is defined once, with its :func:`~mirror_imitation.knobs.knob`
 metadata: its flat name (:data:`FIELDS`), its command-line flag and help
 (the ``run``, ``live`` options are generated from them), its generic checks
 and whether it joined after configs were first hashed (:data:`LATER_DEFAULTS`).
@@ -32,8 +32,8 @@ from mirror_imitation import __version__
 from mirror_imitation.core.memory import resolve_scale
 from mirror_imitation.core.rules import RULES
 from mirror_imitation.experiment.goals import GOAL_KINDS, PATHS
-from mirror_imitation.experiment.knobs import check_knobs, flat_fields, knob, later_defaults, parse_floats3
 from mirror_imitation.experiment.presets import PRESETS
+from mirror_imitation.knobs import check_knobs, flat_fields, knob, later_defaults, parse_floats3
 from mirror_imitation.perception import check_encoder_spec
 from mirror_imitation.perception.focus import canonical_focus, parse_focus
 from mirror_imitation.posture.codec import check_latent_dim

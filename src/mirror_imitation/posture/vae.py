@@ -24,6 +24,7 @@ import numpy as np
 
 from mirror_imitation import __version__, fileio
 from mirror_imitation.core.joints import MOVING_DOF, N_DOF, nmae_percent
+from mirror_imitation.knobs import check_knobs, knob
 from mirror_imitation.posture.babbling import BabblingConfig, BabblingDataset
 from mirror_imitation.posture.codec import (
     DECODER_FILE,
@@ -41,28 +42,43 @@ ANGLE_SCALE = 180.0
 
 @dataclass(frozen=True)
 class VAEConfig:
-    """Knobs of VAE training (defaults: the paper's and the authors' code's)."""
+    """Knobs of VAE training (defaults: the paper's and the authors' code's; each knob gives ``train-vae`` an option)."""
 
-    epochs: int = 10
-    batch_size: int = 32
-    lr: float = 0.005
-    hidden: int | None = None
-    noise_std: float = 0.1
-    kl_weight: float = 0.03
-    cycle_weight: float = 1.0
-    seed: int = 0
-    latent_dim: int = 2
-    per_arm: bool = False
+    epochs: int = field(default=10, metadata=knob("--epochs", help="training epochs (the paper's)", minimum=1))
+    batch_size: int = field(default=32, metadata=knob("--batch-size", help="batch size (the paper's)", minimum=1))
+    lr: float = field(default=0.005, metadata=knob("--lr", help="Adam learning rate", positive=True))
+    hidden: int | None = field(
+        default=None,
+        metadata=knob(
+            "--hidden",
+            help="width of the hidden layer",
+            unset="6, the paper's, for k=2; 12 per arm; 16 otherwise",
+            minimum=1,
+        ),
+    )
+    noise_std: float = field(default=0.1, metadata=knob("--noise-std", help="std of the latent sampling noise"))
+    kl_weight: float = field(default=0.03, metadata=knob("--kl-weight", help="weight of the KL term"))
+    cycle_weight: float = field(
+        default=1.0, metadata=knob("--cycle-weight", help="weight of ||H(G(z)) - z||^2 for z in [-1,1]^2")
+    )
+    seed: int = field(default=0, metadata=knob("--seed", help="training seed", minimum=0))
+    latent_dim: int = field(
+        default=2,
+        metadata=knob("--latent-dim", help="k, the latent dimension, 1-10 (2: the paper's)", check=check_latent_dim),
+    )
+    per_arm: bool = field(
+        default=False,
+        metadata=knob(
+            "--per-arm", help="one VAE of one arm shared by both arms: k/2 latent features each", option_default=True
+        ),
+    )
     dataset: BabblingConfig = field(default_factory=BabblingConfig)
 
     def __post_init__(self) -> None:
+        check_knobs(self, "vae")
         check_latent_dim(self.latent_dim, self.per_arm)
         if self.hidden is None:
             object.__setattr__(self, "hidden", default_hidden(self.latent_dim, self.per_arm))
-        if self.epochs < 1 or self.batch_size < 1 or self.hidden < 1:
-            raise ValueError("epochs, batch_size and hidden must be >= 1")
-        if not self.lr > 0 or self.noise_std < 0 or self.kl_weight < 0 or self.cycle_weight < 0:
-            raise ValueError("lr must be > 0; noise_std, kl_weight and cycle_weight must be >= 0")
 
 
 def default_hidden(latent_dim: int, per_arm: bool) -> int:

@@ -21,23 +21,32 @@ def _error(capsys) -> str:
 @pytest.mark.parametrize(
     "extra, message",
     [
-        (["--joint-speed", "0"], "--joint-speed (deg/s of the fastest joint) must be a positive number"),
-        (["--joint-speed", "-5"], "must be a positive number"),
-        (["--duration", "0"], "--duration (seconds) must be a positive number"),
+        (["--joint-speed", "0"], "live.joint_speed (--joint-speed) must be > 0, got 0.0"),
+        (["--joint-speed", "-5"], "must be > 0, got -5.0"),
+        (["--duration", "0"], "live.duration (--duration) must be > 0"),
+        (["--hold", "nan"], "live.hold_s (--hold) must be a finite number, got nan"),
         (["--memory", "nowhere.npz"], "memory file not found"),
         (["--resume", "x"], "cannot be resumed"),
         (["--source", "radio"], "--source"),
         (["--serve", "--port", "70000"], "--port must be in 0..65535"),
         (["--focus", "oracle"], "needs the renderer's masks, which live frames do not carry"),
-        (["--perception-batch", "0"], "--perception-batch (frames per call) must be a whole number >= 1, got 0"),
-        (["--perception-batch", "-1"], "must be a whole number >= 1, got -1"),
-        (["--perception-batch", "x"], "must be a whole number >= 1, got 'x'"),
+        (["--perception-batch", "0"], "live.perception_batch (--perception-batch) must be >= 1, got 0"),
+        (["--perception-batch", "-1"], "must be >= 1, got -1"),
+        (["--perception-batch", "1000000000"], "live.perception_batch (--perception-batch) must be <= 64"),
     ],
 )
 def test_bad_input_is_one_error_line_and_no_folder(tmp_path, capsys, extra, message) -> None:
     out = tmp_path / "out"
     assert main(["live", *SMALL, "--out", str(out), *extra]) == 2
     assert message in _error(capsys)
+    assert not out.exists()
+
+
+def test_a_perception_batch_that_is_no_number_is_a_usage_error(tmp_path, capsys) -> None:
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as stopped:
+        main(["live", *SMALL, "--out", str(out), "--perception-batch", "x"])
+    assert stopped.value.code == 2 and "argument --perception-batch: invalid int value: 'x'" in capsys.readouterr().err
     assert not out.exists()
 
 

@@ -28,7 +28,8 @@ import numpy as np
 
 from mirror_imitation import fileio
 from mirror_imitation.apps.live.outcome import LiveOutcome, score
-from mirror_imitation.apps.live.session import LiveConfig, LiveSession, load_memory
+from mirror_imitation.apps.live.session import LiveSession, load_memory
+from mirror_imitation.apps.live.settings import LiveConfig, ServeOptions
 from mirror_imitation.apps.live.sources import SourceSpec
 from mirror_imitation.apps.live.topics import PHASE
 from mirror_imitation.apps.live.why import THUMBNAILS_FILE, save_thumbnails
@@ -46,21 +47,6 @@ TIMELINE_FILE = "timeline.npz"
 SOURCE_FILE = "source.npz"
 PROGRESS_S = 10.0
 """Seconds of real time between two progress lines in the log."""
-
-
-@dataclass(frozen=True)
-class ServeOptions:
-    """Where the dashboard listens and whether it stays up after the run.
-
-    The default ``host`` 127.0.0.1 answers only requests whose Host header
-    names this machine (localhost, 127.0.0.1, ::1), against DNS rebinding;
-    another ``host`` is also accepted in the header (a wildcard address such
-    as 0.0.0.0 accepts any name).
-    """
-
-    host: str = "127.0.0.1"
-    port: int = 8765
-    stay: bool = True
 
 
 @dataclass

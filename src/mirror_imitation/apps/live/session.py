@@ -1,8 +1,7 @@
 """One live run: the agents of both phases on one blackboard, run by a clock, and what they measured.
 
-:class:`LiveConfig` holds the knobs that the batch run does not have (the
-joint speed, the clock, the duration, the hold of each twin posture, the
-simulated cost of each agent, a saved memory to start phase 2 from).
+:class:`~mirror_imitation.apps.live.settings.LiveConfig` (re-exported here) holds the knobs that the batch run
+does not have.
 :class:`LiveSession` builds the agents from a
 :class:`~mirror_imitation.experiment.pipeline.Pipeline` and runs them:
 phase 1 at the mirror until the memory holds t pairs, then phase 2 with the
@@ -14,11 +13,8 @@ the imitation error over time, the lag and each agent's rate.
 from __future__ import annotations
 
 import logging
-import math
-import re
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,18 +23,17 @@ import numpy as np
 from mirror_imitation.apps.live.agents import AssociationAgent, BabblingAgent, BodyAgent, Shown, TwinDriver
 from mirror_imitation.apps.live.blackboard import Blackboard
 from mirror_imitation.apps.live.clock import (
-    CLOCKS,
     Agent,
-    BatchCost,
     Runner,
     SimClock,
     SimClockRunner,
     WallClock,
     WallClockRunner,
 )
-from mirror_imitation.apps.live.frames import CameraAgent, PerceptionAgent, batch_cost
+from mirror_imitation.apps.live.frames import CameraAgent, PerceptionAgent
 from mirror_imitation.apps.live.messages import BodyView
 from mirror_imitation.apps.live.outcome import LiveOutcome
+from mirror_imitation.apps.live.settings import MAX_PERCEPTION_BATCH, MIN_JOINT_SPEED, LiveConfig
 from mirror_imitation.apps.live.sources import FrameSource
 from mirror_imitation.apps.live.topics import IMITATOR_FRAME, LEARNER, MIRROR_FRAME, PHASE, TWIN, TWIN_DONE, TWIN_FRAME
 from mirror_imitation.apps.live.user import TwinLook, UserAgent
@@ -49,96 +44,10 @@ from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Pha
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.pipeline import Pipeline
 from mirror_imitation.experiment.testsets import TestSets
-from mirror_imitation.perception import ImageEncoder
 
 log = logging.getLogger(__name__)
 
-DEFAULT_JOINT_SPEED = 45.0
-"""Degrees per second of the fastest joint of a movement (the default)."""
-MIN_JOINT_SPEED = 0.1
-"""The slowest joint speed a live run may ask for (deg/s): a slower one never gets anywhere."""
-
-
-def _positive(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive number, got {value!r}")
-    return float(value)
-
-
-def _whole(name: str, value: object) -> int:
-    if isinstance(value, str) and re.fullmatch(r"\s*[+-]?\d+\s*", value):
-        value = int(value)
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
-    return value
-
-
-@dataclass(frozen=True)
-class LiveConfig:
-    """The live run's own knobs.
-
-    ``joint_speed`` (deg/s of the fastest joint), ``clock`` (``wall`` or
-    ``sim``), ``duration`` (clock seconds; the run stops then at the latest),
-    ``hold_s`` (how long the twin holds each test posture after reaching it),
-    ``showcase`` (the twin also shows the 8 showcase postures first),
-    ``memory`` (start phase 2 from this saved memory), ``game`` (phase 1 is
-    the imitation game with the person of the source: a pair when the mean
-    absolute frame difference stayed below ``still_threshold`` for
-    ``still_frames`` frames), ``render_process``
-    (with the wall clock, the cameras render in child processes, because
-    PyBullet holds the GIL while it renders), and the simulated
-    seconds of each agent's step (measured on this machine, 2 shared cores): ``camera_s`` (a render),
-    ``perception_s`` (an encoding; None: 0.1 s for a ViT, 0.005 s for pixels; a batch: :meth:`perception_cost`),
-    ``association_s``, ``babbling_s``, ``body_period_s`` (the control tick) and ``driver_period_s`` (how
-    often the imitation is sampled). ``perception_batch`` N > 1: in phase 1 perception encodes the mirror's
-    newest frame and up to N - 1 unseen ones in one call (:mod:`.frames`; phase 2 wants only the newest).
-    """
-
-    joint_speed: float = DEFAULT_JOINT_SPEED
-    clock: str = "wall"
-    duration: float = 3600.0
-    hold_s: float = 2.0
-    showcase: bool = True
-    memory: str | None = None
-    game: bool = False
-    still_threshold: float = 2.0
-    still_frames: int = 3
-    render_process: bool = True
-    camera_s: float = 0.055
-    perception_s: float | None = None
-    association_s: float = 0.002
-    babbling_s: float = 0.001
-    body_period_s: float = 0.02
-    driver_period_s: float = 0.05
-    perception_batch: int = 1
-
-    def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "joint_speed", _positive("--joint-speed (deg/s of the fastest joint)", self.joint_speed)
-        )
-        if self.joint_speed < MIN_JOINT_SPEED:
-            raise ValueError(f"--joint-speed must be at least {MIN_JOINT_SPEED:g} deg/s, got {self.joint_speed!r}")
-        if self.clock not in CLOCKS:
-            raise ValueError(f"--clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
-        _positive("--duration (seconds)", self.duration)
-        _positive("--hold (seconds)", self.hold_s)
-        for name in ("camera_s", "association_s", "babbling_s", "body_period_s", "driver_period_s"):
-            _positive(name, getattr(self, name))
-        if self.perception_s is not None:
-            _positive("perception_s", self.perception_s)
-        _positive("--still-threshold", self.still_threshold)
-        object.__setattr__(self, "still_frames", _whole("--still-frames", self.still_frames))
-        batch = self.perception_batch
-        object.__setattr__(self, "perception_batch", _whole("--perception-batch (frames per call)", batch))
-
-    def perception_cost(self, encoder: ImageEncoder) -> BatchCost:
-        """Simulated seconds of n images in one call (:func:`~.frames.batch_cost`; one: ``perception_s``)."""
-        pixels = encoder.name.startswith("pixels")
-        return batch_cost(encoder, self.perception_s or (0.005 if pixels else 0.1))
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready data."""
-        return asdict(self)
+__all__ = ["MAX_PERCEPTION_BATCH", "MIN_JOINT_SPEED", "LiveConfig", "LiveSession", "load_memory"]
 
 
 class LiveSession:

@@ -1,6 +1,10 @@
-"""A config field's knob: its command-line flag, help and checks, kept as the field's metadata.
+"""A setting's knob: its command-line flag, help and checks, kept as the dataclass field's metadata.
 
-A section of :class:`~mirror_imitation.experiment.config.ExperimentConfig` declares each field once::
+The ground floor of the package (only the standard library): every layer's
+settings are declared with it, the experiment's config sections and the
+settings of the commands alike (``LiveConfig``, ``BenchConfig``,
+``VAEConfig``, the options of the tool commands). A section of
+:class:`~mirror_imitation.experiment.config.ExperimentConfig` declares each field once::
 
     t: int = field(default=100, metadata=knob("--t", help="pairs to collect in phase 1", minimum=1))
 
@@ -20,7 +24,7 @@ import functools
 import math
 import typing
 from collections.abc import Callable, Collection, Iterator, Mapping
-from dataclasses import Field, dataclass, fields
+from dataclasses import MISSING, Field, dataclass, fields
 from typing import Any
 
 KNOB = "mirror_imitation.knob"
@@ -54,6 +58,11 @@ class Knob:
     check: Callable[[Any], Any] | None = None
     metavar: str | None = None
     later: bool = False
+    maximum: float | None = None
+    inverted: bool = False
+    option_default: bool = False
+    required: bool = False
+    nargs: str | None = None
 
 
 def knob(
@@ -69,12 +78,46 @@ def knob(
     check: Callable[[Any], Any] | None = None,
     metavar: str | None = None,
     later: bool = False,
+    maximum: float | None = None,
+    inverted: bool = False,
+    option_default: bool = False,
+    required: bool = False,
+    nargs: str | None = None,
 ) -> dict[str, Knob]:
-    """The ``metadata=`` of a config field: its :class:`Knob` (see there for each argument)."""
-    if flag is not None and not flag.startswith("--"):
-        raise ValueError(f"a knob's flag starts with '--', got {flag!r}")
-    spec = Knob(flag, help, name, unset, parse, choices, minimum, positive, check, metavar, later)
+    """The ``metadata=`` of a setting's field: its :class:`Knob` (see there for each argument)."""
+    if flag is not None and not (flag.startswith("--") or flag.isidentifier()):
+        raise ValueError(f"a knob's flag starts with '--' (or is a positional's name), got {flag!r}")
+    if "default" in help:
+        raise ValueError(f"the help of {flag or name} names a default; it is shown from the field: {help!r}")
+    spec = Knob(
+        flag,
+        help,
+        name,
+        unset,
+        parse,
+        choices,
+        minimum,
+        positive,
+        check,
+        metavar,
+        later,
+        maximum,
+        inverted,
+        option_default,
+        required,
+        nargs,
+    )
     return {KNOB: spec}
+
+
+def default_of(cls: type, name: str) -> Any:
+    """The default of field ``name`` of dataclass ``cls`` (so another setting can share it, not repeat it)."""
+    for f in fields(cls):
+        if f.name == name:
+            if f.default is MISSING:
+                raise ValueError(f"{cls.__name__}.{name} has no plain default")
+            return f.default
+    raise ValueError(f"{cls.__name__} has no field {name!r}")
 
 
 def knob_of(f: Field[Any]) -> Knob | None:
@@ -131,23 +174,38 @@ def later_defaults(sections: Mapping[str, type]) -> dict[str, dict[str, Any]]:
     return found
 
 
-def check_int(section: str, name: str, value: object, minimum: int | None = None) -> int:
-    """``value`` as a whole number of at least ``minimum``, or a ValueError naming ``section.name``."""
+def check_int(section: str, name: str, value: object, minimum: int | None = None, maximum: float | None = None) -> int:
+    """``value`` as a whole number in [``minimum``, ``maximum``], or a ValueError naming ``section.name``."""
     if isinstance(value, bool) or not isinstance(value, int):
         raise ValueError(f"{section}.{name} must be a whole number, got {value!r}")
     if minimum is not None and value < minimum:
         raise ValueError(f"{section}.{name} must be >= {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{section}.{name} must be <= {maximum:g}, got {value!r}")
     return int(value)
 
 
-def check_number(section: str, name: str, value: object, *, positive: bool = False) -> float:
-    """``value`` as a finite float >= 0 (> 0 if ``positive``), or a ValueError naming ``section.name``."""
+def check_number(
+    section: str,
+    name: str,
+    value: object,
+    *,
+    positive: bool = False,
+    minimum: float | None = None,
+    maximum: float | None = None,
+) -> float:
+    """``value`` as a finite float >= 0 (> 0 if ``positive``; within ``minimum``, ``maximum`` if given),
+    or a ValueError naming ``section.name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ValueError(f"{section}.{name} must be a finite number, got {value!r}")
     if positive and value <= 0:
         raise ValueError(f"{section}.{name} must be > 0, got {value!r}")
     if value < 0:
         raise ValueError(f"{section}.{name} must be >= 0, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise ValueError(f"{section}.{name} must be >= {minimum:g}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{section}.{name} must be <= {maximum:g}, got {value!r}")
     return float(value)
 
 
@@ -170,21 +228,38 @@ def check_knobs(obj: object, section: str) -> None:
 
     A knob's own ``check`` runs if it has one; else a knob with ``choices``
     must be one of them, and an ``int``, ``float`` or ``bool`` field must be
-    one (with ``minimum``, ``positive``). Other fields are left to the
+    one (with ``minimum``, ``maximum``, ``positive``; an ``int | None`` or
+    ``float | None`` field may also be None). Other fields are left to the
     section's own ``__post_init__``.
     """
     for s in settings({section: type(obj)}):
         value = getattr(obj, s.field)
+        kind = optional_of(s.type)
         if s.knob.check is not None:
             object.__setattr__(obj, s.field, s.knob.check(value))
         elif s.knob.choices is not None:
             check_choice(section, s.field, value, tuple(s.knob.choices))
-        elif s.type is bool:
+        elif kind is not s.type and value is None:
+            continue
+        elif kind is bool:
             check_bool(section, s.field, value)
-        elif s.type is int:
-            check_int(section, s.field, value, s.knob.minimum)
-        elif s.type is float:
-            object.__setattr__(obj, s.field, check_number(section, s.field, value, positive=s.knob.positive))
+        elif kind is int:
+            check_int(section, s.field, value, s.knob.minimum, s.knob.maximum)
+        elif kind is float:
+            number = check_number(
+                section, s.field, value, positive=s.knob.positive, minimum=s.knob.minimum, maximum=s.knob.maximum
+            )
+            object.__setattr__(obj, s.field, number)
+
+
+def optional_of(hint: Any) -> Any:
+    """``int`` of ``int | None`` (likewise ``float``, ``str``, ``bool``); any other type hint as it is."""
+    args = typing.get_args(hint)
+    if len(args) == 2 and type(None) in args:
+        inner = next(a for a in args if a is not type(None))
+        if inner in (int, float, str, bool):
+            return inner
+    return hint
 
 
 def parse_floats3(text: str) -> tuple[float, float, float]:
