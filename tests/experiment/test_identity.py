@@ -2,7 +2,11 @@
 
 For every preset and every cell of every study in ``studies/*.toml``, the
 values recorded in ``tests/data/identity.json`` were taken from the code
-before the names were gathered in one module; they must stay bit for bit
+before the names were gathered in one module
+(:mod:`mirror_imitation.experiment.config.identity`; then the phase-1
+identity was ``json.dumps(config.phase1_dict(), sort_keys=True)``, the cell
+keys were the ``repr`` of tuples in ``apps/study/cells.py`` and the memory's
+identity a tuple in ``apps/run.py``); they must stay bit for bit
 (a changed name orphans the cache and the results that carry it). Long
 values are kept as the SHA-256 of their text. To record a new preset or
 study, rerun ``python tests/experiment/test_identity.py`` (it adds; it
@@ -16,8 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from mirror_imitation.apps.study.spec import StudySpec
-from mirror_imitation.experiment.config import ExperimentConfig
-from mirror_imitation.experiment.keycache import spec_hash, stream_spec, twin_spec
+from mirror_imitation.experiment.config import ExperimentConfig, identity
 from mirror_imitation.experiment.presets import PRESETS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -28,31 +31,16 @@ def _digest(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _codec_key(config: ExperimentConfig) -> str:
-    p = config.posture
-    return repr((p.model, p.vae_dir, p.latent_dim, p.vae_per_arm, config.memory.per_arm))
-
-
-def _test_sets_key(config: ExperimentConfig) -> str:
-    data = config.to_dict()
-    return repr((data["posture"], data["phase2"], config.phase1.mirror))
-
-
-def _memory_identity(config: ExperimentConfig) -> str:
-    m = config.memory
-    return repr((m.rule, m.d, m.eps, m.t))
-
-
 def names(config: ExperimentConfig) -> dict[str, str]:
     """Every name the package gives an artifact of ``config``."""
     return {
         "config_hash": config.config_hash(),
-        "phase1": _digest(json.dumps(config.phase1_dict(), sort_keys=True)),
-        "stream": spec_hash(stream_spec(config)),
-        "twin": spec_hash(twin_spec(config)),
-        "codec_key": _digest(_codec_key(config)),
-        "test_sets_key": _digest(_test_sets_key(config)),
-        "memory": _digest(_memory_identity(config)),
+        "phase1": _digest(identity.phase1_json(config)),
+        "stream": identity.stream_key(config),
+        "twin": identity.twin_key(config),
+        "codec_key": _digest(identity.codec_key(config)),
+        "test_sets_key": _digest(identity.testsets_key(config)),
+        "memory": _digest(repr(identity.memory_identity(config, "", 0)[:4])),
     }
 
 
@@ -84,3 +72,13 @@ if __name__ == "__main__":
     merged = {**identities(), **old}
     RECORD.write_text(json.dumps(merged, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     print(f"wrote {RECORD} ({len(merged)} configs)", file=sys.stderr)
+
+
+def test_the_config_and_the_key_cache_ask_the_identity_module() -> None:
+    from mirror_imitation.experiment import keycache
+
+    config = ExperimentConfig.from_preset("best")
+    assert config.config_hash() == identity.config_hash(config)
+    assert config.phase1_dict() == identity.phase1_dict(config)
+    assert keycache.stream_path(config).name == f"stream-{identity.spec_hash(identity.stream_spec(config))}.npz"
+    assert keycache.twin_path(config).name == identity.twin_file(config)

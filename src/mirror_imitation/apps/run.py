@@ -37,6 +37,7 @@ from mirror_imitation.apps.runfolder import (
 )
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.config.identity import memory_identity, phase1_json, saved_memory_identity
 from mirror_imitation.experiment.keycache import cache_usable
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Record
 from mirror_imitation.experiment.phase2 import Imitation
@@ -69,13 +70,9 @@ class _Bars:
         return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, disable=not self.enabled, leave=True)
 
 
-def _phase1_json(config: ExperimentConfig) -> str:
-    return json.dumps(config.phase1_dict(), sort_keys=True)
-
-
 def _save_phase1(out: Path, config: ExperimentConfig, memory: AssociativeMemory, record: Phase1Record) -> None:
     memory.save(out / MEMORY_FILE)
-    record.save(out / PHASE1_FILE, config=np.array(_phase1_json(config)))
+    record.save(out / PHASE1_FILE, config=np.array(phase1_json(config)))
 
 
 def _changed(saved: dict[str, Any], now: dict[str, Any]) -> list[str]:
@@ -108,15 +105,15 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
         log.warning("the saved phase 1 in %s is damaged (%s); running phase 1 again", out, err)
         return None
-    if saved is not None and saved != json.loads(_phase1_json(config)):
+    if saved is not None and saved != json.loads(phase1_json(config)):
         changes = "; ".join(_changed(saved, config.phase1_dict()))
         raise ValueError(
             f"{out / CONFIG_FILE} was changed after phase 1 ran ({changes}); restore it, or repeat the run with "
             f"--config {out / CONFIG_FILE} --out NEW"
         )
-    m, enc = config.memory, pipe.encoder
-    saved_as = (memory.rule, memory.d, memory.eps, memory.capacity, memory.encoder, memory.key_dim)
-    if saved_as != (m.rule, m.d, m.eps, m.t, pipe.key_name, enc.dim) or int(record.kept.sum()) != len(memory):
+    m = config.memory
+    same = saved_memory_identity(memory) == memory_identity(config, pipe.key_name, pipe.encoder.dim)
+    if not same or int(record.kept.sum()) != len(memory):
         raise ValueError(
             f"the saved memory of {out} (rule={memory.rule}, d={memory.d}, eps={memory.eps}, t={memory.capacity}, "
             f"encoder={memory.encoder}) does not match {CONFIG_FILE} (rule={m.rule}, d={m.d}, eps={m.eps}, t={m.t}, "

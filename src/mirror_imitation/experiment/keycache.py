@@ -9,7 +9,8 @@ twin's keys for the test sets serve every config that shares (test set, twin
 appearance and view, encoder, pooling, VAE, body).
 
 Each recording is named by the hash of everything that determines it
-(:func:`stream_spec`, :func:`twin_spec`) and written atomically as one
+(:func:`~mirror_imitation.experiment.config.identity.stream_spec`,
+:func:`~mirror_imitation.experiment.config.identity.twin_spec`) and written atomically as one
 ``.npz`` under ``<cache>/recordings/``. A recording is read only when it is
 whole and its own: one that cannot be read (cut short, a bad CRC), whose
 stored spec is not the one its name stands for, or whose arrays have the
@@ -21,7 +22,6 @@ recording holds the first N frames and is extended when a run needs more
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import tempfile
@@ -34,107 +34,18 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation import __version__, fileio
+from mirror_imitation import fileio
 from mirror_imitation.core.joints import N_DOF
-from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig, without_later_defaults
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.config.identity import stream_file, stream_spec, twin_file, twin_spec
 from mirror_imitation.experiment.frames import Frame
-from mirror_imitation.perception.focus import parse_focus
-from mirror_imitation.sim.backdrop import WALL_VERSION, background_kind
-from mirror_imitation.sim.scene import Scene, parse_scene, twin_look
 
 log = logging.getLogger(__name__)
-
-FORMAT_VERSION = 1
-WARMUP_DRAW = 2
-"""The version of how a focus's warm-up postures are drawn (part of a focused recording's name)."""
 
 
 def recordings_dir() -> Path:
     """The folder of the recordings inside the package's cache."""
     return fileio.cache_dir() / "recordings"
-
-
-def _section(config: ExperimentConfig, name: str) -> dict[str, Any]:
-    """A config section without the later knobs at their defaults (see ``without_later_defaults``)."""
-    return without_later_defaults({name: config.to_dict()[name]})[name]
-
-
-def _keys(config: ExperimentConfig) -> dict[str, Any]:
-    """How the keys are made: the encoder, its pooling, (per arm) the image halves, and the focus (unless
-    ``none``: its canonical spec, which also fixes its warm-up's length, and how the warm-up is drawn)."""
-    out: dict[str, Any] = {"encoder": config.perception.encoder, "pooling": config.perception.pooling}
-    if config.memory.per_arm:
-        out["halves"] = True
-    if config.perception.focus != "none":
-        out["focus"] = config.perception.focus
-        out["warmup_draw"] = WARMUP_DRAW
-    return out
-
-
-def _scene(spec: str) -> dict[str, Any] | None:
-    """What decides a scene's pixels, or ``None`` for the clean scene (so older recordings keep their names)."""
-    scene = parse_scene(spec)
-    return None if scene.is_clean else scene.fingerprint()
-
-
-def stream_spec(config: ExperimentConfig) -> dict[str, Any]:
-    """Everything that decides a config's phase-1 frames (not t, d, eps, rule, max_frames).
-
-    A scene other than the clean one is part of it.
-    """
-    p1 = config.phase1
-    spec = {
-        "kind": "stream",
-        "format": FORMAT_VERSION,
-        "package": __version__,
-        "body": config.body.backend,
-        **_keys(config),
-        "posture": _section(config, "posture") | {"dataset_seed": None, "dataset_n": None},
-        "seed": p1.seed,
-        "step_deg": p1.step_deg,
-        "path": p1.path,
-        "latent_range": p1.latent_range,
-        "mirror": p1.mirror,
-        "present_test": p1.present_test,
-        **{k: v for k, v in _section(config, "phase1").items() if k in LATER_DEFAULTS["phase1"]},
-    }
-    scene = _scene(p1.scene)
-    if scene is not None:
-        spec["scene"] = scene
-    return spec
-
-
-def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
-    """Everything that decides the twin's keys of a config's test sets (a clean twin scene adds nothing)."""
-    phase2 = _section(config, "phase2")
-    scene = _scene(phase2.pop("scene", "clean"))
-    if scene is not None:
-        phase2["scene"] = scene
-    if background_kind(config.phase2.background) == "file":
-        phase2["background"] = Scene(background=config.phase2.background).fingerprint()
-    seen = twin_look(parse_scene(config.phase2.scene), config.phase2.color, config.phase2.background)[1]
-    if background_kind(config.phase2.background) != "color" and seen.world_backdrop:
-        phase2["backdrop"] = f"world-{WALL_VERSION}"  # the photo of --background is a wall in the world
-    spec = {
-        "kind": "twin",
-        "format": FORMAT_VERSION,
-        "package": __version__,
-        "body": config.body.backend,
-        **_keys(config),
-        "posture": _section(config, "posture"),
-        "mirror": config.phase1.mirror,
-        "phase2": phase2,
-    }
-    if config.perception.focus != "none":  # the twin's warm-up comes from the dataset's train split
-        spec["dataset"] = {"dataset_seed": config.posture.dataset_seed, "dataset_n": config.posture.dataset_n}
-    if parse_focus(config.perception.focus).name == "align":
-        spec["aligned_to"] = spec_hash(stream_spec(config))
-    return spec
-
-
-def spec_hash(spec: dict[str, Any]) -> str:
-    """The content address of a recording spec."""
-    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _spec_text(spec: dict[str, Any]) -> str:
@@ -181,12 +92,12 @@ class TwinRecording:
 
 def stream_path(config: ExperimentConfig) -> Path:
     """Where the stream recording of a config lives."""
-    return recordings_dir() / f"stream-{spec_hash(stream_spec(config))}.npz"
+    return recordings_dir() / stream_file(config)
 
 
 def twin_path(config: ExperimentConfig) -> Path:
     """Where the twin recording of a config lives."""
-    return recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz"
+    return recordings_dir() / twin_file(config)
 
 
 def _rejected(path: Path, why: str) -> None:

@@ -209,7 +209,7 @@ def test_ray_gives_the_same_table_as_local(tmp_path: Path) -> None:
 
 
 def test_a_clean_scene_keeps_the_recording_names_and_another_scene_changes_them() -> None:
-    from mirror_imitation.experiment.keycache import spec_hash, stream_spec, twin_spec
+    from mirror_imitation.experiment.config.identity import spec_hash, stream_spec, twin_spec
 
     base = ExperimentConfig.from_preset("best")
     clean = base.override({"scene": "clean", "twin_scene": "clean:noise=0"})
@@ -242,7 +242,7 @@ def test_a_clean_scene_keeps_the_recording_names_and_another_scene_changes_them(
 
 
 def test_a_focus_names_its_recordings_and_none_keeps_the_old_names() -> None:
-    from mirror_imitation.experiment.keycache import spec_hash, stream_spec, twin_spec
+    from mirror_imitation.experiment.config.identity import spec_hash, stream_spec, twin_spec
 
     base = ExperimentConfig.from_preset("imitate", focus="none")
     none = base.override({"focus": "none"})

@@ -18,14 +18,8 @@ from typing import Any
 
 from mirror_imitation.apps.study.recording import record_stream, record_twin
 from mirror_imitation.experiment.config import ExperimentConfig
-from mirror_imitation.experiment.keycache import (
-    StreamRecording,
-    TwinRecording,
-    load_stream,
-    load_twin,
-    spec_hash,
-    twin_spec,
-)
+from mirror_imitation.experiment.config.identity import codec_key, testsets_key, twin_key
+from mirror_imitation.experiment.keycache import StreamRecording, TwinRecording, load_stream, load_twin
 from mirror_imitation.experiment.phase1 import Phase1Recorder, replay
 from mirror_imitation.experiment.phase2 import answer
 from mirror_imitation.experiment.pipeline import for_phase2, load_codec, load_test_sets, make_memory
@@ -54,7 +48,7 @@ class CellContext:
     def twin(self, config: ExperimentConfig, key_dim: int) -> TwinRecording:
         """The config's recorded twin keys, ``key_dim`` wide (read once per twin spec; recorded here if the
         cached file is missing or cannot serve the config's test sets)."""
-        key = spec_hash(twin_spec(config))
+        key = twin_key(config)
         if key not in self.twins:
             shown = {name: len(ts.shown) for name, ts in self.sets(config).items()}
             found = load_twin(config, shown, key_dim)
@@ -63,16 +57,14 @@ class CellContext:
 
     def codec(self, config: ExperimentConfig) -> PostureCodec:
         """The config's posture codec (loaded once per posture model)."""
-        p = config.posture
-        key = repr((p.model, p.vae_dir, p.latent_dim, p.vae_per_arm, config.memory.per_arm))
+        key = codec_key(config)
         if key not in self.codecs:
             self.codecs[key] = load_codec(config)
         return self.codecs[key]
 
     def sets(self, config: ExperimentConfig) -> TestSets:
         """The config's test sets (built once per posture and phase-2 settings)."""
-        data = config.to_dict()
-        key = repr((data["posture"], data["phase2"], config.phase1.mirror))
+        key = testsets_key(config)
         if key not in self.test_sets:
             self.test_sets[key] = load_test_sets(config, self.codec(config))
         return self.test_sets[key]

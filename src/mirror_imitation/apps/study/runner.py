@@ -29,13 +29,8 @@ from mirror_imitation.apps.study.recording import record_stream, record_twin
 from mirror_imitation.apps.study.spec import Cell, StudySpec
 from mirror_imitation.apps.study.table import SUMMARY_METRICS, row, summarize, write_rows
 from mirror_imitation.experiment.config import ExperimentConfig
-from mirror_imitation.experiment.keycache import (
-    cache_report,
-    load_twin,
-    spec_hash,
-    stream_spec,
-    twin_spec,
-)
+from mirror_imitation.experiment.config.identity import encoder_key, stream_key, twin_key
+from mirror_imitation.experiment.keycache import cache_report, load_twin
 
 log = logging.getLogger(__name__)
 
@@ -195,14 +190,10 @@ def prepare(spec: StudySpec, out: Path, resume: bool) -> list[Cell]:
     return cells
 
 
-def _encoder_key(config: ExperimentConfig) -> tuple[str, str, bool]:
-    return config.perception.encoder, config.perception.pooling, config.memory.per_arm
-
-
 def _warm_cache(cells: list[Cell]) -> dict[tuple[str, str, bool], int]:
     """Make what every worker would otherwise make at once: the babbling datasets and the encoders' model files.
 
-    Returns the width of the keys each encoder makes, by :func:`_encoder_key` (a recording of another
+    Returns the width of the keys each encoder makes, by :func:`~mirror_imitation.experiment.config.identity.encoder_key` (a recording of another
     width is made again).
     """
     from mirror_imitation.experiment.pipeline import build_encoder
@@ -210,18 +201,18 @@ def _warm_cache(cells: list[Cell]) -> dict[tuple[str, str, bool], int]:
 
     for dataset in {c.config.dataset_config() for c in cells if c.config.phase2.postures_file is None}:
         load_or_build(dataset)
-    return {key: build_encoder(config).dim for key, config in {_encoder_key(c.config): c.config for c in cells}.items()}
+    return {key: build_encoder(config).dim for key, config in {encoder_key(c.config): c.config for c in cells}.items()}
 
 
 def _twin_jobs(cells: list[Cell], key_dims: dict[tuple[str, str, bool], int]) -> list[tuple[str, dict[str, Any], int]]:
     """A recording task for every twin the cells need that the cache does not hold (or holds unusable)."""
     from mirror_imitation.experiment.pipeline import load_codec, load_test_sets
 
-    twins = {spec_hash(twin_spec(c.config)): c.config for c in cells}
+    twins = {twin_key(c.config): c.config for c in cells}
     jobs = []
     for config in twins.values():
         shown = {key: len(ts.shown) for key, ts in load_test_sets(config, load_codec(config)).items()}
-        if load_twin(config, shown, key_dims[_encoder_key(config)]) is None:
+        if load_twin(config, shown, key_dims[encoder_key(config)]) is None:
             jobs.append(("twin", config.to_dict(), 0))
     return jobs
 
@@ -265,7 +256,7 @@ def run_study(
         by_id = {c.id: c for c in todo}
         pending: dict[str, list[Cell]] = {}
         for cell in todo:
-            pending.setdefault(spec_hash(stream_spec(cell.config)), []).append(cell)
+            pending.setdefault(stream_key(cell.config), []).append(cell)
         want = {
             h: min(max(c.config.phase1.max_frames for c in cs), max(MIN_FRAMES, 2 * max(c.config.memory.t for c in cs)))
             for h, cs in pending.items()
@@ -278,7 +269,7 @@ def run_study(
         with _bar(progress, len(todo), "cells", "cell") as cell_bar:
             while pending:
                 tasks = [
-                    ([(c.id, c.config.to_dict()) for c in cs], want[h], key_dims[_encoder_key(cs[0].config)])
+                    ([(c.id, c.config.to_dict()) for c in cs], want[h], key_dims[encoder_key(cs[0].config)])
                     for h, cs in pending.items()
                 ]
                 more: dict[str, list[Cell]] = {}
@@ -288,7 +279,7 @@ def run_study(
                         stream_bar.update(1)
                         for item in answers:
                             if isinstance(item, NeedsFrames):
-                                h = spec_hash(stream_spec(by_id[item.cell].config))
+                                h = stream_key(by_id[item.cell].config)
                                 more.setdefault(h, []).append(by_id[item.cell])
                                 want[h] = max(want[h], item.frames)
                                 continue
