@@ -88,6 +88,8 @@ class TwinRecording:
 
     keys: dict[str, np.ndarray]
     keep: dict[str, np.ndarray] | None = None
+    alignment: dict[str, float] | None = None
+    """How ``align`` aligned the twin's stream (see :meth:`~mirror_imitation.perception.fitted.FittedFocus.alignment`)."""
 
 
 def stream_path(config: ExperimentConfig) -> Path:
@@ -213,13 +215,16 @@ def load_twin(
         _rejected(path, problem)
         return None
     keep = {k.removeprefix("keep/"): v for k, v in data.items() if k.startswith("keep/")}
-    return TwinRecording(keys, keep or None)
+    alignment = json.loads(str(data["alignment"])) if "alignment" in data else None
+    return TwinRecording(keys, keep or None, alignment)
 
 
 def write_twin(config: ExperimentConfig, recording: TwinRecording) -> None:
     """Write a config's twin recording (atomically)."""
     arrays = {f"keys/{k}": v for k, v in recording.keys.items()}
     arrays |= {f"keep/{k}": v for k, v in (recording.keep or {}).items()}
+    if recording.alignment is not None:
+        arrays["alignment"] = np.array(json.dumps(recording.alignment, sort_keys=True))
     fileio.write_npz(twin_path(config), spec=np.array(_spec_text(twin_spec(config))), **arrays)
 
 

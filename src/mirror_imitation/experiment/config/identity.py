@@ -41,8 +41,10 @@ from mirror_imitation.sim.scene import Scene, parse_scene, twin_look
 if TYPE_CHECKING:
     from mirror_imitation.core.memory import AssociativeMemory
 
-RECORDING_FORMAT = 1
-"""The version of the key cache's recordings (part of every recording's spec)."""
+RECORDING_FORMAT = 2
+"""The version of how recorded frames are made (part of every recording's spec): 2 since the twin stands on the
+mirror's white (255, not 230) and PyBullet's projection is centred on its pixels (a flip no longer moves the image
+by one pixel)."""
 WARMUP_DRAW = 2
 """The version of how a focus's warm-up postures are drawn (part of a focused recording's name)."""
 PHASE1_SECTIONS = ("memory", "perception", "body", "phase1", "posture")
