@@ -146,13 +146,13 @@ def run_experiment(
             again; the results are the same bit for bit. A cache that cannot be written is
             left out, with one warning, before any work.
         rerun: also write a Rerun recording of the run to this ``.rrd`` file
-            (:mod:`~mirror_imitation.apps.recording`; checked before anything is written).
+            (:mod:`~mirror_imitation.apps.rerun_log`; checked before anything is written).
 
     Raises:
         RunInterrupted: Ctrl-C; the folder can be resumed.
     """
     if rerun is not None:
-        from mirror_imitation.apps.recording import check_recording
+        from mirror_imitation.apps.rerun_log import check_recording
 
         rerun = check_recording(rerun)
     out = Path(out) if resume else check_new_out(out, "run")
@@ -228,7 +228,7 @@ def _run(
         _figures(out, pipe, memory, record, imitations)
         fileio.write_json(out / METRICS_FILE, result.metrics())
         if rerun is not None:
-            from mirror_imitation.apps.recording import shown_of, write_recording
+            from mirror_imitation.apps.rerun_log import shown_of, write_recording
 
             write_recording(
                 rerun, learner=learner, twin=twin, record=record, shown=shown_of(pipe.test_sets, imitations)

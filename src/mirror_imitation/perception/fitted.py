@@ -17,6 +17,8 @@ from mirror_imitation.perception.images import as_image_batch, resize_images
 
 WHITE = 255
 """The neutral field kept pixels are pasted on: the clean scene's white background."""
+MIN_MOVING = 1e-3
+"""A warm-up whose masks keep less than this fraction of the pixels on average saw nothing move."""
 
 
 @dataclass(frozen=True)

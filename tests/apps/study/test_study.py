@@ -13,7 +13,7 @@ from mirror_imitation.apps.run import run_experiment
 from mirror_imitation.apps.study import runner
 from mirror_imitation.apps.study.backends import LocalBackend, make_backend
 from mirror_imitation.apps.study.cells import CellContext, replay_cell
-from mirror_imitation.apps.study.recording import record_stream, record_twin
+from mirror_imitation.apps.study.replays import record_stream, record_twin
 from mirror_imitation.apps.study.runner import run_study
 from mirror_imitation.apps.study.spec import StudySpec, inline_spec, parse_seeds
 from mirror_imitation.apps.study.table import interval, t_quantile

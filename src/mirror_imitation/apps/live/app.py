@@ -87,7 +87,7 @@ def run_live(
     """
     tell = announce or (lambda text: print(text, file=sys.stderr))
     if rerun is not None:
-        from mirror_imitation.apps.recording import check_recording
+        from mirror_imitation.apps.rerun_log import check_recording
 
         rerun = check_recording(rerun)
     if live.game and (source is None or source.kind == "twin"):
@@ -179,7 +179,7 @@ def _run(
 
 def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> None:
     """Write the Rerun recording of a finished live run (its bodies render the frames again)."""
-    from mirror_imitation.apps.recording import Trace, shown_of, write_recording
+    from mirror_imitation.apps.rerun_log import Trace, shown_of, write_recording
 
     write_recording(
         path,

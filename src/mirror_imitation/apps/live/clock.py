@@ -79,7 +79,7 @@ class BatchCost:
     first adds ``marginal`` times the first one's cost. ``marginal`` 1 means
     batching saves nothing (an encoder that runs one image per call); for
     the fp32 ViT the bench gives about 0.71 (see
-    :data:`~mirror_imitation.apps.live.frames.FP32_BATCH_MARGINAL`). A batch of one costs ``first_s`` exactly.
+    :data:`~mirror_imitation.apps.live.vision.FP32_BATCH_MARGINAL`). A batch of one costs ``first_s`` exactly.
     """
 
     first_s: float

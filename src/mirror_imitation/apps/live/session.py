@@ -30,13 +30,13 @@ from mirror_imitation.apps.live.clock import (
     WallClock,
     WallClockRunner,
 )
-from mirror_imitation.apps.live.frames import CameraAgent, PerceptionAgent
 from mirror_imitation.apps.live.messages import BodyView
 from mirror_imitation.apps.live.outcome import LiveOutcome
 from mirror_imitation.apps.live.settings import MAX_PERCEPTION_BATCH, MIN_JOINT_SPEED, LiveConfig
 from mirror_imitation.apps.live.sources import FrameSource
 from mirror_imitation.apps.live.topics import IMITATOR_FRAME, LEARNER, MIRROR_FRAME, PHASE, TWIN, TWIN_DONE, TWIN_FRAME
 from mirror_imitation.apps.live.user import TwinLook, UserAgent
+from mirror_imitation.apps.live.vision import CameraAgent, PerceptionAgent
 from mirror_imitation.apps.live.why import THUMBNAILS_FILE, load_thumbnails
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.core.memory import AssociativeMemory

@@ -129,7 +129,7 @@ class LiveConfig:
     def perception_cost(self, encoder: ImageEncoder) -> BatchCost:
         """Simulated seconds of n images in one call (:func:`~.frames.batch_cost`; one: ``perception_s``)."""
         pixels = encoder.name.startswith("pixels")
-        from mirror_imitation.apps.live.frames import batch_cost
+        from mirror_imitation.apps.live.vision import batch_cost
 
         return batch_cost(encoder, self.perception_s or (0.005 if pixels else 0.1))
 

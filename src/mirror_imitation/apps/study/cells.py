@@ -16,13 +16,14 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from mirror_imitation.apps.study.recording import record_stream, record_twin
+from mirror_imitation.apps.study.replays import record_stream, record_twin
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.config.identity import codec_key, testsets_key, twin_key
 from mirror_imitation.experiment.keycache import StreamRecording, TwinRecording, load_stream, load_twin
 from mirror_imitation.experiment.phase1 import Phase1Recorder, replay
 from mirror_imitation.experiment.phase2 import answer
-from mirror_imitation.experiment.pipeline import for_phase2, load_codec, load_test_sets, make_memory
+from mirror_imitation.experiment.parts import load_codec, load_test_sets, make_memory
+from mirror_imitation.experiment.pipeline import for_phase2
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.perception.focused import focused_name

@@ -25,7 +25,7 @@ from mirror_imitation.apps.runfolder import check_new_out, locked
 from mirror_imitation.apps.study.backends import Backend
 from mirror_imitation.apps.study.cells import NeedsFrames, run_cells
 from mirror_imitation.apps.study.plots import plot_against, plot_heatmap
-from mirror_imitation.apps.study.recording import record_stream, record_twin
+from mirror_imitation.apps.study.replays import record_stream, record_twin
 from mirror_imitation.apps.study.spec import Cell, StudySpec
 from mirror_imitation.apps.study.table import SUMMARY_METRICS, row, summarize, write_rows
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -196,7 +196,7 @@ def _warm_cache(cells: list[Cell]) -> dict[tuple[str, str, bool], int]:
     Returns the width of the keys each encoder makes, by :func:`~mirror_imitation.experiment.config.identity.encoder_key` (a recording of another
     width is made again).
     """
-    from mirror_imitation.experiment.pipeline import build_encoder
+    from mirror_imitation.experiment.parts import build_encoder
     from mirror_imitation.posture.babbling import load_or_build
 
     for dataset in {c.config.dataset_config() for c in cells if c.config.phase2.postures_file is None}:
@@ -206,7 +206,7 @@ def _warm_cache(cells: list[Cell]) -> dict[tuple[str, str, bool], int]:
 
 def _twin_jobs(cells: list[Cell], key_dims: dict[tuple[str, str, bool], int]) -> list[tuple[str, dict[str, Any], int]]:
     """A recording task for every twin the cells need that the cache does not hold (or holds unusable)."""
-    from mirror_imitation.experiment.pipeline import load_codec, load_test_sets
+    from mirror_imitation.experiment.parts import load_codec, load_test_sets
 
     twins = {twin_key(c.config): c.config for c in cells}
     jobs = []

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mirror_imitation.apps.study.backends import LocalBackend
-from mirror_imitation.apps.study.recording import record_stream, record_twin
+from mirror_imitation.apps.study.replays import record_stream, record_twin
 from mirror_imitation.apps.study.runner import run_study
 from mirror_imitation.apps.study.spec import StudySpec
 from mirror_imitation.experiment.config import ExperimentConfig

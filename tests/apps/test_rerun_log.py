@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from mirror_imitation.apps import recording
-from mirror_imitation.apps.recording import check_recording
+from mirror_imitation.apps import rerun_log
+from mirror_imitation.apps.rerun_log import check_recording
 from mirror_imitation.core.joints import JOINT_NAMES
 
 
@@ -24,8 +24,8 @@ def test_a_bad_recording_path_is_one_line_before_anything_is_written(tmp_path) -
 
 
 def test_without_rerun_sdk_the_error_says_how_to_install_it(tmp_path, monkeypatch) -> None:
-    real = recording.importlib.util.find_spec
-    monkeypatch.setattr(recording.importlib.util, "find_spec", lambda name: None if name == "rerun" else real(name))
+    real = rerun_log.importlib.util.find_spec
+    monkeypatch.setattr(rerun_log.importlib.util, "find_spec", lambda name: None if name == "rerun" else real(name))
     with pytest.raises(ModuleNotFoundError, match=r"pip install -e '\.\[viz\]'"):
         check_recording(tmp_path / "run.rrd")
 

@@ -6,9 +6,9 @@ import pytest
 from mirror_imitation.apps.live.agents import AssociationAgent
 from mirror_imitation.apps.live.blackboard import Blackboard
 from mirror_imitation.apps.live.clock import BatchCost, SimClock, SimClockRunner
-from mirror_imitation.apps.live.frames import FP32_BATCH_MARGINAL, CameraAgent, PerceptionAgent, batch_cost
 from mirror_imitation.apps.live.messages import BodyState, CameraFrame
 from mirror_imitation.apps.live.topics import LEARNER, MIRROR_FRAME, PERCEPT, PHASE, PHASE1_EVENT
+from mirror_imitation.apps.live.vision import FP32_BATCH_MARGINAL, CameraAgent, PerceptionAgent, batch_cost
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.phase1 import Phase1Recorder, Phase1Step

@@ -1,0 +1,84 @@
+"""The parts of a run, each built from a config: the image encoder, the posture codec, the test sets, the memory.
+
+:func:`~mirror_imitation.experiment.pipeline.build` builds them into a
+:class:`~mirror_imitation.experiment.pipeline.Pipeline`; a study's replay
+builds only the ones it needs (a codec, the test sets, an empty memory).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.phase1 import ENCODE_CHUNK
+from mirror_imitation.experiment.testsets import TestSets, build_test_sets
+from mirror_imitation.perception import ImageEncoder, make_encoder
+from mirror_imitation.perception.halves import HalvesEncoder
+from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.posture.models import make_codec
+
+
+def build_encoder(config: ExperimentConfig) -> ImageEncoder:
+    """The image encoder F of a config (per image half, right arm's first, when the memory is per arm)."""
+    encoder = make_encoder(config.perception.encoder, pooling=config.perception.pooling, batch_size=ENCODE_CHUNK)
+    if config.memory.per_arm:
+        return HalvesEncoder(encoder, mirrored=config.phase1.mirror)
+    return encoder
+
+
+def load_codec(config: ExperimentConfig) -> PostureCodec:
+    """The posture codec (H, G) of a config (see :func:`~mirror_imitation.posture.models.make_codec`)."""
+    p = config.posture
+    codec = make_codec(p.model, p.vae_dir, p.latent_dim, p.vae_per_arm)
+    if config.memory.per_arm and codec.arm_blocks is None:
+        raise ValueError(
+            f"the posture model {codec.name} has no arm blocks, so it cannot be associated per arm; "
+            "use a VAE trained with --per-arm, posture_model identity, or drop per_arm"
+        )
+    return codec
+
+
+def babbling_repertoire(config: ExperimentConfig) -> np.ndarray | None:
+    """The robot's motor repertoire for ``postures`` and ``cover`` goals: the dataset's train split (else None)."""
+    if config.phase1.goals == "latent":
+        return None
+    from mirror_imitation.posture.babbling import load_or_build
+
+    return load_or_build(config.dataset_config()).train
+
+
+def make_memory(config: ExperimentConfig, key_dim: int, codec: PostureCodec, encoder: str) -> AssociativeMemory:
+    """An empty memory for the config's t, rule, d, d_phase1 and eps (per arm if asked), for keys of ``encoder``."""
+    m = config.memory
+    return AssociativeMemory(
+        key_dim,
+        codec.latent_dim,
+        rule=m.rule,
+        d=m.d,
+        eps=m.eps,
+        capacity=m.t,
+        encoder=encoder,
+        value_blocks=codec.arm_blocks if m.per_arm else None,
+        d_phase1=m.d_phase1,
+    )
+
+
+def load_test_sets(config: ExperimentConfig, codec: PostureCodec) -> TestSets:
+    """The showcase postures and the held-out (or the user's) postures of a config."""
+    p2 = config.phase2
+    split = None
+    if not p2.postures_file:
+        from mirror_imitation.posture.babbling import load_or_build
+
+        split = load_or_build(config.dataset_config()).test
+    return build_test_sets(
+        codec,
+        mirror=config.phase1.mirror,
+        postures_file=p2.postures_file,
+        split_postures=split,
+        n_test=p2.n_test,
+        test_seed=p2.test_seed,
+        split=p2.split,
+        twin_shows=p2.twin_shows,
+    )
