@@ -134,3 +134,10 @@ def test_the_knobs_use_only_the_standard_library() -> None:
     names |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     outside = sorted(n for n in names if n.split(".")[0] not in sys.stdlib_module_names)
     assert outside == [], f"knobs.py is the ground floor of every layer; it imports {outside}"
+
+
+def test_test_files_have_distinct_names() -> None:
+    """pytest's default import mode imports a test file by its base name, so two of one name would collide."""
+    tests = Path(__file__).parent
+    names = [p.name for p in tests.rglob("test_*.py")]
+    assert sorted({n for n in names if names.count(n) > 1}) == []

@@ -7,19 +7,19 @@ from pathlib import Path
 import pytest
 
 from mirror_imitation.apps import rerun_log
-from mirror_imitation.apps.rerun_log import check_recording
+from mirror_imitation.apps.rerun_log import check_rerun_log
 from mirror_imitation.core.joints import JOINT_NAMES
 
 
 def test_a_bad_recording_path_is_one_line_before_anything_is_written(tmp_path) -> None:
     pytest.importorskip("rerun", reason="the viz extra is missing: pip install -e '.[viz]'")
     with pytest.raises(ValueError, match="does not exist; create it"):
-        check_recording(tmp_path / "missing" / "run.rrd")
+        check_rerun_log(tmp_path / "missing" / "run.rrd")
     with pytest.raises(ValueError, match="is a folder; name a file"):
-        check_recording(tmp_path)
+        check_rerun_log(tmp_path)
     with pytest.raises(ValueError, match=r"is a \.rrd file"):
-        check_recording(tmp_path / "run.txt")
-    assert check_recording(tmp_path / "run.rrd") == tmp_path / "run.rrd"
+        check_rerun_log(tmp_path / "run.txt")
+    assert check_rerun_log(tmp_path / "run.rrd") == tmp_path / "run.rrd"
     assert list(tmp_path.iterdir()) == []
 
 
@@ -27,7 +27,7 @@ def test_without_rerun_sdk_the_error_says_how_to_install_it(tmp_path, monkeypatc
     real = rerun_log.importlib.util.find_spec
     monkeypatch.setattr(rerun_log.importlib.util, "find_spec", lambda name: None if name == "rerun" else real(name))
     with pytest.raises(ModuleNotFoundError, match=r"pip install -e '\.\[viz\]'"):
-        check_recording(tmp_path / "run.rrd")
+        check_rerun_log(tmp_path / "run.rrd")
 
 
 def _rows(path: Path) -> Counter:

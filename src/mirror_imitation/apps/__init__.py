@@ -1,1 +1,2 @@
-"""Applications built on the experiment pipeline: the batch ``run`` (and, soon, studies and the live mode)."""
+"""Applications built on the experiment pipeline: the batch ``run``, parameter studies (``study``), the live mode
+(``live``) and ``bench``."""

@@ -1,6 +1,7 @@
-"""A Rerun recording of a run (``run --rerun FILE.rrd``, ``live --rerun FILE.rrd``), for the Rerun viewer.
+"""The Rerun log of a run (``run --rerun FILE.rrd``, ``live --rerun FILE.rrd``): a file for the Rerun viewer.
 
-The recording holds, on the ``frame`` timeline (phase 1, one step per
+(Rerun calls such a file a recording; here "recording" is kept for the key cache's recordings, see
+:mod:`mirror_imitation.experiment.keycache`.) The log holds, on the ``frame`` timeline (phase 1, one step per
 mirror frame): ``mirror/image``, ``learner/joints/<joint>`` (degrees),
 ``memory/pairs`` and ``memory/kept`` (1 when the frame's pair was stored) and
 ``memory/value/<i>`` (the frame's posture feature); on the ``posture``
@@ -12,7 +13,7 @@ against the target); for a live run also, on the ``clock`` timeline
 ``clock/nmae``. Images are rendered again from the recorded postures (a
 posture gives the same pixels in any process) and stored as JPEG.
 
-rerun-sdk is an optional extra (``viz``); :func:`check_recording` says how to
+rerun-sdk is an optional extra (``viz``); :func:`check_rerun_log` says how to
 install it, and refuses a path that cannot be written, before a run starts.
 The file is written beside its destination and renamed into place when whole.
 """
@@ -37,7 +38,7 @@ from mirror_imitation.sim import Body
 JPEG_QUALITY = 85
 
 
-def check_recording(path: str | os.PathLike[str]) -> Path:
+def check_rerun_log(path: str | os.PathLike[str]) -> Path:
     """The recording's path, once rerun-sdk is installed and the path can be written (nothing is written).
 
     Raises:
@@ -130,7 +131,7 @@ def _render(body: Body, posture: np.ndarray) -> np.ndarray:
     return body.render()
 
 
-def write_recording(
+def write_rerun_log(
     path: str | os.PathLike[str],
     *,
     learner: Body,
@@ -140,11 +141,11 @@ def write_recording(
     trace: Trace | None = None,
     application: str = "mirror-imitation",
 ) -> Path:
-    """Write the run's Rerun recording to ``path`` (checked with :func:`check_recording`); the path.
+    """Write the run's Rerun recording to ``path`` (checked with :func:`check_rerun_log`); the path.
 
     ``learner`` renders the mirror and the imitator, ``twin`` the twin (None: a video source, no twin image).
     """
-    dest = check_recording(path)
+    dest = check_rerun_log(path)
     with fileio.atomic_path(dest, suffix=".rrd") as tmp:
         log = _Log(tmp, application)
         try:

@@ -45,7 +45,7 @@ from mirror_imitation.experiment.pipeline import Pipeline, build
 from mirror_imitation.experiment.results import RunResult
 
 if TYPE_CHECKING:
-    from mirror_imitation.experiment.overlap import Workers
+    from mirror_imitation.experiment.overlap import RenderWorkersOrCount
 
 log = logging.getLogger(__name__)
 
@@ -128,7 +128,7 @@ def run_experiment(
     *,
     progress: bool = True,
     resume: bool = False,
-    render_workers: Workers = 0,
+    render_workers: RenderWorkersOrCount = 0,
     cache: bool = False,
     rerun: str | Path | None = None,
 ) -> RunResult:
@@ -152,9 +152,9 @@ def run_experiment(
         RunInterrupted: Ctrl-C; the folder can be resumed.
     """
     if rerun is not None:
-        from mirror_imitation.apps.rerun_log import check_recording
+        from mirror_imitation.apps.rerun_log import check_rerun_log
 
-        rerun = check_recording(rerun)
+        rerun = check_rerun_log(rerun)
     out = Path(out) if resume else check_new_out(out, "run")
     cache = cache and cache_usable()
     with _render_pool(render_workers, config.body.backend) as workers:
@@ -168,7 +168,7 @@ def run_experiment(
 
 
 @contextmanager
-def _render_pool(render_workers: Workers, backend: str) -> Iterator[Workers]:
+def _render_pool(render_workers: RenderWorkersOrCount, backend: str) -> Iterator[RenderWorkersOrCount]:
     """One pool of ``render_workers`` processes for both phases, started now (it starts in the background while
     the pipeline is built); a pool given is used as it is, 0 renders here."""
     from mirror_imitation.experiment.overlap import RenderWorkers
@@ -185,7 +185,7 @@ def _run(
     out: Path,
     progress: bool,
     resume: bool,
-    render_workers: Workers,
+    render_workers: RenderWorkersOrCount,
     cache: bool,
     rerun: Path | None = None,
 ) -> RunResult:
@@ -228,9 +228,9 @@ def _run(
         _figures(out, pipe, memory, record, imitations)
         fileio.write_json(out / METRICS_FILE, result.metrics())
         if rerun is not None:
-            from mirror_imitation.apps.rerun_log import shown_of, write_recording
+            from mirror_imitation.apps.rerun_log import shown_of, write_rerun_log
 
-            write_recording(
+            write_rerun_log(
                 rerun, learner=learner, twin=twin, record=record, shown=shown_of(pipe.test_sets, imitations)
             )
             log.info("Rerun recording: %s (open it with: rerun %s)", rerun, rerun)

@@ -28,7 +28,7 @@ is still rendering rather than waiting for images nobody reads.
 
 A worker that dies (killed, out of memory) or fails stops the phase with a
 :class:`RenderWorkerError` naming it; nothing has been written by then.
-Workers ignore Ctrl-C: the main process stops them and says how to resume.
+The workers ignore Ctrl-C: the main process stops them and says how to resume.
 """
 
 from __future__ import annotations
@@ -278,13 +278,13 @@ class RenderWorkers:
         self.close()
 
 
-Workers = int | RenderWorkers
+RenderWorkersOrCount = int | RenderWorkers
 """Render workers as the phases take them: a count (a pool of that many is started and closed) or a
 running :class:`RenderWorkers` pool shared by the phases (0: render in this process)."""
 
 
 @contextmanager
-def pool_for(workers: Workers, backend: str, body: Body) -> Iterator[tuple[RenderWorkers, int]]:
+def pool_for(workers: RenderWorkersOrCount, backend: str, body: Body) -> Iterator[tuple[RenderWorkers, int]]:
     """A pool to render ``body``'s view and that view's id: ``workers`` itself, or a new pool of that many."""
     if isinstance(workers, RenderWorkers):
         if workers.backend != backend:
@@ -296,7 +296,7 @@ def pool_for(workers: Workers, backend: str, body: Body) -> Iterator[tuple[Rende
 
 
 def rendered_chunks(
-    body: Body, backend: str, postures: np.ndarray, *, chunk: int, workers: Workers = 1
+    body: Body, backend: str, postures: np.ndarray, *, chunk: int, workers: RenderWorkersOrCount = 1
 ) -> Iterator[np.ndarray]:
     """The images (n, H, W, 3) of ``postures``, ``chunk`` at a time, rendered by ``workers`` ``backend`` processes.
 
@@ -309,7 +309,7 @@ def rendered_chunks(
 
 
 def rendered_sets(
-    body: Body, backend: str, sets: Sequence[np.ndarray], *, chunk: int, workers: Workers = 1
+    body: Body, backend: str, sets: Sequence[np.ndarray], *, chunk: int, workers: RenderWorkersOrCount = 1
 ) -> Iterator[tuple[int, np.ndarray]]:
     """:func:`rendered_chunks` of several posture sets in one stream: (set index, images) of each set's
     chunks in order, the next set's first chunks rendered while the last ones of a set are encoded (chunks
@@ -357,7 +357,7 @@ def observe_overlapped(
     *,
     limit: int,
     chunk: int,
-    workers: Workers = 1,
+    workers: RenderWorkersOrCount = 1,
     flip: bool = False,
 ) -> Iterator[Frame]:
     """The frames of :func:`~mirror_imitation.experiment.phase1.observe`, rendered by ``workers`` processes.

@@ -1,4 +1,5 @@
-"""The parts of a run, each built from a config: the image encoder, the posture codec, the test sets, the memory.
+"""The parts of a run, each built from a config: the image encoder, the posture codec, the test sets, the memory
+(and the memory phase 2 reads).
 
 :func:`~mirror_imitation.experiment.pipeline.build` builds them into a
 :class:`~mirror_imitation.experiment.pipeline.Pipeline`; a study's replay
@@ -10,8 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.calibration import calibrate
 from mirror_imitation.experiment.config import ExperimentConfig
-from mirror_imitation.experiment.phase1 import ENCODE_CHUNK
+from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record
 from mirror_imitation.experiment.testsets import TestSets, build_test_sets
 from mirror_imitation.perception import ImageEncoder, make_encoder
 from mirror_imitation.perception.halves import HalvesEncoder
@@ -82,3 +84,15 @@ def load_test_sets(config: ExperimentConfig, codec: PostureCodec) -> TestSets:
         split=p2.split,
         twin_shows=p2.twin_shows,
     )
+
+
+def phase2_memory(
+    config: ExperimentConfig, memory: AssociativeMemory, record: Phase1Record, codec: PostureCodec
+) -> tuple[AssociativeMemory, float | None]:
+    """The memory phase 2 reads: ``memory`` itself, or with ``memory.calibrate`` a copy at the scale
+    the robot chose from its own phase-1 frames (see :mod:`~mirror_imitation.experiment.calibration`)."""
+    method = config.memory.calibrate
+    if method == "none":
+        return memory, None
+    chosen = calibrate(memory, record, codec, method)
+    return memory.rescaled(chosen.d), chosen.d

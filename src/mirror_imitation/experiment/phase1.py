@@ -33,7 +33,7 @@ from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import DEFAULT_BODY, Body
 
 if TYPE_CHECKING:
-    from mirror_imitation.experiment.overlap import Workers
+    from mirror_imitation.experiment.overlap import RenderWorkersOrCount
 
 ENCODE_CHUNK = 8
 """Frames rendered before they are encoded together (does not change any result)."""
@@ -185,7 +185,7 @@ def observe_in(
     postures: Iterable[np.ndarray],
     *,
     limit: int,
-    render_workers: Workers = 0,
+    render_workers: RenderWorkersOrCount = 0,
     backend: str = DEFAULT_BODY,
     flip: bool = False,
     masks: bool = False,
@@ -234,7 +234,7 @@ def run_phase1(
     policy: BabblingPolicy,
     max_frames: int,
     sinks: Sequence[Sink] = (),
-    render_workers: Workers = 0,
+    render_workers: RenderWorkersOrCount = 0,
     backend: str = DEFAULT_BODY,
     keep_keys: bool = False,
     flip: bool = False,

@@ -28,7 +28,7 @@ from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import DEFAULT_BODY, Body, background_fraction
 
 if TYPE_CHECKING:
-    from mirror_imitation.experiment.overlap import Workers
+    from mirror_imitation.experiment.overlap import RenderWorkersOrCount
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +90,7 @@ def twin_keys(
     postures: np.ndarray,
     encoder: ImageEncoder,
     *,
-    render_workers: Workers = 0,
+    render_workers: RenderWorkersOrCount = 0,
     backend: str = DEFAULT_BODY,
     progress: Callable[[int], None] | None = None,
 ) -> np.ndarray:
@@ -108,7 +108,7 @@ def twin_keys_kept(
     postures: np.ndarray,
     encoder: ImageEncoder,
     *,
-    render_workers: Workers = 0,
+    render_workers: RenderWorkersOrCount = 0,
     backend: str = DEFAULT_BODY,
     progress: Callable[[int], None] | None = None,
     masks: bool = False,
@@ -127,7 +127,7 @@ def twin_sets_kept(
     sets: Sequence[np.ndarray],
     encoder: ImageEncoder,
     *,
-    render_workers: Workers = 0,
+    render_workers: RenderWorkersOrCount = 0,
     backend: str = DEFAULT_BODY,
     progress: Callable[[int], None] | None = None,
     masks: bool = False,

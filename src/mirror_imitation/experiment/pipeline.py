@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mirror_imitation.core.memory import AssociativeMemory
-from mirror_imitation.experiment.calibration import calibrate
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.frames import Frame
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser, babble
@@ -29,6 +28,7 @@ from mirror_imitation.experiment.parts import (
     load_codec,
     load_test_sets,
     make_memory,
+    phase2_memory,
 )
 from mirror_imitation.experiment.phase1 import Phase1Record, Sink, observe_in, record_frames, run_phase1
 from mirror_imitation.experiment.phase2 import Imitation, answer, twin_sets_kept
@@ -43,7 +43,7 @@ from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.scene import look, parse_scene, twin_look
 
 if TYPE_CHECKING:
-    from mirror_imitation.experiment.overlap import Workers
+    from mirror_imitation.experiment.overlap import RenderWorkersOrCount
 
 
 @dataclass
@@ -154,7 +154,7 @@ class Pipeline:
         learner: Body,
         memory: AssociativeMemory,
         sinks: Sequence[Sink] = (),
-        render_workers: Workers = 0,
+        render_workers: RenderWorkersOrCount = 0,
         cache: bool = False,
     ) -> Phase1Record:
         """Babble at the mirror until ``memory`` is full (or the frame cap).
@@ -187,7 +187,7 @@ class Pipeline:
         )
 
     def stream_frames(
-        self, learner: Body, frames: StreamFrames, limit: int, render_workers: Workers = 0
+        self, learner: Body, frames: StreamFrames, limit: int, render_workers: RenderWorkersOrCount = 0
     ) -> Iterator[Frame]:
         """Up to ``limit`` frames of the babbling stream: ``frames``' recorded ones, then new ones observed
         (behind the focus fitted to this stream)."""
@@ -215,8 +215,9 @@ class Pipeline:
         return frames.frames(restart, observe, limit)
 
     def for_phase2(self, memory: AssociativeMemory, record: Phase1Record) -> tuple[AssociativeMemory, float | None]:
-        """The memory phase 2 reads (see :func:`for_phase2`) and the scale calibration chose, if any."""
-        return for_phase2(self.config, memory, record, self.codec)
+        """The memory phase 2 reads (see :func:`~mirror_imitation.experiment.parts.phase2_memory`) and the scale
+        calibration chose, if any."""
+        return phase2_memory(self.config, memory, record, self.codec)
 
     def cached_twin_keys(self) -> dict[str, np.ndarray] | None:
         """The twin's keys for every test set from the key cache, if they are there and sound."""
@@ -231,7 +232,7 @@ class Pipeline:
     def twin_keys(
         self,
         progress: Callable[[int], None] | None = None,
-        render_workers: Workers = 0,
+        render_workers: RenderWorkersOrCount = 0,
         cache: bool = False,
         twin: Body | None = None,
     ) -> dict[str, np.ndarray]:
@@ -247,7 +248,7 @@ class Pipeline:
     def twin_recording(
         self,
         progress: Callable[[int], None] | None = None,
-        render_workers: Workers = 0,
+        render_workers: RenderWorkersOrCount = 0,
         cache: bool = False,
         twin: Body | None = None,
         learner: Body | None = None,
@@ -292,7 +293,7 @@ class Pipeline:
         imitator: Body,
         memory: AssociativeMemory,
         progress: Callable[[int], None] | None = None,
-        render_workers: Workers = 0,
+        render_workers: RenderWorkersOrCount = 0,
         cache: bool = False,
         twin: Body | None = None,
     ) -> tuple[dict[str, Imitation], float]:
@@ -323,18 +324,6 @@ class Pipeline:
         return make_result(
             self.test_sets, imitations, memory, self.codec, record, phase2_s, self.config.config_hash(), calibrated
         )
-
-
-def for_phase2(
-    config: ExperimentConfig, memory: AssociativeMemory, record: Phase1Record, codec: PostureCodec
-) -> tuple[AssociativeMemory, float | None]:
-    """The memory phase 2 reads: ``memory`` itself, or with ``memory.calibrate`` a copy at the scale
-    the robot chose from its own phase-1 frames (see :mod:`~mirror_imitation.experiment.calibration`)."""
-    method = config.memory.calibrate
-    if method == "none":
-        return memory, None
-    chosen = calibrate(memory, record, codec, method)
-    return memory.rescaled(chosen.d), chosen.d
 
 
 def build(config: ExperimentConfig) -> Pipeline:

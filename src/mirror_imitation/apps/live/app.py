@@ -87,9 +87,9 @@ def run_live(
     """
     tell = announce or (lambda text: print(text, file=sys.stderr))
     if rerun is not None:
-        from mirror_imitation.apps.rerun_log import check_recording
+        from mirror_imitation.apps.rerun_log import check_rerun_log
 
-        rerun = check_recording(rerun)
+        rerun = check_rerun_log(rerun)
     if live.game and (source is None or source.kind == "twin"):
         raise ValueError("--game needs a person to watch: give --source webcam[:N] or --source video FILE")
     if parse_focus(config.perception.focus).needs_masks:
@@ -179,9 +179,9 @@ def _run(
 
 def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> None:
     """Write the Rerun recording of a finished live run (its bodies render the frames again)."""
-    from mirror_imitation.apps.rerun_log import Trace, shown_of, write_recording
+    from mirror_imitation.apps.rerun_log import Trace, shown_of, write_rerun_log
 
-    write_recording(
+    write_rerun_log(
         path,
         learner=session.learner,
         twin=None if session.twin is None else session.twin.body,

@@ -20,10 +20,9 @@ from mirror_imitation.apps.study.replays import record_stream, record_twin
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.config.identity import codec_key, testsets_key, twin_key
 from mirror_imitation.experiment.keycache import StreamRecording, TwinRecording, load_stream, load_twin
+from mirror_imitation.experiment.parts import load_codec, load_test_sets, make_memory, phase2_memory
 from mirror_imitation.experiment.phase1 import Phase1Recorder, replay
 from mirror_imitation.experiment.phase2 import answer
-from mirror_imitation.experiment.parts import load_codec, load_test_sets, make_memory
-from mirror_imitation.experiment.pipeline import for_phase2
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.perception.focused import focused_name
@@ -93,7 +92,7 @@ def replay_cell(
     record = recorder.record(not memory.full, time.perf_counter() - t0)
     t2 = time.perf_counter()
     sets = context.sets(config)
-    reader, calibrated = for_phase2(config, memory, record, codec)
+    reader, calibrated = phase2_memory(config, memory, record, codec)
     keep = twin.keep or {}
     imitations = {key: answer(twin.keys[key], reader, codec, keep.get(key), twin.alignment) for key in sets}
     seconds = time.perf_counter() - t2
