@@ -52,3 +52,63 @@ def test_the_clean_twin_is_what_the_mirror_shows(backend: str, codec: PostureCod
         twin.close()
     assert min(unshifted) >= 0.98, unshifted
     assert min(np.subtract(unshifted, shifted)) > 0.05, (unshifted, shifted)
+
+
+SMALL = {"encoder": "pixels:8", "n_test": 3, "t": 20, "max_frames": 30}
+
+
+def test_build_makes_every_part_of_the_config_before_a_run() -> None:
+    pipe = build(ExperimentConfig.from_preset("paper", **SMALL))
+    assert pipe.encoder.name == "pixels:8" and pipe.encoder.dim == 8 * 8 * 3
+    assert pipe.key_name == "pixels:8"  # no focus: the keys are named by the encoder alone
+    assert pipe.test_sets.main == "heldout" and len(pipe.test_sets["heldout"].shown) == 3
+    memory = pipe.new_memory()
+    assert (len(memory), memory.key_dim, memory.capacity, memory.encoder) == (0, pipe.encoder.dim, 20, "pixels:8")
+    per_arm = build(ExperimentConfig.from_preset("paper", **SMALL, per_arm=True, posture_model="identity"))
+    assert per_arm.encoder.dim == 2 * pipe.encoder.dim  # one key per image half
+
+
+def test_build_checks_the_files_a_run_reads_before_it_builds_anything(tmp_path) -> None:
+    missing = tmp_path / "nope.npy"
+    with pytest.raises((ValueError, FileNotFoundError), match="nope.npy"):
+        build(ExperimentConfig.from_preset("paper", **SMALL, postures_file=str(missing)))
+
+
+def test_the_learner_sees_itself_in_the_mirror_and_the_twin_through_the_imitators_camera() -> None:
+    pipe = build(ExperimentConfig.from_preset("paper", **SMALL, camera_offset=(0.0, 0.02, 0.0), color="blue"))
+    learner, twin = pipe.learner(), pipe.twin()
+    try:
+        assert learner.camera.mirror is True and twin.camera.mirror is False
+        assert tuple(twin.camera.offset) == (0.0, 0.02, 0.0) and tuple(learner.camera.offset) == (0.0, 0.0, 0.0)
+        assert twin.appearance.color != learner.appearance.color
+    finally:
+        learner.close()
+        twin.close()
+    unmirrored = build(ExperimentConfig.from_preset("paper", **SMALL, mirror=False)).learner()
+    try:
+        assert unmirrored.camera.mirror is False
+    finally:
+        unmirrored.close()
+
+
+def test_the_twins_keys_are_recorded_once_then_read_from_the_key_cache(linked_cache, monkeypatch) -> None:
+    linked_cache("cache")
+    pipe = build(ExperimentConfig.from_preset("paper", **SMALL))
+    assert pipe.cached_twin() is None
+    seen: list[int] = []
+    made = pipe.twin_recording(progress=seen.append, cache=True)
+    n_shown = pipe.test_sets.n_shown
+    assert sum(seen) == n_shown and set(made.keys) == set(pipe.test_sets)
+
+    def no_render() -> None:
+        raise AssertionError("the twin was built although its keys are in the cache")
+
+    monkeypatch.setattr(pipe, "twin", no_render)
+    again: list[int] = []
+    read = pipe.twin_recording(progress=again.append, cache=True)
+    assert again == [n_shown]  # the progress is told every image at once
+    for key in pipe.test_sets:
+        np.testing.assert_array_equal(read.keys[key], made.keys[key])
+    np.testing.assert_array_equal(pipe.twin_keys(cache=True)["heldout"], made.keys["heldout"])
+    with pytest.raises(AssertionError, match="although its keys are in the cache"):
+        pipe.twin_recording(cache=False)  # without the cache the twin is rendered again
