@@ -1,6 +1,10 @@
 """End to end: live runs on the simulated clock with the real simulator, encoders, VAE and memory."""
 
 import json
+import sys
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +20,13 @@ SMALL = dict(t=5, n_test=2, dataset_n=240)
 LIVE = LiveConfig(clock="sim", joint_speed=90.0, hold_s=0.5, showcase=False)
 REAL_TIME = ("seconds_phase1", "seconds_phase2")
 REAL_LIVE = ("real_seconds", "agents")
+GOLDEN_LIVE = Path(__file__).resolve().parents[2] / "data" / "golden_live.json"
+"""What the sim-clock run of :func:`pixels_run` gave (``python tests/apps/live/test_live_session.py`` records it)."""
+PINNED = ("nmae_percent", "nmae_moving_percent", "nmae_raw_percent", "errors_heldout_percent")
+PINNED_COUNTS = ("pairs", "frames", "frame_cap_hit", "n_postures", "encoder", "key_dim")
+PINNED_LIVE = ("movements", "frames_per_movement_mean", "phase1_clock_seconds", "dropped_frames", "lag_s")
+"""Of the run's ``live`` block, what the simulated clock makes repeatable (not its real seconds nor agent rates)."""
+CASE = "paper-pixels16-sim"
 
 
 def _strip(metrics: dict) -> dict:
@@ -28,10 +39,21 @@ def _memory(out) -> AssociativeMemory:
     return AssociativeMemory.load(out / "memory.npz")
 
 
+def _pixels_config() -> ExperimentConfig:
+    return ExperimentConfig.from_preset("paper", encoder="pixels:16", **SMALL)
+
+
+def _pinned(metrics: dict) -> dict:
+    """The metrics of a sim-clock run that :data:`GOLDEN_LIVE` records."""
+    out = {k: metrics[k] for k in (*PINNED, *PINNED_COUNTS)}
+    out.update({f"live.{k}": metrics["live"][k] for k in PINNED_LIVE})
+    return out
+
+
 @pytest.fixture(scope="module")
 def pixels_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("live") / "a"
-    config = ExperimentConfig.from_preset("paper", encoder="pixels:16", **SMALL)
+    config = _pixels_config()
     report = run_live(config, LIVE, out, announce=lambda text: None)
     return config, out, report
 
@@ -61,6 +83,18 @@ def test_a_live_run_writes_its_results_folder(pixels_run) -> None:
         assert np.all(np.diff(z["t"]) > 0) and np.isfinite(z["nmae_percent"]).all()
     with np.load(out / "phase1.npz") as z:
         assert int(z["kept"].sum()) == 5 and len(z["kept"]) == metrics["frames"]
+
+
+def test_the_simulated_clock_run_gives_the_recorded_numbers(pixels_run, golden) -> None:
+    """Counts exactly, floats within 1e-5 relative of the recorded file (the rule of tests/experiment/test_golden.py:
+    exact on one machine, which the next test checks by running twice; the last bits may differ on another CPU)."""
+    live_golden = type(golden)(GOLDEN_LIVE)
+    spec = live_golden.cases[CASE]
+    assert spec["overrides"] == {"encoder": "pixels:16", **SMALL}
+    assert {k: v for k, v in asdict(LIVE).items() if k in spec["live"]} == spec["live"]  # a new setting may be added
+    config, out, report = pixels_run
+    problems = live_golden.mismatches(CASE, _pinned(report.metrics))
+    assert not problems, "\n".join(problems)
 
 
 def test_the_simulated_clock_makes_a_live_run_repeatable(pixels_run, tmp_path) -> None:
@@ -130,3 +164,21 @@ def test_every_preset_family_runs_live_on_the_sim_clock(preset, tmp_path) -> Non
     assert metrics["pairs"] == 5 and np.isfinite(metrics["nmae_raw_percent"])
     memory = _memory(tmp_path / preset)
     assert memory.values.shape == (5, 8 if preset == "imitate" else 2)
+
+
+def _record() -> None:
+    """Run the sim-clock case on this machine and write :data:`GOLDEN_LIVE` again (after a change meant to move it)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+    from conftest import instruction_set  # type: ignore[import-not-found]
+    from mirror_imitation.fileio import write_bytes
+
+    with tempfile.TemporaryDirectory() as tmp:
+        report = run_live(_pixels_config(), LIVE, Path(tmp) / "a", announce=lambda text: None)
+    case = {"preset": "paper", "overrides": {"encoder": "pixels:16", **SMALL}, "live": asdict(LIVE)}
+    data = {"recorded_on": instruction_set(), "cases": {CASE: {**case, "metrics": _pinned(report.metrics)}}}
+    write_bytes(GOLDEN_LIVE, (json.dumps(data, indent=1) + "\n").encode())
+    print(CASE, {k: report.metrics[k] for k in ("nmae_percent", "nmae_raw_percent", "pairs", "frames")})
+
+
+if __name__ == "__main__":
+    _record()
