@@ -36,7 +36,6 @@ from __future__ import annotations
 import multiprocessing
 import multiprocessing.connection
 import pickle
-import signal
 from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -44,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from mirror_imitation.children import Child, ChildGone, serve
 from mirror_imitation.experiment.frames import Frame, encode_frames
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
@@ -51,9 +51,6 @@ from mirror_imitation.sim import Body, make_body
 from mirror_imitation.sim.appearance import Appearance
 from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.scene import Scene
-
-JOIN_SECONDS = 5.0
-"""How long closing waits for a worker to exit before it is terminated."""
 
 
 class RenderWorkerError(RuntimeError):
@@ -65,40 +62,32 @@ def _render_loop(conn: multiprocessing.connection.Connection, backend: str) -> N
 
     Messages in: ``("view", id, appearance, camera, scene)`` builds a body
     (answered ``("built", id)``), ``("render", id, postures)`` renders with
-    that body (answered ``("images", array)``), ``None`` ends. The worker
-    ignores Ctrl-C (SIGINT, which a terminal sends to the whole process
-    group): the main process handles it and stops the worker, which also ends
-    when the main process goes away (its pipe closes).
+    that body (answered ``("images", array)``), ``None`` ends; an error is
+    answered ``("error", text)`` and ends the worker. The worker ignores Ctrl-C
+    and dies with the main process (:mod:`mirror_imitation.children`).
     """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     bodies: dict[int, Body] = {}
-    conn.send(("ready", None))
-    try:
-        while True:
-            message = conn.recv()
-            if message is None:
-                return
-            if message[0] == "view":
-                _, view, appearance, camera, scene = message
-                try:
-                    bodies[view] = make_body(backend, appearance, camera, scene)
-                except Exception as err:
-                    conn.send(("error", f"could not build body {backend!r}: {err}"))
-                    return
-                conn.send(("built", view))
-                continue
-            _, view, postures = message
+
+    def handle(message: tuple[Any, ...]) -> tuple[str, Any]:
+        if message[0] == "view":
+            _, view, appearance, camera, scene = message
             try:
-                images = []
-                for posture in postures:
-                    bodies[view].set_posture(posture)
-                    images.append(bodies[view].render())
-                conn.send(("images", np.stack(images)))
+                bodies[view] = make_body(backend, appearance, camera, scene)
             except Exception as err:
-                conn.send(("error", f"rendering failed: {err}"))
-                return
-    except (EOFError, OSError):
-        return
+                return ("error", f"could not build body {backend!r}: {err}")
+            return ("built", view)
+        _, view, postures = message
+        try:
+            images = []
+            for posture in postures:
+                bodies[view].set_posture(posture)
+                images.append(bodies[view].render())
+            return ("images", np.stack(images))
+        except Exception as err:
+            return ("error", f"rendering failed: {err}")
+
+    try:
+        serve(conn, handle, stop_on_error=True)
     finally:
         for body in bodies.values():
             body.close()
@@ -131,9 +120,7 @@ class RenderWorkers:
     ) -> None:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ValueError(f"render workers must be a positive integer, got {n!r}")
-        ctx = multiprocessing.get_context("spawn")
-        self._conns: list[multiprocessing.connection.Connection] = []
-        self._procs: list[Any] = []
+        self._children: list[Child] = []
         self._replies: list[deque[str]] = []
         self._pending: deque[int] = deque()
         self._views: dict[bytes, int] = {}
@@ -142,14 +129,7 @@ class RenderWorkers:
         self.default_view: int | None = None
         try:
             for i in range(n):
-                parent, child = ctx.Pipe()
-                proc = ctx.Process(
-                    target=_render_loop, args=(child, backend), name=f"mirror-imitation-render-{i}", daemon=True
-                )
-                proc.start()
-                child.close()
-                self._conns.append(parent)
-                self._procs.append(proc)
+                self._children.append(Child(_render_loop, (backend,), name=f"mirror-imitation-render-{i}"))
                 self._replies.append(deque(["ready"]))
             if camera is not None:
                 self.default_view = self.view(appearance or Appearance(), camera, scene)
@@ -159,19 +139,24 @@ class RenderWorkers:
             raise
 
     def __len__(self) -> int:
-        return len(self._procs)
+        return len(self._children)
 
     @property
     def pids(self) -> list[int]:
         """The workers' process ids."""
-        return [int(p.pid) for p in self._procs]
+        return [child.pid for child in self._children]
+
+    @property
+    def _procs(self) -> list[multiprocessing.process.BaseProcess]:
+        """The workers' processes."""
+        return [child.process for child in self._children]
 
     def view(self, appearance: Appearance, camera: Camera, scene: Scene | None = None) -> int:
         """The id of a view (every worker builds its body, once, in the background)."""
         key = pickle.dumps((appearance, camera, scene))
         if key not in self._views:
             self._views[key] = len(self._views)
-            for i in range(len(self._conns)):
+            for i in range(len(self._children)):
                 self._send(i, ("view", self._views[key], appearance, camera, scene), "built")
         return self._views[key]
 
@@ -184,23 +169,21 @@ class RenderWorkers:
         built fails here); nothing may be in flight."""
         if self._pending:
             raise RuntimeError("collect or abandon the chunks in flight before waiting")
-        for i in range(len(self._conns)):
+        for i in range(len(self._children)):
             self._drain(i)
 
     def _dead(self, i: int) -> RenderWorkerError:
-        proc = self._procs[i]
-        proc.join(timeout=1.0)
-        code = proc.exitcode
+        child = self._children[i]
         return RenderWorkerError(
-            f"render worker {i} (pid {proc.pid}, body {self.backend!r}) died"
-            + (f" with exit code {code}" if code is not None else "")
+            f"render worker {i} (pid {child.pid}, body {self.backend!r}) died"
+            + child.exit_note()
             + "; the run stopped and nothing was saved; run again (or with --render-workers 0)"
         )
 
     def _send(self, i: int, message: Any, reply: str) -> None:
         try:
-            self._conns[i].send(message)
-        except (BrokenPipeError, OSError):
+            self._children[i].send(message)
+        except ChildGone:
             raise self._dead(i) from None
         self._replies[i].append(reply)
 
@@ -208,8 +191,8 @@ class RenderWorkers:
         """Worker ``i``'s next reply, checked against the one expected."""
         kind = self._replies[i].popleft()
         try:
-            tag, payload = self._conns[i].recv()
-        except (EOFError, OSError):
+            tag, payload = self._children[i].recv()
+        except ChildGone:
             raise self._dead(i) from None
         if tag == "error":
             raise RenderWorkerError(f"render worker {i} (body {self.backend!r}): {payload}")
@@ -234,7 +217,7 @@ class RenderWorkers:
         i = self._next
         self._send(i, ("render", view, postures), "images")
         self._pending.append(i)
-        self._next = (i + 1) % len(self._conns)
+        self._next = (i + 1) % len(self._children)
 
     def collect(self) -> np.ndarray:
         """The rendered images (N, H, W, 3) uint8 of the oldest chunk submitted."""
@@ -253,22 +236,11 @@ class RenderWorkers:
     def close(self) -> None:
         """Stop every worker (idempotent): ask one that is idle, terminate one still starting, building or
         rendering (what it would send is not wanted)."""
-        for i, conn in enumerate(self._conns):
-            try:
-                if self._replies[i]:
-                    self._procs[i].terminate()
-                else:
-                    conn.send(None)
-            except (BrokenPipeError, OSError):
-                pass
-        for proc in self._procs:
-            proc.join(timeout=JOIN_SECONDS)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(timeout=JOIN_SECONDS)
-        for conn in self._conns:
-            conn.close()
-        self._conns, self._procs, self._replies = [], [], []
+        for child, replies in zip(self._children, self._replies, strict=True):
+            child.begin_stop(ask=not replies)
+        for child in self._children:
+            child.end_stop()
+        self._children, self._replies = [], []
         self._pending.clear()
 
     def __enter__(self) -> RenderWorkers:

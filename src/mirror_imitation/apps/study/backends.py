@@ -28,7 +28,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Protocol
 
-from mirror_imitation.apps.study.workers import init_worker, sigint_ignored
+from mirror_imitation.children import become_child, sigint_ignored
 from mirror_imitation.fileio import CACHE_ENV
 from mirror_imitation.registry import Registry
 
@@ -63,7 +63,7 @@ class LocalBackend:
     def run(self, fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]]) -> Iterator[Any]:
         """Run the tasks; a worker that dies stops the study with an error naming the task's function.
 
-        The workers ignore Ctrl-C and die with this process (:mod:`~.workers`);
+        The workers ignore Ctrl-C and die with this process (:mod:`mirror_imitation.children`);
         when anything stops the run (Ctrl-C, a failed task) they are stopped at
         once, losing only the tasks still running.
         """
@@ -76,7 +76,7 @@ class LocalBackend:
                 self._pool = ProcessPoolExecutor(
                     self.workers,
                     mp_context=multiprocessing.get_context("spawn"),
-                    initializer=init_worker,
+                    initializer=become_child,
                     initargs=(os.getpid(),),
                 )
             pending: set[Future[Any]] = {self._pool.submit(fn, *args) for args in tasks}
