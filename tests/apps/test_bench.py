@@ -6,6 +6,7 @@ import json
 import multiprocessing
 import os
 import signal
+import statistics
 import threading
 import time
 from pathlib import Path
@@ -49,17 +50,24 @@ def test_bench_writes_every_stage_for_every_option(tmp_path: Path, capsys: pytes
     argv += ["--bodies", "pybullet-icub", "--twin-postures", "3", "--run-preset", "best", "--run-n-test", "2"]
     assert main(argv) == 0
     data = json.loads(out.read_text())
-    assert data["limits"]["ort_fp32_gflops"] > 0 and data["limits"]["ort_int8_gops"] > 0
-    assert [r["body"] for r in data["render"]] == ["pybullet-icub"] and data["render"][0]["ms_per_frame"] > 0
+    assert [r["body"] for r in data["render"]] == ["pybullet-icub"]
+    render = data["render"][0]
     encode = {(r["encoder"], r["batch"]): r for r in data["encode"]}
     assert set(encode) == {("pixels:16", 1), ("pixels:16", 2), ("dinov2-vits14", 1), ("dinov2-vits14", 2)}
     assert encode["pixels:16", 1]["ratio_to_limit"] is None
     vit = encode["dinov2-vits14", 1]
     assert vit["gmac"] == pytest.approx(6.12, abs=0.01)
     assert vit["ratio_to_limit"] == pytest.approx(vit["ms_per_image"] / vit["limit_ms"])
-    assert data["value_ms"] > 0 and data["decode_ms"] > 0 and {q["rule"] for q in data["query"]} == {"dot", "cosine"}
+    # the limit is the ViT's multiply-adds at the measured fp32 rate: 2 flop a multiply-add
+    assert vit["limit_ms"] == pytest.approx(2e3 * vit["gmac"] / data["limits"]["ort_fp32_gflops"])
+    # a ViT image costs far more than its pixels, and than the VAE's value or decode of a posture
+    assert vit["ms_per_image"] > 10 * encode["pixels:16", 1]["ms_per_image"]
+    assert vit["ms_per_image"] > max(data["value_ms"], data["decode_ms"])
+    assert {q["rule"] for q in data["query"]} == {"dot", "cosine"}
     phase1 = {(r["encoder"], r["render_workers"]): r for r in data["phase1"]}
-    assert len(phase1) == 4 and min(r["frames_per_s"] for r in phase1.values()) > 0
+    assert len(phase1) == 4
+    for workers in (0, 1):  # phase 1 with pixels is faster than with the ViT, whatever renders
+        assert phase1["pixels:16", workers]["frames_per_s"] > phase1["dinov2-vits14", workers]["frames_per_s"]
     row = phase1["dinov2-vits14", 1]
     assert row["limit_ms"] == vit["limit_ms"] and phase1["pixels:16", 0]["ratio_to_limit"] is None
     assert row["ratio_to_limit"] == pytest.approx(
@@ -67,13 +75,23 @@ def test_bench_writes_every_stage_for_every_option(tmp_path: Path, capsys: pytes
     )
     phase2 = {(r["encoder"], r["render_workers"]): r for r in data["phase2"]}
     assert len(phase2) == 4 and phase2["dinov2-vits14", 0]["postures"] == 3
-    assert phase2["dinov2-vits14", 0]["ratio_to_limit"] > 0
+    twin = phase2["dinov2-vits14", 0]
+    assert twin["ratio_to_limit"] == pytest.approx(
+        statistics.median(twin["runs_s"]) / (twin["postures"] * vit["limit_ms"] / 1e3)
+    )
+    assert twin["best_ratio_to_limit"] <= twin["ratio_to_limit"]
+    assert phase2["pixels:16", 0]["postures_per_s"] > twin["postures_per_s"]
     sessions = {r["settings"]: r for r in data["sessions"]}
     assert sessions["threads=auto,opt=all,arena,sequential"]["same_keys"] and len(sessions) >= 5
     assert sessions["threads=auto,opt=all,arena,sequential,no-spin"]["same_keys"]  # spinning is only scheduling
-    assert phase2["dinov2-vits14", 1]["bound_ratio"] > 0 and phase1["pixels:16", 1]["bound_ratio"] is None
+    bound = phase2["dinov2-vits14", 1]["bound_ratio"]
+    assert phase1["pixels:16", 1]["bound_ratio"] is None
+    encode8 = max((r for r in data["encode"] if r["encoder"] == "dinov2-vits14"), key=lambda r: r["batch"])
+    assert bound == pytest.approx(overlap_bound(render, encode8, 1, int(data["machine"]["cpus"] or 1)))
+    assert bound <= phase2["dinov2-vits14", 0]["bound_ratio"]  # a worker can only help the bound
     run = data["run"]
-    assert run["preset"] == "best" and run["twin_postures"] == 2 + 8 and run["wall_s"] > run["phase1_s"] > 0
+    assert run["preset"] == "best" and run["twin_postures"] == 2 + 8
+    assert run["wall_s"] >= run["phase1_s"] + run["phase2_s"]  # the whole run holds both phases
     assert run["ratio_to_limit"] is None  # best encodes pixels: no multiply-adds counted
     assert len(data["machine"]["load_before"]) == 3 and len(data["machine"]["load_after"]) == 3
     assert "frames/s" in capsys.readouterr().out
