@@ -95,7 +95,13 @@ def _workers_ignore_sigint(pid: int, stderr: str) -> bool:
 def test_ctrl_c_during_a_run_with_render_workers_says_how_to_resume(tmp_path: Path) -> None:
     out = tmp_path / "run"
     argv = ["run", "--encoder", "pixels:8", "--t", "500", "--n-test", "2", "--render-workers", "1", "--no-progress"]
-    done = _ctrl_c([*argv, "--out", str(out)], _workers_ignore_sigint)
+
+    def under_way(pid: int, stderr: str) -> bool:
+        """The run has written its config (so it is past building its parts) and its worker ignores Ctrl-C
+        (a child does from its start: it inherits SIGINT ignored, so that alone says little of the run)."""
+        return (out / "config.json").is_file() and _workers_ignore_sigint(pid, stderr)
+
+    done = _ctrl_c([*argv, "--out", str(out)], under_way)
     assert done.returncode == 130, done.stderr
     assert "Traceback" not in done.stderr and "KeyboardInterrupt" not in done.stderr, done.stderr
     assert f"mirror-imitation run --resume {out}" in done.stderr
