@@ -272,3 +272,36 @@ def test_the_folded_position_embedding_gives_the_unfolded_graphs_keys_bit_for_bi
     assert "Resize" not in {n.op_type for n in onnx.load(str(folded), load_external_data=False).graph.node}
     images = (np.random.default_rng(3).random((3, 224, 224, 3)) * 255).astype(np.uint8)
     np.testing.assert_array_equal(OnnxEncoder(folded).encode(images), OnnxEncoder(plain).encode(images))
+
+
+@pytest.mark.parametrize("spec", ["silhouette:16", "chamfer:16", "hog:8"])
+def test_shape_keys_follow_the_contract_and_grow_with_the_elbow(spec: str) -> None:
+    """A shape key's distance from one posture grows as the elbow moves further from it."""
+    from mirror_imitation.perception import check_encoder, make_encoder
+    from mirror_imitation.sim import make_body
+
+    encoder = make_encoder(spec)
+    check_encoder(encoder)
+    body = make_body("pybullet-icub")
+    images = []
+    try:
+        for elbow in (20.0, 60.0, 100.0):
+            body.set_posture([-30, 30, 0, elbow, 0, -30, 30, 0, 45, 0])
+            images.append(body.render())
+    finally:
+        body.close()
+    keys = encoder.encode(np.stack(images))
+    assert keys.shape == (3, encoder.dim)
+    assert 0 < np.linalg.norm(keys[1] - keys[0]) < np.linalg.norm(keys[2] - keys[0])
+
+
+def test_shape_key_specs_are_checked() -> None:
+    from mirror_imitation.perception import make_encoder
+
+    for bad, says in [
+        ("chamfer:x", "needs a whole size"),
+        ("silhouette:1", "from 2 to 64"),
+        ("hog:99", "from 2 to 64"),
+    ]:
+        with pytest.raises(ValueError, match=says):
+            make_encoder(bad)

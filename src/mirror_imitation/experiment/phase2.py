@@ -186,6 +186,8 @@ class Imitation:
     taken: np.ndarray
     keep: np.ndarray | None = None
     alignment: dict[str, float] | None = None
+    queries: np.ndarray | None = None
+    """The keys the memory was asked (N, n), for the key-quality metrics."""
 
 
 def answer(
@@ -200,4 +202,4 @@ def answer(
     ``keep`` and ``alignment``: what the focus did to the stream, carried along for the metrics.
     """
     answers, _ = memory.query(keys)
-    return Imitation(answers, as_postures(codec.decode(answers)), keep, alignment)
+    return Imitation(answers, as_postures(codec.decode(answers)), keep, alignment, np.asarray(keys))

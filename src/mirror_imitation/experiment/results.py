@@ -21,7 +21,11 @@ version :data:`SCHEMA_VERSION`):
   falls back to the unfocused image), and ``mean_keep``, the mean share of the
   pixels kept; behind ``align``, ``phase2.align``: the twin stream's shift
   ``dy``, ``dx`` (pixels), the ``peak`` correlation that found it, and
-  ``unaligned`` (1: the peak was weaker than ``min_peak``, so no shift).
+  ``unaligned`` (1: the peak was weaker than ``min_peak``, so no shift);
+- ``key_quality``: how well the keys carry the pose, whatever the readout, on
+  the main set: ``rank_correlation`` (key distances against posture distances
+  over the stored pairs), ``nearest_key_nmae_percent`` and
+  ``joint_oracle_nmae_percent`` (see :mod:`~mirror_imitation.experiment.keyquality`).
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import numpy as np
 from mirror_imitation import __version__
 from mirror_imitation.core.joints import MOVING_DOF, as_postures, nmae_per_posture
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.keyquality import key_quality
 from mirror_imitation.experiment.phase1 import Phase1Record
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.testsets import TestSets
@@ -86,6 +91,7 @@ class RunResult:
     provenance: Provenance
     calibrated_scale: float | None = None
     focus: dict[str, dict[str, float]] | None = None
+    key_quality: dict[str, float] | None = None
 
     @property
     def headline(self) -> TestSetResult:
@@ -125,6 +131,8 @@ class RunResult:
             out["d_calibrated"] = self.calibrated_scale
         if self.focus is not None:
             out["focus"] = self.focus
+        if self.key_quality is not None:
+            out["key_quality"] = self.key_quality
         return out
 
 
@@ -202,4 +210,16 @@ def make_result(
         provenance=provenance(memory.encoder, memory.key_dim, config_hash),
         calibrated_scale=calibrated_scale,
         focus=focus_stats(record, imitations),
+        key_quality=main_key_quality(sets, imitations, memory, codec),
     )
+
+
+def main_key_quality(
+    sets: TestSets, imitations: dict[str, Imitation], memory: AssociativeMemory, codec: PostureCodec
+) -> dict[str, float] | None:
+    """How well the keys carry the pose on the main test set (:mod:`~mirror_imitation.experiment.keyquality`)."""
+    queries = imitations[sets.main].queries
+    if queries is None:
+        return None
+    ts = sets[sets.main]
+    return key_quality(memory, codec, queries, ts.raw if ts.raw is not None else ts.target)

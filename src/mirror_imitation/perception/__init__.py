@@ -113,6 +113,17 @@ ENCODERS.register(
     accepts=Accepts(poolings=("cls",), arg="S"),
     doc="raw pixels, SxS",
 )
+for _kind, _doc in (
+    ("silhouette", "the body's mask, blurred, SxS"),
+    ("chamfer", "exp(-distance to the body), SxS: a chamfer key"),
+    ("hog", "histograms of oriented gradients on SxS cells"),
+):
+    ENCODERS.register(
+        _kind,
+        f"mirror_imitation.perception.shapes:{_kind}_factory",
+        accepts=Accepts(poolings=("cls",), arg="S"),
+        doc=_doc,
+    )
 ENCODERS.register(
     "random-vit",
     f"{_VIT}:random_vit_factory",
@@ -200,6 +211,7 @@ def check_encoder(encoder: object, *, size: int = 64, seed: int = 0) -> None:
     uint8 (N, H, W, 3) images to finite float32 (N, dim) features, accept one
     (H, W, 3) image as N=1, give each image the same features alone or in a
     batch, give different images different features, and refuse float images.
+    The test images are random colours with half their pixels white (a field).
     """
     for attr in ("name", "dim", "encode"):
         if not hasattr(encoder, attr):
@@ -212,6 +224,7 @@ def check_encoder(encoder: object, *, size: int = 64, seed: int = 0) -> None:
         raise ValueError(f"encoder.dim must be a positive int, got {encoder.dim!r}")
     rng = np.random.default_rng(seed)
     images = rng.integers(0, 256, size=(3, size, size, 3), dtype=np.uint8)
+    images[rng.random((3, size, size)) < 0.5] = 255  # a white field around random 'bodies': shape keys differ too
     feats = encoder.encode(images)
     if not isinstance(feats, np.ndarray) or feats.shape != (3, encoder.dim) or feats.dtype != np.float32:
         got = getattr(feats, "shape", None), getattr(feats, "dtype", None)
