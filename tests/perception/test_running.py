@@ -48,3 +48,16 @@ def test_the_oracle_and_bad_periods_are_refused() -> None:
         RunningFocus("oracle")
     with pytest.raises(ValueError, match="every N >= 1"):
         RunningFocus("motion", every=0)
+
+
+def test_a_body_that_holds_still_is_not_absorbed_into_the_background() -> None:
+    """A square moves for 10 frames, then holds still for 30: it stays in the focus (a plain ring-buffer median
+    absorbed it after half a buffer, and the focused frame then held nothing)."""
+    moving = _frames(10)
+    still = np.repeat(moving[-1:], 30, axis=0)
+    focus = RunningFocus("motion:warmup=10,open=1", every=5)
+    outs = [focus.apply(f) for f in np.concatenate([moving, still])]
+    square = np.any(moving[-1] != moving[0], axis=-1) & np.all(moving[-1] == (250, 10, 10), axis=-1)
+    kept = np.any(outs[-1].images[0] != 255, axis=-1)
+    assert square.sum() > 0 and (kept & square).sum() == square.sum(), "the still square is kept"
+    assert kept.mean() < 0.1, "the background is still left out"

@@ -3,7 +3,9 @@
 A batch run fits a focus once per stream from a warm-up; a live camera has
 no warm-up but a past. :class:`RunningFocus` keeps the last ``warmup`` frames
 of one stream in a ring buffer and refits the focus (for ``motion`` and
-``align``: the buffer's per-pixel median background) every ``every`` frames.
+``align``: the buffer's per-pixel median background) every ``every`` frames;
+a pixel where the last fit saw the body keeps its background, so a person
+who holds still does not become background.
 Until the buffer holds two frames (or while nothing in it has moved) the
 frames pass unfocused. A focus that needs no warm-up (``saliency``) is fitted
 once. :class:`RunningEncoder` is the encoder of one live stream behind it.
@@ -17,7 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from mirror_imitation.perception.fitted import FittedFocus, FocusOutput, FocusSpec
-from mirror_imitation.perception.focus import fit_focus, parse_focus, reference_of
+from mirror_imitation.perception.focus import MotionFocus, fit_focus, parse_focus, reference_of
 from mirror_imitation.perception.focused import FocusedEncoder, focused_name
 from mirror_imitation.perception.images import as_image_batch
 
@@ -58,7 +60,36 @@ class RunningFocus:
         self.seen += 1
         if self.spec.warmup and len(self.buffer) >= 2 and self.seen % self.every == 0:
             reference = self.reference() if self.reference is not None else None
-            self.fitted = fit_focus(self.spec, np.stack(self.buffer), reference=reference, warn=False)
+            fitted = fit_focus(self.spec, np.stack(self.buffer), reference=reference, warn=False)
+            self.fitted = self._keeping_foreground(fitted)
+
+    def _keeping_foreground(self, fitted: FittedFocus) -> FittedFocus:
+        """``fitted`` with the previous background kept wherever the previous fit saw the body in the buffer.
+
+        A plain refit of the buffer's median absorbs whatever held still for half the buffer: a twin or a
+        person holding a posture for a second became background, and the focused frame then held no body.
+        A pixel that the previous fit called moving in some buffered frame keeps its previous background
+        instead; everywhere else the background follows the scene (a selective update).
+        """
+        before = self.fitted
+        if not isinstance(before, MotionFocus) or before.fallback or not isinstance(fitted, MotionFocus):
+            return fitted
+        if fitted.fallback:  # nothing moved against the new median: the body may be standing still
+            fitted = MotionFocus(self.spec, fitted.background, occupancy=before.occupancy, column=before.column,
+                                 shift=before.shift, peak=before.peak, unaligned=before.unaligned)  # fmt: skip
+        seen = before.masks(np.stack(self.buffer), None).any(axis=0)
+        if not seen.any():
+            return fitted
+        background = np.where(seen[..., None], before.background, fitted.background).astype(np.float32)
+        return MotionFocus(
+            self.spec,
+            background,
+            occupancy=fitted.occupancy,
+            column=fitted.column,
+            shift=fitted.shift,
+            peak=fitted.peak,
+            unaligned=fitted.unaligned,
+        )
 
     @property
     def occupancy(self) -> np.ndarray | None:
