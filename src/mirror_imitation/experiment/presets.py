@@ -15,7 +15,10 @@ of 8 candidates from the goals so far (chosen on the validation split by
 choice of d, ``calibrate = "frames"``), and it sees through the ``motion`` focus (what
 moves when the robot moves is the robot: chosen on the validation split by
 ``studies/focus-tune.toml``; before it, ``imitate`` fell to a constant answer
-before any photo; ``--focus none`` gives the earlier preset and its numbers);
+before any photo; ``--focus none`` gives the earlier preset and its numbers) with the
+view undone by the still body (``align``: chosen on the validation split by
+``studies/align-shift.toml``, where it turned a 5 cm view shift from 14.8% into 9.5%
+and left the clean scene as it was; ``--focus motion`` gives the preset before it);
 ``imitate-vit`` is the earlier ``imitate`` (no focus) with the DINOv2 grid:4
 features.
 """
@@ -70,7 +73,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "best": _BEST,
     "best-vit": _BEST_VIT,
     "best-vit-int8": {**_BEST_VIT, "encoder": "dinov2-vits14-int8"},
-    "imitate": {**_IMITATE, "focus": "motion"},
+    "imitate": {**_IMITATE, "focus": "align"},
     "imitate-vit": {**_IMITATE, "encoder": "dinov2-vits14", "pooling": "grid:4"},
     "best-vit-block6": {**_BEST_VIT, "encoder": "dinov2-vits14:6"},
 }

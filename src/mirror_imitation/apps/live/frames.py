@@ -33,7 +33,7 @@ from mirror_imitation.apps.live.topics import PERCEPT
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.perception.fitted import FittedFocus
-from mirror_imitation.perception.focus import parse_focus
+from mirror_imitation.perception.focus import parse_focus, reference_of
 from mirror_imitation.perception.focused import FocusedEncoder
 from mirror_imitation.perception.running import RunningEncoder, RunningFocus
 
@@ -197,6 +197,8 @@ class PerceptionAgent(Agent):
             first = self.sources.get(min(self.sources))
 
             def reference() -> np.ndarray | None:
+                if first in self.fixed:
+                    return reference_of(self.fixed[first][0])
                 mirror = self.running.get(first) if first is not None else None
                 return None if mirror is None else mirror.focus.median_image
 
