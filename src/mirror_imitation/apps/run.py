@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import logging
-import sys
 import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -26,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mirror_imitation import fileio
+from mirror_imitation.apps.run_sinks import Figures, ProgressBars, RerunLog, RunFolder
 from mirror_imitation.apps.runfolder import (
     CONFIG_FILE,
     MEMORY_FILE,
@@ -39,8 +39,8 @@ from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.config.identity import memory_identity, phase1_json, saved_memory_identity
 from mirror_imitation.experiment.keycache import cache_usable
-from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Record
-from mirror_imitation.experiment.phase2 import Imitation
+from mirror_imitation.experiment.loop import RunSink
+from mirror_imitation.experiment.phase1 import Phase1Record
 from mirror_imitation.experiment.pipeline import Pipeline, build
 from mirror_imitation.experiment.results import RunResult
 
@@ -56,23 +56,6 @@ class RunInterrupted(Exception):
     def __init__(self, out: Path) -> None:
         super().__init__(f"interrupted; finish the run with: {resume_command('run', out)}")
         self.out = out
-
-
-class _Bars:
-    """tqdm progress bars on stderr (or nothing)."""
-
-    def __init__(self, enabled: bool) -> None:
-        self.enabled = enabled
-
-    def bar(self, total: int, desc: str, unit: str) -> Any:
-        from tqdm import tqdm
-
-        return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, disable=not self.enabled, leave=True)
-
-
-def _save_phase1(out: Path, config: ExperimentConfig, memory: AssociativeMemory, record: Phase1Record) -> None:
-    memory.save(out / MEMORY_FILE)
-    record.save(out / PHASE1_FILE, config=np.array(phase1_json(config)))
 
 
 def _changed(saved: dict[str, Any], now: dict[str, Any]) -> list[str]:
@@ -192,9 +175,8 @@ def _run(
     config = pipe.config
     if not resume:
         fileio.write_json(out / CONFIG_FILE, config.to_dict())
-    bars = _Bars(progress)
     learner = pipe.learner()
-    cached_twin = cache and rerun is None and pipe.cached_twin_keys() is not None  # a Rerun recording draws the twin
+    cached_twin = cache and rerun is None and pipe.cached_twin_keys() is not None  # a Rerun log draws the twin
     twin = None if cached_twin else pipe.twin()  # built now: it checks the simulator's cache before phase 1
     if not isinstance(render_workers, int):
         for body in (learner, twin):
@@ -202,80 +184,14 @@ def _run(
                 render_workers.view_of(body)  # the workers build their bodies while this process goes on
     try:
         saved = _load_phase1(out, config, pipe) if resume else None
-        if saved is not None:
-            memory, record = saved
-        else:
-            memory = pipe.new_memory()
-            with bars.bar(config.memory.t, "phase 1: mirror", "pair") as bar:
-
-                def tick(event: Phase1Event) -> None:
-                    if event.kept:
-                        bar.update(1)
-
-                record = pipe.phase1(learner, memory, [tick], render_workers, cache)
-            _save_phase1(out, config, memory, record)
-        if record.cap_hit:
-            log.warning(
-                "phase 1 stopped at the safety cap of %d frames with %d of %d pairs",
-                config.phase1.max_frames,
-                len(memory),
-                config.memory.t,
-            )
-        reader, calibrated = pipe.for_phase2(memory, record)
-        with bars.bar(pipe.test_sets.n_shown, "phase 2: twin", "posture") as bar:
-            imitations, seconds2 = pipe.phase2(learner, reader, bar.update, render_workers, cache, twin)
-        result = pipe.score(memory, record, imitations, seconds2, calibrated)
-        _figures(out, pipe, memory, record, imitations)
-        fileio.write_json(out / METRICS_FILE, result.metrics())
+        sinks: list[RunSink] = [ProgressBars(progress), Figures(out, pipe), RunFolder(out, config)]
         if rerun is not None:
-            from mirror_imitation.apps.rerun_log import shown_of, write_rerun_log
-
-            write_rerun_log(
-                rerun, learner=learner, twin=twin, record=record, shown=shown_of(pipe.test_sets, imitations)
-            )
-            log.info("Rerun recording: %s (open it with: rerun %s)", rerun, rerun)
-        return result
+            sinks.append(RerunLog(rerun, pipe, learner, twin))
+        return pipe.run(sinks, learner=learner, twin=twin, render_workers=render_workers, cache=cache, saved=saved)
     finally:
         learner.close()
         if twin is not None:
             twin.close()
-
-
-def _figures(
-    out: Path, pipe: Pipeline, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation]
-) -> None:
-    from mirror_imitation.figures import PostureRenderer, plot_imitations, plot_pairs, plot_phase2_latents
-
-    config, sets = pipe.config, pipe.test_sets
-    plot_pairs(record.values, record.kept, out / "fig1_pairs.png")
-    show = sets["showcase"]
-    main = sets[sets.main]
-    first = slice(0, 8)
-    with PostureRenderer(config.body.backend) as render:
-        plot_imitations(
-            show.shown,
-            imitations["showcase"].taken,
-            show.target,
-            out / "fig2_showcase.png",
-            twin_color=config.phase2.color,
-            mirror=config.phase1.mirror,
-            body=config.body.backend,
-            render=render,
-        )
-        plot_imitations(
-            main.shown[first],
-            imitations[sets.main].taken[first],
-            main.target[first],
-            out / "fig2_heldout.png",
-            twin_color=config.phase2.color,
-            mirror=config.phase1.mirror,
-            body=config.body.backend,
-            title=f"The first {len(main.shown[first])} {main.name} postures",
-            raw=None if main.raw is None else main.raw[first],
-            render=render,
-        )
-    target_latents = pipe.codec.encode(sets[sets.main].target)
-    plot_phase2_latents(memory.values, target_latents, imitations[sets.main].answers, out / "phase2_latents.png")
 
 
 def summary_line(result: RunResult, config: ExperimentConfig) -> str:

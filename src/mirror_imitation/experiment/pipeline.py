@@ -22,6 +22,7 @@ from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.frames import Frame
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser, babble
 from mirror_imitation.experiment.keycache import StreamFrames, TwinRecording, load_twin, write_twin
+from mirror_imitation.experiment.loop import RunSink, imitate, run_loop
 from mirror_imitation.experiment.parts import (
     babbling_repertoire,
     build_encoder,
@@ -31,7 +32,7 @@ from mirror_imitation.experiment.parts import (
     phase2_memory,
 )
 from mirror_imitation.experiment.phase1 import Phase1Record, Sink, observe_in, record_frames, run_phase1
-from mirror_imitation.experiment.phase2 import Imitation, answer, twin_sets_kept
+from mirror_imitation.experiment.phase2 import Imitation, twin_sets_kept
 from mirror_imitation.experiment.results import RunResult, make_result
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.perception import ImageEncoder
@@ -304,13 +305,44 @@ class Pipeline:
         """
         t0 = time.perf_counter()
         recording = self.twin_recording(progress, render_workers, cache, twin, imitator)
-        keep = recording.keep or {}
-        out = {}
-        for key in self.test_sets:
-            out[key] = answer(recording.keys[key], memory, self.codec, keep.get(key), recording.alignment)
-            for posture in out[key].taken:
-                imitator.set_posture(posture)
+        out = imitate(recording, memory, self.codec, self.test_sets, imitator)
         return out, time.perf_counter() - t0
+
+    def run(
+        self,
+        sinks: Sequence[RunSink] = (),
+        *,
+        learner: Body | None = None,
+        twin: Body | None = None,
+        render_workers: RenderWorkersOrCount = 0,
+        cache: bool = False,
+        saved: tuple[AssociativeMemory, Phase1Record] | None = None,
+    ) -> RunResult:
+        """The whole run through :func:`~mirror_imitation.experiment.loop.run_loop`: phase 1 (or ``saved``, a
+        phase 1 read back), the answers to the twin, the result; ``sinks`` watch it.
+
+        ``learner`` and ``twin`` are built here (and closed) when not given; ``render_workers`` and ``cache``
+        as for :meth:`phase1` and :meth:`twin_keys` (neither changes a result).
+        """
+        body = learner or self.learner()
+
+        def phase1(events: Sequence[Sink]) -> tuple[AssociativeMemory, Phase1Record, bool]:
+            if saved is not None:
+                return (*saved, False)
+            memory = self.new_memory()
+            return memory, self.phase1(body, memory, events, render_workers, cache), True
+
+        def twin_keys(progress: Callable[[int], None]) -> TwinRecording:
+            return self.twin_recording(progress, render_workers, cache, twin, body)
+
+        try:
+            result = run_loop(self.config, self.codec, self.test_sets, phase1, twin_keys, sinks, imitator=body)
+        finally:
+            if learner is None:
+                body.close()
+        if result is None:  # a phase 1 made now is always whole
+            raise RuntimeError("phase 1 gave no record")
+        return result
 
     def score(
         self,

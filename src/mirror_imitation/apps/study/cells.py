@@ -1,9 +1,8 @@
 """A study cell: one run config, replayed from recordings through the same steps as ``run``.
 
-Phase 1 feeds the recorded frames through :func:`~mirror_imitation.experiment.phase1.replay`
-(the one per-frame step); phase 2 answers the recorded twin keys with
-:func:`~mirror_imitation.experiment.phase2.answer`; the result is made by
-:func:`~mirror_imitation.experiment.results.make_result`. So a replayed cell
+The cell goes through the run's own loop (:func:`~mirror_imitation.experiment.loop.run_loop`):
+phase 1 feeds the recorded frames through :func:`~mirror_imitation.experiment.phase1.replay`
+(the one per-frame step), and phase 2 answers the recorded twin keys. So a replayed cell
 gives, bit for bit, the metrics of ``mirror-imitation run --config`` of the
 same config (the timings aside). A cell whose memory is not full when the
 recording runs out (and whose frame cap lies beyond it) asks for a longer
@@ -13,17 +12,19 @@ recording instead of a result.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from mirror_imitation.apps.study.replays import record_stream, record_twin
+from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.config.identity import codec_key, testsets_key, twin_key
 from mirror_imitation.experiment.keycache import StreamRecording, TwinRecording, load_stream, load_twin
-from mirror_imitation.experiment.parts import load_codec, load_test_sets, make_memory, phase2_memory
-from mirror_imitation.experiment.phase1 import Phase1Recorder, replay
-from mirror_imitation.experiment.phase2 import answer
-from mirror_imitation.experiment.results import RunResult, make_result
+from mirror_imitation.experiment.loop import run_loop
+from mirror_imitation.experiment.parts import load_codec, load_test_sets, make_memory
+from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Sink, replay
+from mirror_imitation.experiment.results import RunResult
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.perception.focused import focused_name
 from mirror_imitation.posture.codec import PostureCodec
@@ -80,23 +81,21 @@ def _key_name(recorded: str, config: ExperimentConfig) -> str:
 def replay_cell(
     config: ExperimentConfig, stream: StreamRecording, twin: TwinRecording, context: CellContext
 ) -> RunResult | None:
-    """Replay one cell; ``None`` if the recording ended before the memory filled (and before the cap)."""
+    """Replay one cell through the run's loop (:func:`~mirror_imitation.experiment.loop.run_loop`), from the
+    recorded frames and twin keys; ``None`` if the recording ended before the memory filled (and before the cap)."""
     codec = context.codec(config)
     cap = config.phase1.max_frames
-    memory = make_memory(config, stream.keys.shape[1], codec, _key_name(stream.encoder, config))
-    recorder = Phase1Recorder(keep_keys=config.memory.calibrate == "frames")
-    t0 = time.perf_counter()
-    replay(stream.frames()[:cap], memory, [recorder])
-    if not memory.full and len(stream) < cap:
-        return None
-    record = recorder.record(not memory.full, time.perf_counter() - t0)
-    t2 = time.perf_counter()
-    sets = context.sets(config)
-    reader, calibrated = phase2_memory(config, memory, record, codec)
-    keep = twin.keep or {}
-    imitations = {key: answer(twin.keys[key], reader, codec, keep.get(key), twin.alignment) for key in sets}
-    seconds = time.perf_counter() - t2
-    return make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated)
+
+    def phase1(sinks: Sequence[Sink]) -> tuple[AssociativeMemory, Phase1Record, bool] | None:
+        memory = make_memory(config, stream.keys.shape[1], codec, _key_name(stream.encoder, config))
+        recorder = Phase1Recorder(keep_keys=config.memory.calibrate == "frames")
+        t0 = time.perf_counter()
+        replay(stream.frames()[:cap], memory, [recorder, *sinks])
+        if not memory.full and len(stream) < cap:
+            return None
+        return memory, recorder.record(not memory.full, time.perf_counter() - t0), True
+
+    return run_loop(config, codec, context.sets(config), phase1, lambda progress: twin)
 
 
 def run_cells(cells: list[tuple[str, dict[str, Any]]], stream_frames: int, key_dim: int | None = None) -> list[Any]:
