@@ -96,6 +96,8 @@ def test_run_then_repeat_from_its_config(tmp_path, capsys) -> None:
     assert main(["run", "--postures", str(path), "--out", str(first), *common]) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("NMAE ") and "over 1 postures (t=4, d=0.05, eps=0.2, rule=cosine, encoder=pixels:8)" in last
+    saved = json.loads((first / "metrics.json").read_text())
+    assert f"; mean error {saved['mae_deg']:.2f} deg projected over" in last  # user postures have no raw error
     assert main(["run", "--config", str(first / "config.json"), "--out", str(again), "--no-progress"]) == 0
     a, b = (json.loads((p / "metrics.json").read_text()) for p in (first, again))
     for timing in ("seconds_phase1", "seconds_phase2"):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mirror_imitation.apps.run import RunInterrupted, run_experiment
+from mirror_imitation.core.joints import JOINT_NAMES, RANGE_SPAN_DEG
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline
@@ -54,6 +55,20 @@ def test_small_run_writes_every_output(first_run) -> None:
     assert len(memory) == 5 and memory.rule == "dot" and memory.eps == 0.2
     with np.load(out / "phase1.npz") as z:
         assert int(z["kept"].sum()) == 5 and z["kept"][0]
+
+
+def test_metrics_give_errors_in_degrees_and_millimetres(first_run) -> None:
+    config, _, metrics = first_run
+    joints = metrics["mae_joints_deg"]
+    assert list(joints) == list(JOINT_NAMES)
+    assert metrics["mae_deg"] == pytest.approx(np.mean(list(joints.values())))
+    # NMAE is the same errors divided by each joint's range
+    assert metrics["nmae_percent"] == pytest.approx(np.mean(np.array(list(joints.values())) / RANGE_SPAN_DEG) * 100)
+    for key in ("mae_raw_deg", "mae_showcase_deg", "mae_moving_deg", "mae_showcase_joints_deg"):
+        assert key in metrics, key
+    for key in ("hand_right_mm", "hand_left_mm", "hand_right_raw_mm", "hand_left_showcase_mm"):
+        assert 0.0 <= metrics[key] < 1000.0, key
+    assert metrics["mae_deg"] > 0.0 and metrics["hand_right_mm"] + metrics["hand_left_mm"] > 0.0
 
 
 def test_same_config_and_seed_give_identical_metrics(first_run, tmp_path) -> None:

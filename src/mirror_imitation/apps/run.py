@@ -285,9 +285,13 @@ def summary_line(result: RunResult, config: ExperimentConfig) -> str:
     """The last line ``run`` prints."""
     m, head = config.memory, result.headline
     raw = "" if head.nmae_raw_percent is None else f", raw {head.nmae_raw_percent:.2f}%"
+    deg = ""
+    if head.pose is not None:
+        deg = f"; mean error {head.pose.mae_deg:.2f} deg projected"
+        deg += "" if head.pose_raw is None else f", {head.pose_raw.mae_deg:.2f} deg raw"
     d = f"{m.d} -> {result.calibrated_scale:.4g} (calibrated)" if result.calibrated_scale is not None else m.d
     return (
-        f"NMAE {head.nmae_percent:.2f}% projected{raw} over {result.n_postures} postures "
+        f"NMAE {head.nmae_percent:.2f}% projected{raw}{deg} over {result.n_postures} postures "
         f"(t={m.t}, d={d}, eps={m.eps}, rule={m.rule}, encoder={result.provenance.encoder})"
     )
 

@@ -10,6 +10,14 @@ version :data:`SCHEMA_VERSION`):
 - the same for every other set with the set's key after ``nmae_``
   (``nmae_showcase_percent``, ...);
 - ``errors_<key>_percent``: each posture's 10-DoF NMAE, rounded to 4 decimals;
+- in physical units (:mod:`~mirror_imitation.experiment.errors`), for the main set:
+  ``mae_deg`` and ``mae_moving_deg`` (the mean absolute joint error in degrees over
+  the 10 DoF and the 8 moving ones), ``mae_joints_deg`` (each named joint's),
+  ``hand_right_mm`` and ``hand_left_mm`` (each hand's mean position error in
+  millimetres, by forward kinematics), and against the raw postures (held-out
+  only) ``mae_raw_deg``, ``hand_right_raw_mm``, ``hand_left_raw_mm``; every other
+  set has the same keys with its key after ``mae_`` / ``hand_<side>_``
+  (``mae_showcase_deg``, ``hand_right_showcase_mm``, ...);
 - ``n_postures`` (of the main set), ``pairs``, ``frames``, ``frame_cap_hit``,
   ``seconds_phase1``, ``seconds_phase2``, ``encoder``, ``key_dim``,
   ``package_version``, ``config_hash`` and ``schema_version``;
@@ -32,6 +40,7 @@ import numpy as np
 from mirror_imitation import __version__
 from mirror_imitation.core.joints import MOVING_DOF, as_postures, nmae_per_posture
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.errors import HANDS, PoseErrors, pose_errors
 from mirror_imitation.experiment.phase1 import Phase1Record
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.testsets import TestSets
@@ -51,6 +60,21 @@ class TestSetResult:
     nmae_moving_percent: float
     nmae_raw_percent: float | None
     mean_baseline_percent: float
+    pose: PoseErrors | None = None
+    pose_raw: PoseErrors | None = None
+
+    def pose_metrics(self, sfx: str) -> dict[str, Any]:
+        """The ``metrics.json`` keys in degrees and millimetres (``sfx``: ``""`` for the main set, else ``_<key>``)."""
+        out: dict[str, Any] = {}
+        if self.pose is not None:
+            out[f"mae{sfx}_deg"] = self.pose.mae_deg
+            out[f"mae{sfx}_moving_deg"] = self.pose.mae_moving_deg
+            out[f"mae{sfx}_joints_deg"] = self.pose.joints()
+            out.update({f"hand_{hand}{sfx}_mm": mm for hand, mm in zip(HANDS, self.pose.hand_mm, strict=True)})
+        if self.pose_raw is not None:
+            out[f"mae{sfx}_raw_deg"] = self.pose_raw.mae_deg
+            out.update({f"hand_{hand}{sfx}_raw_mm": mm for hand, mm in zip(HANDS, self.pose_raw.hand_mm, strict=True)})
+        return out
 
 
 @dataclass(frozen=True)
@@ -106,6 +130,7 @@ class RunResult:
             if res.nmae_raw_percent is not None:
                 out[f"{prefix}_raw_percent"] = res.nmae_raw_percent
             out[f"{prefix}_mean_baseline_percent"] = res.mean_baseline_percent
+            out.update(res.pose_metrics("" if key == self.main else f"_{key}"))
         out.update(
             n_postures=self.n_postures,
             pairs=self.pairs,
@@ -167,6 +192,8 @@ def score_test_sets(
             nmae_moving_percent=float(nmae_per_posture(taken, ts.target, MOVING_DOF).mean()),
             nmae_raw_percent=None if ts.raw is None else float(nmae_per_posture(taken, ts.raw).mean()),
             mean_baseline_percent=float(baseline.mean()),
+            pose=pose_errors(taken, ts.target),
+            pose_raw=None if ts.raw is None else pose_errors(taken, ts.raw),
         )
     return results
 

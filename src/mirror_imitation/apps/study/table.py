@@ -28,6 +28,10 @@ SUMMARY_METRICS = (
     "nmae_raw_percent",
     "nmae_moving_percent",
     "nmae_showcase_percent",
+    "mae_deg",
+    "mae_raw_deg",
+    "hand_right_mm",
+    "hand_left_mm",
     "frames",
     "pairs",
 )
