@@ -51,6 +51,10 @@ def test_small_run_writes_every_output(first_run) -> None:
         assert 0.0 <= metrics[key] < 100.0
     assert metrics["nmae_percent"] == pytest.approx(np.mean(metrics["errors_heldout_percent"]), abs=1e-3)
     assert metrics["schema_version"] == 1 and metrics["config_hash"] == config.config_hash()
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["provenance"] == metrics["provenance"]  # beside the settings, not in the hash
+    assert set(saved["provenance"]["models"]) == {"encoder", "vae_encoder", "vae_decoder"}
+    assert saved["provenance"]["versions"]["pybullet"] == "3.2.7"
     memory = AssociativeMemory.load(out / "memory.npz", expected_key_dim=384)
     assert len(memory) == 5 and memory.rule == "dot" and memory.eps == 0.2
     with np.load(out / "phase1.npz") as z:

@@ -1,7 +1,8 @@
 """One run of the experiment into a results folder: config, memory, metrics, figures.
 
 The folder holds ``config.json`` (written first: the resolved config, seed and
-package version), ``phase1.npz`` and ``memory.npz`` (after phase 1),
+package version, and beside them the provenance: software versions and model-file
+hashes), ``phase1.npz`` and ``memory.npz`` (after phase 1),
 ``metrics.json`` (after phase 2) and the figures. Every file is written
 atomically; an existing non-empty folder is never overwritten, and a folder
 is locked while a run writes into it. Everything that can be checked before
@@ -20,6 +21,7 @@ import sys
 import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -41,6 +43,7 @@ from mirror_imitation.experiment.keycache import cache_usable
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Record
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.pipeline import Pipeline, build
+from mirror_imitation.experiment.provenance import PROVENANCE_KEY, run_provenance
 from mirror_imitation.experiment.results import RunResult
 
 if TYPE_CHECKING:
@@ -193,8 +196,9 @@ def _run(
     rerun: Path | None = None,
 ) -> RunResult:
     config = pipe.config
+    environment = run_provenance(config.body.backend, pipe.encoder, pipe.codec)
     if not resume:
-        fileio.write_json(out / CONFIG_FILE, config.to_dict())
+        fileio.write_json(out / CONFIG_FILE, {**config.to_dict(), PROVENANCE_KEY: environment})
     bars = _Bars(progress)
     learner = pipe.learner()
     cached_twin = cache and rerun is None and pipe.cached_twin_keys() is not None  # a Rerun recording draws the twin
@@ -227,7 +231,7 @@ def _run(
         reader, calibrated = pipe.for_phase2(memory, record)
         with bars.bar(pipe.test_sets.n_shown, "phase 2: twin", "posture") as bar:
             imitations, seconds2 = pipe.phase2(learner, reader, bar.update, render_workers, cache, twin)
-        result = pipe.score(memory, record, imitations, seconds2, calibrated)
+        result = replace(pipe.score(memory, record, imitations, seconds2, calibrated), environment=environment)
         _figures(out, pipe, memory, record, imitations)
         fileio.write_json(out / METRICS_FILE, result.metrics())
         if rerun is not None:

@@ -538,6 +538,7 @@ class ExperimentConfig:
             raise ValueError(f"a config is a JSON object of settings, got {type(data).__name__}")
         values = dict(data)
         values.pop("package_version", None)
+        values.pop("provenance", None)  # written beside the settings (versions, model hashes), never hashed
         version = values.pop("format_version", 1)
         if version == 1:
             values = migrate_v1(values)

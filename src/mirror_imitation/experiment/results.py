@@ -22,6 +22,8 @@ version :data:`SCHEMA_VERSION`):
   ``seconds_phase1``, ``seconds_phase2``, ``encoder``, ``key_dim``,
   ``package_version``, ``config_hash`` and ``schema_version``;
 - ``d_calibrated``: the scale phase 2 used, when the robot calibrated it itself;
+- ``provenance`` (written by ``run`` and ``live``): the versions of the software and the sha256
+  of each model file the run read (see :mod:`~mirror_imitation.experiment.provenance`);
 - ``focus`` (only with a focus other than ``none``): per stream, ``phase1`` (the
   frames phase 1 saw) and ``phase2`` (every image the twin showed), the
   ``frames`` focused, how many kept no pixel (``empty``) or every pixel
@@ -108,6 +110,8 @@ class RunResult:
     provenance: Provenance
     calibrated_scale: float | None = None
     focus: dict[str, dict[str, float]] | None = None
+    environment: dict[str, Any] | None = None
+    """The run's software versions and model-file hashes (:func:`~mirror_imitation.experiment.provenance.run_provenance`)."""
 
     @property
     def headline(self) -> TestSetResult:
@@ -148,6 +152,8 @@ class RunResult:
             out["d_calibrated"] = self.calibrated_scale
         if self.focus is not None:
             out["focus"] = self.focus
+        if self.environment is not None:
+            out["provenance"] = self.environment
         return out
 
 

@@ -48,6 +48,8 @@ def test_a_live_run_writes_its_results_folder(pixels_run) -> None:
     live = metrics["live"]
     assert live["status"] == "done" and live["complete"]
     assert metrics["pairs"] == 5 and metrics["n_postures"] == 2
+    assert metrics["provenance"]["versions"]["pybullet"] and "vae_decoder" in metrics["provenance"]["models"]
+    assert json.loads((out / "config.json").read_text())["provenance"] == metrics["provenance"]
     assert 0 <= metrics["nmae_percent"] < 100 and np.isfinite(metrics["nmae_raw_percent"])
     assert live["frames_per_movement_mean"] >= 1 and live["movements"] >= 1
     assert live["lag_s"] is not None and 0 <= live["lag_s"] <= 5

@@ -36,6 +36,7 @@ from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FI
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline, build
+from mirror_imitation.experiment.provenance import PROVENANCE_KEY, run_provenance
 from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.sim.camera import Camera
 
@@ -130,7 +131,8 @@ def run_live(
             sock = bind(serve.host, serve.port)
         out.mkdir(parents=True, exist_ok=True)
         with locked(out):
-            fileio.write_json(out / CONFIG_FILE, pipe.config.to_dict())
+            environment = run_provenance(pipe.config.body.backend, pipe.encoder, pipe.codec)
+            fileio.write_json(out / CONFIG_FILE, {**pipe.config.to_dict(), PROVENANCE_KEY: environment})
             fileio.write_json(out / LIVE_FILE, {**live.to_dict(), "source": (source or SourceSpec()).describe()})
             session = LiveSession(pipe, live, memory, display=serve is not None, source=frames)
             frames = None
@@ -260,6 +262,7 @@ def write_results(out: Path, pipe: Pipeline, outcome: LiveOutcome) -> dict[str, 
     result = score(pipe, outcome)
     metrics: dict[str, Any] = result.metrics() if result is not None else {"pairs": len(outcome.memory)}
     metrics["live"] = outcome.live_metrics()
+    metrics[PROVENANCE_KEY] = run_provenance(pipe.config.body.backend, pipe.encoder, pipe.codec)
     fileio.write_json(out / METRICS_FILE, metrics)
     _figures(out, outcome)
     return metrics
