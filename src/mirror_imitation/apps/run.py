@@ -2,8 +2,10 @@
 
 The folder holds ``config.json`` (written first: the resolved config, seed and
 package version, and beside them the provenance: software versions and model-file
-hashes), ``phase1.npz`` and ``memory.npz`` (after phase 1),
-``metrics.json`` (after phase 2) and the figures. Every file is written
+hashes), ``phase1.npz`` and ``memory.npz`` (after phase 1; ``phase1.npz`` also holds
+each frame's babbling goal), ``phase2.npz`` (what the twin showed and the imitator
+took) and ``metrics.json`` (after phase 2) and the figures; ``export`` renders the
+frames of both phases again from these. Every file is written
 atomically; an existing non-empty folder is never overwritten, and a folder
 is locked while a run writes into it. Everything that can be checked before
 the run starts (the options, the files it reads, the postures it will show,
@@ -33,18 +35,21 @@ from mirror_imitation.apps.runfolder import (
     MEMORY_FILE,
     METRICS_FILE,
     PHASE1_FILE,
+    PHASE2_FILE,
     check_new_out,
     locked,
     resume_command,
 )
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.goals import frame_goals
 from mirror_imitation.experiment.keycache import cache_usable
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Record
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.pipeline import Pipeline, build
 from mirror_imitation.experiment.provenance import PROVENANCE_KEY, run_provenance
 from mirror_imitation.experiment.results import RunResult
+from mirror_imitation.sim import Body
 
 if TYPE_CHECKING:
     from mirror_imitation.experiment.overlap import Workers
@@ -76,9 +81,29 @@ def _phase1_json(config: ExperimentConfig) -> str:
     return json.dumps(config.phase1_dict(), sort_keys=True)
 
 
-def _save_phase1(out: Path, config: ExperimentConfig, memory: AssociativeMemory, record: Phase1Record) -> None:
+def _save_phase1(out: Path, pipe: Pipeline, learner: Body, memory: AssociativeMemory, record: Phase1Record) -> None:
+    """The memory, and the record with each frame's babbling goal (``goals``, replayed; for ``export``)."""
     memory.save(out / MEMORY_FILE)
-    record.save(out / PHASE1_FILE, config=np.array(_phase1_json(config)))
+    config = pipe.config
+    extra = {"config": np.array(_phase1_json(config))}
+    goals = frame_goals(learner, pipe.babbling_policy(), record.postures, config.phase1.flip)
+    if goals is None:
+        log.warning("the babbling goals of phase 1 could not be replayed; an export of %s will lack them", out)
+    else:
+        extra["goals"] = goals
+    record.save(out / PHASE1_FILE, **extra)
+
+
+def _save_phase2(out: Path, pipe: Pipeline, imitations: dict[str, Imitation]) -> None:
+    """What the twin showed and the imitator answered, per test set (``<key>.shown``, ``.target``, ``.raw``,
+    ``.taken``, ``.answers``; ``sets`` in order, ``main``): ``export`` renders phase 2 again from it."""
+    arrays: dict[str, np.ndarray] = {"sets": np.array(list(pipe.test_sets)), "main": np.array(pipe.test_sets.main)}
+    for key, ts in pipe.test_sets.items():
+        arrays |= {f"{key}.shown": ts.shown, f"{key}.target": ts.target}
+        arrays |= {f"{key}.taken": imitations[key].taken, f"{key}.answers": imitations[key].answers}
+        if ts.raw is not None:
+            arrays[f"{key}.raw"] = ts.raw
+    fileio.write_npz(out / PHASE2_FILE, **arrays)
 
 
 def _changed(saved: dict[str, Any], now: dict[str, Any]) -> list[str]:
@@ -220,7 +245,7 @@ def _run(
                         bar.update(1)
 
                 record = pipe.phase1(learner, memory, [tick], render_workers, cache)
-            _save_phase1(out, config, memory, record)
+            _save_phase1(out, pipe, learner, memory, record)
         if record.cap_hit:
             log.warning(
                 "phase 1 stopped at the safety cap of %d frames with %d of %d pairs",
@@ -232,6 +257,7 @@ def _run(
         with bars.bar(pipe.test_sets.n_shown, "phase 2: twin", "posture") as bar:
             imitations, seconds2 = pipe.phase2(learner, reader, bar.update, render_workers, cache, twin)
         result = replace(pipe.score(memory, record, imitations, seconds2, calibrated), environment=environment)
+        _save_phase2(out, pipe, imitations)
         _figures(out, pipe, memory, record, imitations)
         fileio.write_json(out / METRICS_FILE, result.metrics())
         if rerun is not None:

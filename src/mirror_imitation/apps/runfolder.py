@@ -21,6 +21,7 @@ CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.json"
 MEMORY_FILE = "memory.npz"
 PHASE1_FILE = "phase1.npz"
+PHASE2_FILE = "phase2.npz"
 LOCK_FILE = ".lock"
 
 RESUME_COMMANDS: dict[str, str | None] = {

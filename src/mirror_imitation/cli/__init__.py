@@ -1,6 +1,6 @@
 """The ``mirror-imitation`` command: parse options, build a config, call an application.
 
-Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``, ``study``, ``live``, ``bench``.
+Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``, ``study``, ``live``, ``bench``, ``export``.
 ``mirror-imitation <command> --help`` lists each one's options. Errors the
 user can fix are printed as one ``error:`` line (exit 2); Ctrl-C during a run
 says how to resume it (exit 130). One module per command family:

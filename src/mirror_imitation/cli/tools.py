@@ -1,4 +1,4 @@
-"""The tool commands: ``render``, ``dataset``, ``train-vae``, ``encode`` and ``bench``."""
+"""The tool commands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``bench`` and ``export``."""
 
 from __future__ import annotations
 
@@ -142,6 +142,19 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     print(f"wrote {out}")
 
 
+def _cmd_export(args: argparse.Namespace) -> None:
+    """Export a run folder and print what was written."""
+    from mirror_imitation.apps.export import DEFAULT_FPS, export_lerobot
+
+    if args.lerobot is None:
+        raise ValueError("say what to export to: --lerobot OUT (a new folder for the LeRobot datasets)")
+    report = export_lerobot(args.run_dir, args.lerobot, fps=DEFAULT_FPS if args.fps is None else args.fps)
+    if not args.quiet:
+        for line in report.checked:
+            print(f"checked: {line}", file=sys.stderr)
+    print(report.line())
+
+
 def add_commands(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
     """Add the tool commands to the subcommands ``sub``."""
     p = sub.add_parser("render", parents=parents, help="render the iCub in a posture to an image file")
@@ -236,3 +249,18 @@ def add_commands(sub: argparse._SubParsersAction, parents: list[argparse.Argumen
     p.add_argument("--run-n-test", type=int, default=None, help="held-out postures of that run (default: the preset's)")
     p.add_argument("--run-workers", type=int, default=None, help="render workers of that run (default 1)")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser(
+        "export",
+        parents=parents,
+        help="write a finished run as LeRobot v3.0 datasets (frames rendered again; needs the export extra)",
+    )
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a finished run folder (mirror-imitation run --out RUN_DIR)")
+    p.add_argument(
+        "--lerobot",
+        metavar="OUT",
+        default=None,
+        help="a new folder: OUT/mirror (phase 1) and OUT/twin (phase 2), each a LeRobot v3.0 dataset",
+    )
+    p.add_argument("--fps", type=int, default=None, help="frames per second of the datasets (default 10)")
+    p.set_defaults(func=_cmd_export)

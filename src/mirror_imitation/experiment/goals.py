@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mirror_imitation.core.joints import N_DOF, RANGE_SPAN_DEG, as_postures
+from mirror_imitation.core.joints import N_DOF, RANGE_SPAN_DEG, as_postures, mirror_posture
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body
 from mirror_imitation.sim.motion import check_step, joint_steps
@@ -169,14 +169,47 @@ def babble(body: Body, policy: BabblingPolicy) -> Iterator[np.ndarray]:
     A movement that goes nowhere (the goal is where the body is) still gives
     one frame, so the stream never stalls.
     """
-    yield body.posture
+    for posture, _ in babble_with_goals(body, policy):
+        yield posture
+
+
+def babble_with_goals(body: Body, policy: BabblingPolicy) -> Iterator[tuple[np.ndarray, BabblingGoal | None]]:
+    """:func:`babble`'s postures, each with the goal of the movement it belongs to (``None`` for the start)."""
+    yield body.posture, None
     previous: np.ndarray | None = None
     while True:
         goal = policy.chooser.next(body.posture)
         moved = False
         for posture in policy.moves(body.posture, previous, goal):
             moved = True
-            yield body.set_posture(posture)
+            yield body.set_posture(posture), goal
         if not moved:
-            yield body.posture
+            yield body.posture, goal
         previous = goal.latent
+
+
+def frame_goals(body: Body, policy: BabblingPolicy, postures: np.ndarray, flip: bool = False) -> np.ndarray | None:
+    """The goal (10 angles, degrees) each phase-1 frame heads for, replayed with a fresh ``policy`` on ``body``.
+
+    Frame k's goal is that of the movement its next posture belongs to, so a
+    frame that ends a movement already heads for the next goal. ``postures``
+    are the frames' postures (with ``flip``, each frame followed by its mirror
+    twin, whose goal is mirrored too). ``body`` starts at the first posture and
+    is put back where it was. ``None`` when the replay does not give the same
+    postures (the stream was not the policy's).
+    """
+    frames = np.asarray(postures, dtype=np.float64)
+    seen = frames[0::2] if flip else frames
+    start = body.posture
+    body.set_posture(seen[0])
+    try:
+        stream = babble_with_goals(body, policy)
+        items = [next(stream) for _ in range(len(seen) + 1)]
+    finally:
+        body.set_posture(start)
+    if not np.array_equal(np.stack([posture for posture, _ in items[: len(seen)]]), seen):
+        return None
+    out = as_postures([np.asarray(goal.posture).reshape(-1) for _, goal in items[1:] if goal is not None])
+    if flip:
+        out = np.stack([out, mirror_posture(out)], axis=1).reshape(-1, N_DOF)[: len(frames)]
+    return out

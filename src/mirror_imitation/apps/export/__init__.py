@@ -1,0 +1,124 @@
+"""``mirror-imitation export RUN_DIR --lerobot OUT``: a finished run as LeRobot v3.0 datasets.
+
+The run folder stays small (postures, goals, answers: a few kB); the export
+renders every frame again from them and the run's config
+(:mod:`~mirror_imitation.apps.export.frames`), after checking that a
+re-rendered frame still gives the key and the answer the run computed. It
+writes two datasets, ``OUT/mirror`` (phase 1) and ``OUT/twin`` (phase 2)
+(:mod:`~mirror_imitation.apps.export.datasets`), in the layout of
+:mod:`~mirror_imitation.apps.export.lerobot`, plus ``OUT/export.json`` (what was
+exported from where, and what was checked).
+
+Everything is checked before anything is written: ``OUT`` must be absent or
+an empty folder, the run whole and unchanged (:mod:`~mirror_imitation.apps.export.runread`),
+its scene renderable (an image-file backdrop deleted since is named), PyAV
+installed. The datasets are written into a temporary folder beside ``OUT``
+and renamed onto it when whole; a failure leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mirror_imitation import __version__, fileio
+from mirror_imitation.apps.export.datasets import ROBOT_TYPE, mirror_dataset, twin_dataset
+from mirror_imitation.apps.export.frames import check_frames, check_scene_files, learner_body, opened, twin_body
+from mirror_imitation.apps.export.lerobot import CODEBASE_VERSION, write_dataset
+from mirror_imitation.apps.export.runread import RunRecord, read_run
+from mirror_imitation.apps.export.video import check_av
+from mirror_imitation.sim.camera import Camera
+
+DEFAULT_FPS = 10
+"""Frames per second of the datasets: phase 1 has no clock of its own (one frame per step of ``step_deg``)."""
+MANIFEST_FILE = "export.json"
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """What an export wrote: the folder, each dataset's episodes and frames, and what was checked."""
+
+    out: Path
+    datasets: dict[str, dict[str, int]]
+    checked: list[str]
+
+    def line(self) -> str:
+        """The line ``export`` prints."""
+        parts = [f"{name}: {d['episodes']} episode(s), {d['frames']} frames" for name, d in self.datasets.items()]
+        return f"LeRobot {CODEBASE_VERSION} datasets in {self.out} ({'; '.join(parts)})"
+
+
+def check_out(out: str | Path) -> Path:
+    """``out`` as a new export folder: absent or an empty folder, in a folder this user can write."""
+    path = Path(out)
+    if str(out).strip() == "":
+        raise ValueError("--lerobot is empty; name a new folder for the datasets")
+    if path.exists() and not path.is_dir():
+        raise FileExistsError(f"{path} is a file; --lerobot names a new folder for the datasets")
+    if path.is_dir() and any(path.iterdir()):
+        raise FileExistsError(f"{path} exists and is not empty; an export never overwrites: choose another --lerobot")
+    parent = path.resolve().parent
+    if not parent.is_dir():
+        raise FileNotFoundError(f"the folder {parent} of --lerobot {path} does not exist; create it first")
+    if not fileio.writable(parent):
+        raise PermissionError(f"cannot write into {parent} (read-only or not yours); choose another --lerobot")
+    return path
+
+
+def export_lerobot(run_dir: str | Path, out: str | Path, *, fps: int = DEFAULT_FPS) -> ExportReport:
+    """Export the finished run in ``run_dir`` as LeRobot v3.0 datasets into the new folder ``out``."""
+    if isinstance(fps, bool) or not isinstance(fps, int) or not 1 <= fps <= 240:
+        raise ValueError(f"--fps must be a whole number of frames per second in [1, 240], got {fps!r}")
+    check_av()
+    dest = check_out(out)
+    record = read_run(run_dir)
+    check_scene_files(record.config)
+    checked = check_frames(record)
+    tmp = Path(tempfile.mkdtemp(dir=dest.resolve().parent, prefix=f".{dest.name}.tmp."))
+    try:
+        counts = _write(record, tmp, fps)
+        manifest = _manifest(record, fps, counts, checked)
+        fileio.write_json(tmp / MANIFEST_FILE, manifest)
+        os.chmod(tmp, 0o777 & ~_umask())
+        os.replace(tmp, dest)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return ExportReport(dest, counts, checked)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _write(record: RunRecord, root: Path, fps: int) -> dict[str, dict[str, int]]:
+    size = Camera().size
+    counts = {}
+    with opened(learner_body(record.config)) as learner:
+        features, episodes = mirror_dataset(record, learner, size)
+        info = write_dataset(root / "mirror", fps=fps, features=features, episodes=episodes, robot_type=ROBOT_TYPE)
+        counts["mirror"] = {"episodes": info["total_episodes"], "frames": info["total_frames"]}
+    with opened(twin_body(record.config)) as twin:
+        features, episodes = twin_dataset(record, twin, size)
+        info = write_dataset(root / "twin", fps=fps, features=features, episodes=episodes, robot_type=ROBOT_TYPE)
+        counts["twin"] = {"episodes": info["total_episodes"], "frames": info["total_frames"]}
+    return counts
+
+
+def _manifest(record: RunRecord, fps: int, counts: dict[str, dict[str, int]], checked: list[str]) -> dict[str, Any]:
+    return {
+        "run": str(record.folder.resolve()),
+        "config_hash": record.config.config_hash(),
+        "codebase_version": CODEBASE_VERSION,
+        "fps": fps,
+        "datasets": counts,
+        "checked": checked,
+        "exported_by": f"mirror-imitation {__version__}",
+        "provenance": record.metrics.get("provenance"),
+    }
