@@ -30,12 +30,12 @@ def test_without_rerun_sdk_the_error_says_how_to_install_it(tmp_path, monkeypatc
         check_recording(tmp_path / "run.rrd")
 
 
-def _rows(path: Path) -> Counter:
+def _rows(path: Path, static: bool = False) -> Counter:
     from rerun.chunk import RrdReader
 
     rows: Counter = Counter()
     for chunk in RrdReader(path).stream():
-        if not chunk.is_static:
+        if chunk.is_static == static:
             rows[chunk.entity_path] += chunk.num_rows
     return rows
 
@@ -57,4 +57,10 @@ def test_a_small_run_writes_a_recording_the_rerun_sdk_reads_back(tmp_path) -> No
     for entity in ("/twin/image", "/imitator/image", "/imitation/nmae", "/imitator/answer/0", "/imitator/answer/1"):
         assert rows[entity] == shown, entity
     assert all(rows[f"/{robot}/joints/{j}"] == shown for robot in ("twin", "imitator") for j in JOINT_NAMES)
+    # the three 3-D bodies: the URDF logged once each, a transform of every named joint per step
+    static = _rows(rrd, static=True)
+    for robot, steps in (("learner", frames), ("twin", shown), ("imitator", shown)):
+        assert static[f"/{robot}/place"] == 1 and static[f"/{robot}/iCub"] >= 1, robot
+        assert static[f"/{robot}/iCub/visual_geometries/r_forearm/visual_0"] >= 1, robot
+        assert all(rows[f"/{robot}/body/{j}"] == steps for j in JOINT_NAMES), robot
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left

@@ -10,7 +10,10 @@ timeline (phase 2, one step per posture shown): ``twin/image``,
 against the target); for a live run also, on the ``clock`` timeline
 (seconds), ``clock/twin/<joint>``, ``clock/imitator/<joint>`` and
 ``clock/nmae``. Images are rendered again from the recorded postures (a
-posture gives the same pixels in any process) and stored as JPEG.
+posture gives the same pixels in any process) and stored as JPEG. The
+learner, the imitator and the twin are also 3-D bodies, the iCub's URDF
+moved by their joints at every step, and a blueprint lays the viewer out
+(:mod:`~mirror_imitation.apps.recording_bodies`).
 
 rerun-sdk is an optional extra (``viz``); :func:`check_recording` says how to
 install it, and refuses a path that cannot be written, before a run starts.
@@ -99,6 +102,7 @@ class _Log:
         self.rr = rr
         self.stream = rr.RecordingStream(application)
         self.stream.save(str(path))
+        self.bodies: Any = None
 
     def time(self, timeline: str, step: int | None = None, seconds: float | None = None) -> None:
         if seconds is not None:
@@ -144,10 +148,14 @@ def write_recording(
 
     ``learner`` renders the mirror and the imitator, ``twin`` the twin (None: a video source, no twin image).
     """
+    from mirror_imitation.apps.recording_bodies import Bodies, blueprint
+
     dest = check_recording(path)
     with fileio.atomic_path(dest, suffix=".rrd") as tmp:
         log = _Log(tmp, application)
         try:
+            log.stream.send_blueprint(blueprint(twin is not None))
+            log.bodies = Bodies(log.stream, ("learner", "imitator") + (("twin",) if twin is not None else ()))
             _phase1(log, learner, record)
             _phase2(log, learner, twin, shown)
             if trace is not None:
@@ -164,6 +172,7 @@ def _phase1(log: _Log, learner: Body, record: Phase1Record) -> None:
         pairs += int(kept)
         log.image("mirror/image", _render(learner, posture))
         log.joints("learner/joints", posture)
+        log.bodies.pose("learner", posture)
         log.scalar("memory/pairs", pairs)
         log.scalar("memory/kept", int(kept))
         log.vector("memory/value", value)
@@ -178,9 +187,11 @@ def _phase2(log: _Log, learner: Body, twin: Body | None, shown: list[Shown]) -> 
             step += 1
             if twin is not None:
                 log.image("twin/image", _render(twin, part.shown[i]))
+                log.bodies.pose("twin", part.shown[i])
             log.joints("twin/joints", part.shown[i])
             log.image("imitator/image", _render(learner, taken))
             log.joints("imitator/joints", taken)
+            log.bodies.pose("imitator", taken)
             log.vector("imitator/answer", np.nan_to_num(part.answers[i]))
             log.scalar("imitation/nmae", errors[i])
 
