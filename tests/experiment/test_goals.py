@@ -3,8 +3,15 @@
 import numpy as np
 import pytest
 
-from mirror_imitation.core.joints import REST_POSTURE, as_postures
-from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser, babble, latent_path
+from mirror_imitation.core.joints import REST_POSTURE, as_postures, mirror_posture
+from mirror_imitation.experiment.goals import (
+    BabblingPolicy,
+    GoalChooser,
+    babble,
+    babble_with_goals,
+    frame_goals,
+    latent_path,
+)
 from mirror_imitation.posture.codec import IdentityCodec, PostureCodec
 from mirror_imitation.sim.pybullet_icub import PyBulletICub
 
@@ -125,3 +132,26 @@ def test_cover_babbling_depends_only_on_the_seed() -> None:
 
     assert all(np.array_equal(a, b) for a, b in zip(visited(0), visited(0), strict=True))
     assert not all(np.array_equal(a, b) for a, b in zip(visited(0), visited(1), strict=True))
+
+
+def _policy(codec: PostureCodec, seed: int = 0) -> BabblingPolicy:
+    return BabblingPolicy(GoalChooser(codec, np.random.default_rng(seed)), 6.0)
+
+
+def test_frame_goals_replay_the_goal_each_frame_heads_for(codec: PostureCodec) -> None:
+    with PyBulletICub() as body:
+        pairs = babble_with_goals(body, _policy(codec))
+        stream = [next(pairs) for _ in range(41)]
+        postures = np.stack([p for p, _ in stream[:40]])
+        body.set_posture(REST_POSTURE)
+        goals = frame_goals(body, _policy(codec), postures)
+        assert np.array_equal(body.posture, REST_POSTURE)  # put back where it was
+        flipped = np.stack([postures, mirror_posture(postures)], axis=1).reshape(-1, 10)[:79]
+        flip_goals = frame_goals(body, _policy(codec), flipped, flip=True)
+        shuffled = postures.copy()
+        shuffled[[3, 4]] = shuffled[[4, 3]]
+        assert frame_goals(body, _policy(codec), shuffled) is None  # not the policy's stream
+    assert stream[0][1] is None and goals is not None and goals.shape == (40, 10)
+    assert np.allclose(goals, as_postures([np.ravel(g.posture) for _, g in stream[1:]]))
+    assert flip_goals is not None and np.array_equal(flip_goals[0::2], goals)
+    assert np.array_equal(flip_goals[1::2], mirror_posture(goals)[:39])

@@ -108,16 +108,17 @@ def _phase1(folder: Path) -> dict[str, np.ndarray]:
     path = _need(folder, PHASE1_FILE, "the phase-1 frames")
     try:
         with np.load(path, allow_pickle=False) as z:
-            if "goals" not in z.files:
-                raise ValueError(
-                    f"{path} holds no babbling goals (made before export existed); repeat the run with "
-                    f"mirror-imitation run --config {folder / CONFIG_FILE} --out NEW and export that"
-                )
-            arrays = {k: np.array(z[k]) for k in ("postures", "values", "kept", "goals")}
-    except ValueError:
-        raise
+            names = set(z.files)
+            arrays = {k: np.array(z[k]) for k in ("postures", "values", "kept", "goals") if k in names}
     except _DAMAGED as err:
         raise ValueError(f"{path} is damaged ({err}); it cannot be exported") from None
+    if "goals" not in arrays:
+        raise ValueError(
+            f"{path} holds no babbling goals (made before export existed); repeat the run with "
+            f"mirror-imitation run --config {folder / CONFIG_FILE} --out NEW and export that"
+        )
+    if len(arrays) != 4:
+        raise ValueError(f"{path} is damaged: it lacks {sorted({'postures', 'values', 'kept'} - set(arrays))}")
     n = len(arrays["kept"])
     shapes_ok = (
         arrays["postures"].shape == (n, N_DOF)
