@@ -24,7 +24,7 @@ from mirror_imitation.posture.babbling import load_or_build
 pytestmark = pytest.mark.e2e
 
 SMALL = dict(n_test=3, dataset_n=240, max_frames=300, step_deg=6.0)
-TIMING = ("seconds_phase1", "seconds_phase2")
+TIMING = ("seconds_phase1", "seconds_phase2", "provenance")  # provenance: the machine's software, which run writes
 
 
 def _strip(metrics: dict) -> dict:
