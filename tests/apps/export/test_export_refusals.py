@@ -54,7 +54,9 @@ def test_a_non_empty_out_or_a_file_is_refused_and_kept(backdrop_run, tmp_path, c
     assert [p.name for p in out.iterdir()] == ["mine.txt"]
     (tmp_path / "file").write_text("x")
     _refused(capsys, run, tmp_path / "file", "is a file")
-    assert main(["export", str(run)]) == 2 and "--lerobot OUT" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:
+        main(["export", str(run)])
+    assert stop.value.code == 2 and "required: --lerobot" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
