@@ -33,6 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 import mirror_imitation
+from mirror_imitation.core.novelty import cosine_novelty
 from mirror_imitation.core.rules import RULES
 from mirror_imitation.fileio import write_npz
 
@@ -124,6 +125,10 @@ class AssociativeMemory:
         )
         self._keys = np.zeros((0, self.key_dim), dtype=np.float32)
         self._values = np.zeros((0, self.value_dim), dtype=np.float64)
+        self._keys64 = np.zeros((0, self.key_dim), dtype=np.float64)  # the keys as every rule reads them
+        self._key_sq = np.zeros((0, len(blocks)), dtype=np.float64)  # each key's squared norm per block
+        self._key_sum = np.zeros(self.key_dim, dtype=np.float64)  # the running sum of the keys
+        self._key_dot_sum = np.zeros((0, len(blocks)), dtype=np.float64)  # k . sum per block (cosine)
         self._count = 0
         self._state: Any = None
 
@@ -173,19 +178,48 @@ class AssociativeMemory:
         k = self._vector(key, self.key_dim, "key", np.float32)
         v = self._vector(value, self.value_dim, "value", np.float64)
         if self._count == self._keys.shape[0]:
-            grow = min(self.capacity, max(16, 2 * self._count))
-            self._keys = np.concatenate([self._keys, np.zeros((grow - self._count, self.key_dim), np.float32)])
-            self._values = np.concatenate([self._values, np.zeros((grow - self._count, self.value_dim))])
-        self._keys[self._count] = k
-        self._values[self._count] = v
+            extra = min(self.capacity, max(16, 2 * self._count)) - self._count
+            self._keys = np.concatenate([self._keys, np.zeros((extra, self.key_dim), np.float32)])
+            self._values = np.concatenate([self._values, np.zeros((extra, self.value_dim))])
+            self._keys64 = np.concatenate([self._keys64, np.zeros((extra, self.key_dim))])
+            self._key_sq = np.concatenate([self._key_sq, np.zeros((extra, len(self._slices)))])
+            self._key_dot_sum = np.concatenate([self._key_dot_sum, np.zeros((extra, len(self._slices)))])
+        k64, n = k.astype(np.float64), self._count
+        self._keys[n] = k
+        self._values[n] = v
+        self._keys64[n] = k64
+        self._key_sq[n] = [float(k64[ks] @ k64[ks]) for ks, _ in self._slices]
+        self._key_sum += k64
+        if self.rule == "cosine":  # what the certified novelty test reads
+            for b, (ks, _) in enumerate(self._slices):
+                if n:
+                    self._key_dot_sum[:n, b] += self._keys64[:n, ks] @ k64[ks]
+                self._key_dot_sum[n, b] = float(k64[ks] @ self._key_sum[ks])
         self._count += 1
         self._state = None
 
     def would_add(self, key: npt.ArrayLike, value: npt.ArrayLike) -> bool:
         """The paper's phase-1 test: ||value - A(key)|| > eps (True for an empty memory).
 
-        A(key) is read with phase 1's scale; with blocks, any block's error counts.
+        A(key) is read with phase 1's scale; with blocks, any block's error counts. Under the
+        ``cosine`` rule a certified test that needs no re-prepared keys decides first
+        (:mod:`~mirror_imitation.core.novelty`); it leaves what is too close to ``eps`` to
+        :meth:`would_add_exact`, so both keep the same pairs.
         """
+        v = self._vector(value, self.value_dim, "value", np.float64)
+        if self._count == 0:
+            return True
+        q = np.asarray(key, dtype=np.float64)
+        if self.rule == "cosine" and q.shape == (self.key_dim,) and np.isfinite(q).all():
+            n = self._count
+            stored = (self._keys64[:n], self._key_sq[:n], self._key_sum, self._key_dot_sum[:n], self._values[:n])
+            decided = cosine_novelty(*stored, q, v, self._slices, self.scale_phase1, self.eps)
+            if decided is not None:
+                return decided
+        return self.would_add_exact(key, v)
+
+    def would_add_exact(self, key: npt.ArrayLike, value: npt.ArrayLike) -> bool:
+        """The novelty test by the rule's own scores (:meth:`query`), the reference of :meth:`would_add`."""
         v = self._vector(value, self.value_dim, "value", np.float64)
         if self._count == 0:
             return True
@@ -230,7 +264,7 @@ class AssociativeMemory:
         """For each value block, the attention weights (B, len) of key rows (B, n) and the block's value slice."""
         rule = RULES.load(self.rule)
         if self._state is None:
-            keys = self.keys.astype(np.float64)
+            keys = self._keys64[: self._count]
             self._state = [rule.prepare(keys[:, ks]) for ks, _ in self._slices]
         out = []
         for (ks, vs), state in zip(self._slices, self._state, strict=True):
