@@ -6,9 +6,14 @@ then renamed over the destination, so a crash never leaves half a file behind.
 
 from __future__ import annotations
 
+import errno
 import json
+import logging
+import math
 import os
 import tempfile
+import time
+import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -17,6 +22,10 @@ from typing import Any
 import numpy as np
 
 CACHE_ENV = "MIRROR_IMITATION_CACHE"
+STALE_TEMP_S = 600.0
+"""A temporary file of :func:`atomic_path` untouched this long was left by a killed writer."""
+
+log = logging.getLogger(__name__)
 
 MAX_IMAGE_PIXELS = 50_000_000
 """The most pixels (width x height) an image file given by the user may have: 50 megapixels."""
@@ -147,6 +156,81 @@ def write_npz(path: str | os.PathLike[str], **arrays: np.ndarray) -> None:
     """Write arrays to a compressed ``.npz`` file atomically."""
     with atomic_path(path, suffix=".npz") as tmp:
         np.savez_compressed(tmp, **arrays)
+
+
+def write_cache_npz(path: str | os.PathLike[str], **arrays: np.ndarray) -> bool:
+    """Write a cache entry as :func:`write_npz`; if the cache cannot take it, one warning and False.
+
+    A full disk, a folder in the entry's place or a file system that refuses
+    the write leaves the run as a read-only cache would: without that entry.
+    """
+    dest = Path(path)
+    try:
+        write_npz(dest, **arrays)
+    except OSError as err:
+        if dest.is_dir():
+            why = "a folder is in its place; remove that folder to let the cache keep it"
+        elif err.errno in (errno.ENOSPC, errno.EDQUOT):
+            why = f"{err.strerror or err}: the cache's disk is full; free some space or set {CACHE_ENV}"
+        else:
+            why = f"{err.strerror or err}; set {CACHE_ENV} to a writable folder"
+        log.warning("the cache cannot keep %s (%s); the run goes on without it", dest, why)
+        return False
+    return True
+
+
+def remove_stale_temps(folder: str | os.PathLike[str], max_age_s: float = STALE_TEMP_S) -> int:
+    """Remove the temporary files of :func:`atomic_path` in ``folder`` that a killed writer left; how many.
+
+    A file still being written is touched as it grows, so only one untouched
+    for ``max_age_s`` is removed.
+    """
+    removed, now = 0, time.time()
+    for tmp in Path(folder).glob(".*.tmp.*"):
+        try:
+            if tmp.is_file() and now - tmp.stat().st_mtime > max_age_s:
+                tmp.unlink()
+                removed += 1
+        except OSError:
+            continue
+    return removed
+
+
+def _npy_header(member: Any, version: tuple[int, int]) -> tuple[tuple[int, ...], np.dtype[Any]]:
+    fmt = np.lib.format
+    if version == (1, 0):
+        shape, _, dtype = fmt.read_array_header_1_0(member)
+    elif version == (2, 0):
+        shape, _, dtype = fmt.read_array_header_2_0(member)
+    else:
+        shape, _, dtype = fmt._read_array_header(member, version)  # 3.0: the only other version numpy writes
+    return shape, dtype
+
+
+def read_npz(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """Every array of an ``.npz`` file, each member's header checked against its size before anything is allocated.
+
+    Raises:
+        ValueError: naming the file, if a member is no array or declares a shape its bytes do not hold
+            (a crafted header asking for terabytes is damage, not a memory error).
+        OSError, zipfile.BadZipFile: the file cannot be read.
+    """
+    p = Path(path)
+    with zipfile.ZipFile(p) as zf:
+        for info in zf.infolist():
+            with zf.open(info) as member:
+                try:
+                    shape, dtype = _npy_header(member, np.lib.format.read_magic(member))
+                except (ValueError, TypeError, SyntaxError) as err:
+                    raise ValueError(f"{p} is damaged ({info.filename} is no array: {err})") from err
+                need = member.tell() + math.prod(shape) * dtype.itemsize
+            if dtype.hasobject or need != info.file_size:
+                raise ValueError(
+                    f"{p} is damaged ({info.filename} declares shape {shape} of {dtype}, "
+                    f"{need} bytes, but holds {info.file_size})"
+                )
+    with np.load(p, allow_pickle=False) as data:
+        return {k: np.array(data[k]) for k in data.files}
 
 
 def save_figure(path: str | os.PathLike[str], save: Callable[[Path], None]) -> None:

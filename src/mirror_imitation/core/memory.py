@@ -35,7 +35,7 @@ import numpy.typing as npt
 import mirror_imitation
 from mirror_imitation.core.novelty import cosine_novelty
 from mirror_imitation.core.rules import RULES
-from mirror_imitation.fileio import write_npz
+from mirror_imitation.fileio import read_npz, write_npz
 
 FORMAT = "mirror_imitation.AssociativeMemory"
 FORMAT_VERSION = 1
@@ -328,9 +328,9 @@ class AssociativeMemory:
         if not p.is_file():
             raise FileNotFoundError(f"memory file not found: {p}")
         try:
-            with np.load(p, allow_pickle=False) as data:
-                meta = json.loads(str(data["meta"][0]))
-                keys, values = np.array(data["keys"]), np.array(data["values"])
+            data = read_npz(p)  # a member's header is checked against its size before anything is allocated
+            meta = json.loads(str(data["meta"][0]))
+            keys, values = data["keys"], data["values"]
             if not isinstance(meta, dict):
                 raise ValueError(f"its metadata is a JSON {type(meta).__name__}, not an object")
             if meta.get("format") != FORMAT:
@@ -346,7 +346,16 @@ class AssociativeMemory:
                 value_blocks=None if meta.get("value_blocks") is None else tuple(meta["value_blocks"]),
                 d_phase1=meta.get("d_phase1"),
             )
-        except (OSError, ValueError, KeyError, IndexError, TypeError, RecursionError, zipfile.BadZipFile) as err:
+        except (
+            OSError,
+            ValueError,
+            KeyError,
+            IndexError,
+            TypeError,
+            RecursionError,
+            MemoryError,
+            zipfile.BadZipFile,
+        ) as err:
             raise ValueError(
                 f"{p} is not a valid memory file ({err}); re-create it with AssociativeMemory.save"
             ) from err

@@ -25,7 +25,6 @@ import hashlib
 import json
 import logging
 import tempfile
-import zipfile
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import closing
 from dataclasses import dataclass, replace
@@ -38,6 +37,7 @@ from mirror_imitation import __version__, fileio
 from mirror_imitation.core.joints import N_DOF
 from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig, without_later_defaults
 from mirror_imitation.experiment.frames import Frame
+from mirror_imitation.experiment.recordfiles import read_recording, rejected, write_recording
 from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.sim.backdrop import WALL_VERSION, background_kind
 from mirror_imitation.sim.scene import Scene, parse_scene, twin_look
@@ -189,26 +189,6 @@ def twin_path(config: ExperimentConfig) -> Path:
     return recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz"
 
 
-def _rejected(path: Path, why: str) -> None:
-    log.warning("the recording %s %s; recording it again", path, why)
-
-
-def _read(path: Path, spec: dict[str, Any]) -> dict[str, np.ndarray] | None:
-    """The arrays of recording ``path`` if it is readable and made for ``spec`` (else a warning and ``None``)."""
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: np.array(z[k]) for k in z.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        _rejected(path, f"is damaged ({err})")
-        return None
-    if "spec" not in data or str(data["spec"]) != _spec_text(spec):
-        _rejected(path, "is not the one its name stands for (its stored spec differs: a foreign file)")
-        return None
-    return data
-
-
 def _finite(*arrays: np.ndarray) -> bool:
     return all(a.dtype.kind == "f" and bool(np.isfinite(a).all()) for a in arrays)
 
@@ -240,12 +220,12 @@ def load_stream(
     """The cached stream recording of a config if it is sound (keys ``key_dim`` wide and made by
     ``encoder``, when given) and holds at least ``at_least`` frames."""
     path = stream_path(config)
-    data = _read(path, stream_spec(config))
+    data = read_recording(path, _spec_text(stream_spec(config)))
     if data is None:
         return None
     problem = _stream_problem(data, key_dim, encoder)
     if problem is not None:
-        _rejected(path, problem)
+        rejected(path, problem)
         return None
     if len(data["postures"]) < at_least:
         return None
@@ -254,7 +234,7 @@ def load_stream(
 
 def write_stream(config: ExperimentConfig, recording: StreamRecording) -> None:
     """Write a config's stream recording (atomically, replacing a shorter one)."""
-    fileio.write_npz(
+    write_recording(
         stream_path(config),
         postures=recording.postures,
         values=recording.values,
@@ -293,13 +273,13 @@ def load_twin(
     """The cached twin keys of a config's test sets, if recorded and sound (and, when given, for test
     sets of ``shown`` postures each, by set key, with keys ``key_dim`` wide)."""
     path = twin_path(config)
-    data = _read(path, twin_spec(config))
+    data = read_recording(path, _spec_text(twin_spec(config)))
     if data is None:
         return None
     keys = {k.removeprefix("keys/"): v for k, v in data.items() if k.startswith("keys/")}
     problem = _twin_problem(keys, shown, key_dim)
     if problem is not None:
-        _rejected(path, problem)
+        rejected(path, problem)
         return None
     keep = {k.removeprefix("keep/"): v for k, v in data.items() if k.startswith("keep/")}
     return TwinRecording(keys, keep or None)
@@ -309,7 +289,7 @@ def write_twin(config: ExperimentConfig, recording: TwinRecording) -> None:
     """Write a config's twin recording (atomically)."""
     arrays = {f"keys/{k}": v for k, v in recording.keys.items()}
     arrays |= {f"keep/{k}": v for k, v in (recording.keep or {}).items()}
-    fileio.write_npz(twin_path(config), spec=np.array(_spec_text(twin_spec(config))), **arrays)
+    write_recording(twin_path(config), spec=np.array(_spec_text(twin_spec(config))), **arrays)
 
 
 def cache_usable() -> bool:
@@ -321,6 +301,7 @@ def cache_usable() -> bool:
     folder = recordings_dir()
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        fileio.remove_stale_temps(folder)  # what a writer killed mid-write left
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe."):
             pass
     except OSError as err:
@@ -367,7 +348,7 @@ class StreamFrames:
             used = min(len(self.recorded), limit)
             differs = self._first_difference(stream, used)
             if differs is not None:
-                _rejected(
+                rejected(
                     stream_path(self.config),
                     f"does not match its babbling stream from frame {differs} on (made by another version?)",
                 )
