@@ -64,6 +64,26 @@ def test_damaged_cell_files_run_again(
     assert "the cell runs again" in caplog.text
 
 
+def test_a_cell_whose_metric_is_nan_runs_again(
+    finished: tuple[Path, dict], tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    source, results = finished
+    out = tmp_path / "copy"
+    out.mkdir()
+    (out / STUDY_FILE).write_bytes((source / STUDY_FILE).read_bytes())
+    (out / "cells").mkdir()
+    files = sorted((source / "cells").glob("*.json"))
+    for path in files:
+        (out / "cells" / path.name).write_bytes(path.read_bytes())
+    edited = json.loads(files[0].read_text())
+    edited["metrics"]["nmae_percent"] = float("nan")
+    (out / "cells" / files[0].name).write_text(json.dumps(edited))  # json writes NaN, and reads it back
+    with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
+        again = run_study(StudySpec.from_mapping(SPEC), out, LocalBackend(1), progress=False, resume=True)
+    assert _strip(again.results) == results
+    assert f"{out / 'cells' / files[0].name}" in caplog.text and "not a finite number" in caplog.text
+
+
 @pytest.mark.parametrize("content", ["{}", "[]", '{"spec": [], "cells": {}}', '"study"'])
 def test_a_damaged_study_file_is_a_clear_error(finished: tuple[Path, dict], tmp_path: Path, content: str) -> None:
     (tmp_path / STUDY_FILE).write_text(content)

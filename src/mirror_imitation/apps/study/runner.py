@@ -107,6 +107,8 @@ def _cell_problem(data: object) -> str | None:
         value = metrics.get(name)
         if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
             return f"its metric {name!r} is {value!r}, not a number"
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"its metric {name!r} is {value!r}, not a finite number"
     if not isinstance(metrics["key_dim"], int):
         return f"its key_dim is {metrics['key_dim']!r}, not a whole number"
     seconds = data.get("replay_seconds", 0.0)
