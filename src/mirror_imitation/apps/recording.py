@@ -13,13 +13,16 @@ against the target); for a live run also, on the ``clock`` timeline
 posture gives the same pixels in any process) and stored as JPEG.
 
 rerun-sdk is an optional extra (``viz``); :func:`check_recording` says how to
-install it, and refuses a path that cannot be written, before a run starts.
-The file is written beside its destination and renamed into place when whole.
+install it, and refuses a path that cannot be written or already exists, before a
+run starts. The file is written beside its destination and renamed into place
+when whole; a recording that cannot be written (a full disk) is one warning,
+and the run's own results stand.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import logging
 import os
 import tempfile
 from collections.abc import Iterable
@@ -35,6 +38,8 @@ from mirror_imitation.experiment.phase1 import Phase1Record
 from mirror_imitation.sim import Body
 
 JPEG_QUALITY = 85
+
+log = logging.getLogger(__name__)
 
 
 def check_recording(path: str | os.PathLike[str]) -> Path:
@@ -60,8 +65,10 @@ def check_recording(path: str | os.PathLike[str]) -> Path:
         raise ValueError(
             f"cannot write the Rerun recording {p} ({err.strerror or err}); choose a file in a writable folder"
         ) from None
-    if p.exists() and not os.access(p, os.W_OK):
-        raise ValueError(f"cannot replace the Rerun recording {p}: it is read-only; choose another file")
+    if p.exists() or p.is_symlink():
+        raise ValueError(
+            f"the Rerun recording {p} already exists; remove it or choose another file (nothing is overwritten)"
+        )
     if importlib.util.find_spec("rerun") is None:
         raise ModuleNotFoundError(
             "a Rerun recording needs rerun-sdk: install the viz extra, pip install -e '.[viz]' (or pip install rerun-sdk)"
@@ -139,21 +146,28 @@ def write_recording(
     shown: list[Shown],
     trace: Trace | None = None,
     application: str = "mirror-imitation",
-) -> Path:
-    """Write the run's Rerun recording to ``path`` (checked with :func:`check_recording`); the path.
+) -> Path | None:
+    """Write the run's Rerun recording to ``path`` (checked with :func:`check_recording`); the path, or None
+    (and one warning) if the disk would not take it.
 
     ``learner`` renders the mirror and the imitator, ``twin`` the twin (None: a video source, no twin image).
     """
     dest = check_recording(path)
-    with fileio.atomic_path(dest, suffix=".rrd") as tmp:
-        log = _Log(tmp, application)
-        try:
-            _phase1(log, learner, record)
-            _phase2(log, learner, twin, shown)
-            if trace is not None:
-                _trace(log, trace)
-        finally:
-            log.close()
+    try:
+        with fileio.atomic_path(dest, suffix=".rrd") as tmp:
+            stream = _Log(tmp, application)
+            try:
+                _phase1(stream, learner, record)
+                _phase2(stream, learner, twin, shown)
+                if trace is not None:
+                    _trace(stream, trace)
+            finally:
+                stream.close()
+            if not tmp.is_file():
+                raise OSError(f"the writer left no file at {tmp}")
+    except (OSError, RuntimeError) as err:  # rerun's file writer stops with a RuntimeError on a full disk
+        log.warning("the Rerun recording %s could not be written (%s); the run's results are complete", dest, err)
+        return None
     return dest
 
 

@@ -233,10 +233,9 @@ def _run(
         if rerun is not None:
             from mirror_imitation.apps.recording import shown_of, write_recording
 
-            write_recording(
-                rerun, learner=learner, twin=twin, record=record, shown=shown_of(pipe.test_sets, imitations)
-            )
-            log.info("Rerun recording: %s (open it with: rerun %s)", rerun, rerun)
+            shown = shown_of(pipe.test_sets, imitations)
+            if write_recording(rerun, learner=learner, twin=twin, record=record, shown=shown) is not None:
+                log.info("Rerun recording: %s (open it with: rerun %s)", rerun, rerun)
         return result
     finally:
         learner.close()
