@@ -58,8 +58,11 @@ def _spawned_ignoring_sigint(pid: int) -> tuple[int, int]:
     return spawned, ignoring
 
 
-def _ctrl_c(argv: list[str], ready: Callable[[int, str], bool]) -> subprocess.CompletedProcess[str]:
-    """Run the CLI with ``argv``; once ``ready(pid, stderr so far)`` (or after a minute), Ctrl-C its process group."""
+def _ctrl_c(
+    argv: list[str], ready: Callable[[int, str], bool], send: Callable[[int], None] | None = None
+) -> subprocess.CompletedProcess[str]:
+    """Run the CLI with ``argv``; once ``ready(pid, stderr so far)`` (or after a minute), Ctrl-C its process group
+    (or ``send(pid)``)."""
     env = {**os.environ, "PYTHONPATH": SRC}
     proc = subprocess.Popen(
         [sys.executable, "-m", "mirror_imitation.cli", *argv],
@@ -76,7 +79,8 @@ def _ctrl_c(argv: list[str], ready: Callable[[int, str], bool]) -> subprocess.Co
     while time.monotonic() < deadline and proc.poll() is None and not ready(proc.pid, "".join(err)):
         time.sleep(0.2)
     assert proc.poll() is None, "the command ended before it could be interrupted: " + "".join(err)
-    os.killpg(proc.pid, signal.SIGINT)
+    children = _children(proc.pid)
+    (send or (lambda pid: os.killpg(pid, signal.SIGINT)))(proc.pid)
     try:
         out = proc.stdout.read()
         proc.wait(timeout=WAIT_S)
@@ -84,7 +88,9 @@ def _ctrl_c(argv: list[str], ready: Callable[[int, str], bool]) -> subprocess.Co
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     reader.join(timeout=5)
-    return subprocess.CompletedProcess(proc.args, proc.returncode, out, "".join(err))
+    done = subprocess.CompletedProcess(proc.args, proc.returncode, out, "".join(err))
+    done.children = children  # type: ignore[attr-defined]
+    return done
 
 
 def _workers_ignore_sigint(pid: int, stderr: str) -> bool:
@@ -99,6 +105,22 @@ def test_ctrl_c_during_a_run_with_render_workers_says_how_to_resume(tmp_path: Pa
     assert done.returncode == 130, done.stderr
     assert "Traceback" not in done.stderr and "KeyboardInterrupt" not in done.stderr, done.stderr
     assert f"mirror-imitation run --resume {out}" in done.stderr
+
+
+def test_sigterm_of_a_run_stops_its_workers_and_says_how_to_resume(tmp_path: Path) -> None:
+    """``kill PID`` reaches the main process alone: before, it died at once (exit 143, no resume line) and
+    left its render workers behind, each printing a BrokenPipeError traceback."""
+    out = tmp_path / "run"
+    argv = ["run", "--encoder", "pixels:8", "--t", "500", "--n-test", "2", "--render-workers", "2", "--no-progress"]
+    done = _ctrl_c([*argv, "--out", str(out)], _workers_ignore_sigint, lambda pid: os.kill(pid, signal.SIGTERM))
+    assert done.returncode == 143, done.stderr
+    assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr, done.stderr
+    assert f"mirror-imitation run --resume {out}" in done.stderr
+    assert len(done.children) >= 2
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and any(Path(f"/proc/{c}").exists() for c in done.children):
+        time.sleep(0.1)
+    assert not [c for c in done.children if Path(f"/proc/{c}").exists()], "a render worker outlived its run"
 
 
 def test_ctrl_c_during_a_live_wall_clock_run_is_an_interruption_with_results(tmp_path: Path) -> None:

@@ -45,6 +45,7 @@ from mirror_imitation import __version__, fileio
 from mirror_imitation.apps import bench_stages as stages
 from mirror_imitation.apps.bench_limits import best_limits, measure_limits, rescale_to
 from mirror_imitation.apps.focusbench import bench_foci, focus_lines, iou_table
+from mirror_imitation.experiment.workercount import check_workers
 from mirror_imitation.perception import ENCODERS, ImageEncoder, make_encoder
 from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.perception.vit_onnx import OnnxEncoder
@@ -109,6 +110,9 @@ class BenchConfig:
             raise ValueError("bench needs at least one batch size and worker count")
         if any(b < 1 for b in self.batch_sizes) or any(w < 0 for w in self.workers) or self.run_workers < 0:
             raise ValueError("batch sizes must be >= 1 and worker counts >= 0")
+        for w in self.workers:
+            check_workers(w, "bench --workers")
+        check_workers(self.run_workers, "bench --run-workers")
         for focus in self.foci:
             parse_focus(focus)
         for scene in self.focus_iou:

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 
 from mirror_imitation import __version__
@@ -64,6 +66,18 @@ def _os_error_message(err: OSError) -> str:
     return f"cannot use{where}: {err.strerror or err}; {hint}"
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill PID``), met as Ctrl-C is: the children are stopped, what can be resumed says how."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def _stopped_code(terminated: bool) -> int:
+    return 128 + signal.SIGTERM if terminated else 130
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mirror-imitation`` console script."""
     from mirror_imitation.apps.run import RunInterrupted
@@ -72,14 +86,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))
     setup_logging(args.verbose, args.quiet)
     func: Callable[[argparse.Namespace], None] = args.func
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         func(args)
     except RunInterrupted as err:
         print(f"\n{err}", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        print("\ninterrupted", file=sys.stderr)
-        return 130
+        return _stopped_code(isinstance(err.__context__, Terminated))
+    except KeyboardInterrupt as err:
+        print("\nterminated" if isinstance(err, Terminated) else "\ninterrupted", file=sys.stderr)
+        return _stopped_code(isinstance(err, Terminated))
     except RenderWorkerError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
@@ -87,4 +104,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         raised_by_os = isinstance(err, OSError) and err.errno is not None
         print(f"error: {_os_error_message(err) if raised_by_os else err}", file=sys.stderr)  # type: ignore[arg-type]
         return 2
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return 0

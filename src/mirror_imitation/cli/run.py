@@ -8,6 +8,7 @@ from pathlib import Path
 
 from mirror_imitation.cli.options import add_config_options, config_overrides, given_config_flags, name_the_option
 from mirror_imitation.experiment.config import PRESETS, ExperimentConfig
+from mirror_imitation.experiment.workercount import check_workers
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
@@ -87,8 +88,7 @@ def cmd_run(args: argparse.Namespace) -> None:
         config = config_from_args(args)
         out = Path(args.out) if args.out is not None else new_run_dir("runs", config.preset)
     print(f"results: {out}", file=sys.stderr)
-    if args.render_workers < 0:
-        raise ValueError(f"--render-workers must be 0 or more, got {args.render_workers}")
+    check_workers(args.render_workers, "--render-workers")
     if args.resume is not None and args.no_cache:
         print(
             "note: --no-cache leaves out the key cache only; --resume still reuses the phase 1 saved in "

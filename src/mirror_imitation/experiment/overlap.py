@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation.experiment.frames import Frame, encode_frames
+from mirror_imitation.experiment.workercount import check_workers
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body, make_body
@@ -72,8 +73,8 @@ def _render_loop(conn: multiprocessing.connection.Connection, backend: str) -> N
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     bodies: dict[int, Body] = {}
-    conn.send(("ready", None))
     try:
+        conn.send(("ready", None))  # inside: a parent already gone is no traceback (BrokenPipeError)
         while True:
             message = conn.recv()
             if message is None:
@@ -131,6 +132,7 @@ class RenderWorkers:
     ) -> None:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ValueError(f"render workers must be a positive integer, got {n!r}")
+        check_workers(n, "the number of render workers")
         ctx = multiprocessing.get_context("spawn")
         self._conns: list[multiprocessing.connection.Connection] = []
         self._procs: list[Any] = []
