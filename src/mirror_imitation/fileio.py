@@ -74,8 +74,13 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
             append an extension unless the name already ends with it).
     """
     dest = Path(path)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.tmp.", suffix=suffix)
+    if dest.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "a folder is in the place of this file", str(dest))
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.tmp.", suffix=suffix)
+    except OSError as err:  # named by the file asked for, not by the temporary file beside it
+        raise type(err)(err.errno, err.strerror, str(dest)) from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -83,10 +88,45 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes files private; results are ordinary files
-        os.replace(tmp_path, dest)
+        try:
+            os.replace(tmp_path, dest)
+        except OSError as err:
+            raise type(err)(err.errno, err.strerror, str(dest)) from None
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+
+
+def check_out_file(path: str | os.PathLike[str], option: str) -> Path:
+    """Refuse, before any work, an output file that is a folder or whose folder cannot be written (nothing is
+    left behind); the path.
+
+    Raises:
+        ValueError: one line naming ``option`` and the path.
+    """
+    p = Path(path).expanduser()
+    if p.is_dir():
+        raise ValueError(f"{option} {p} is a folder; name a file in it, such as {p / 'out.json'}")
+    folder = p.parent if str(p.parent) else Path(".")
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=f".{p.name}.probe.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise ValueError(
+            f"cannot write {option} {p} ({err.strerror or err}); choose a file in a writable folder"
+        ) from None
+    return p
+
+
+def in_cache(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` lies in the cache folder (without creating the folder)."""
+    root = os.environ.get(CACHE_ENV)
+    cache = Path(root).expanduser() if root else Path.home() / ".cache" / "mirror-imitation"
+    try:
+        return Path(path).resolve().is_relative_to(cache.resolve())
+    except (OSError, RuntimeError):
+        return False
 
 
 def write_bytes(path: str | os.PathLike[str], data: bytes) -> None:

@@ -113,6 +113,8 @@ class BenchConfig:
         for w in self.workers:
             check_workers(w, "bench --workers")
         check_workers(self.run_workers, "bench --run-workers")
+        for body in self.bodies:
+            BODIES.get(body)  # an unknown body is refused here, before the bench measures anything
         for focus in self.foci:
             parse_focus(focus)
         for scene in self.focus_iou:

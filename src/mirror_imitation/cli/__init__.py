@@ -19,7 +19,7 @@ import sys
 import threading
 from collections.abc import Callable, Sequence
 
-from mirror_imitation import __version__
+from mirror_imitation import __version__, fileio
 from mirror_imitation.cli import live, run, study, tools
 from mirror_imitation.cli.options import VALUE_OPTIONS, join_negative_values
 from mirror_imitation.cli.run import add_run_arguments, config_from_args
@@ -62,7 +62,15 @@ def _os_error_message(err: OSError) -> str:
         28: "free some disk space",
         30: "the file system is read-only: choose another --out or MIRROR_IMITATION_CACHE",
     }
-    hint = hints.get(err.errno or 0, "check the path and its permissions (or set MIRROR_IMITATION_CACHE for the cache)")
+    other = "check the path and its permissions"
+    if err.filename and fileio.in_cache(err.filename):
+        other += f" (or set {fileio.CACHE_ENV} to another cache folder)"
+    elif not err.filename:
+        other += f" (or, for the cache, set {fileio.CACHE_ENV})"
+    hints[30] = "the file system is read-only: choose another --out" + (
+        f" or {fileio.CACHE_ENV}" if not err.filename or fileio.in_cache(err.filename) else ""
+    )
+    hint = hints.get(err.errno or 0, other)
     return f"cannot use{where}: {err.strerror or err}; {hint}"
 
 

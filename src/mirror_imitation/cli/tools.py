@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from mirror_imitation import fileio
 from mirror_imitation.cli.options import floats3
 
 
@@ -27,6 +28,7 @@ def _cmd_render(args: argparse.Namespace) -> None:
         raise ValueError(f"--out {out} is a folder; name an image file such as {out / 'robot.png'}")
     if out.suffix.lower() not in IMAGE_FORMATS:
         raise ValueError(f"--out {out}: name the image file with one of {', '.join(sorted(IMAGE_FORMATS))}")
+    fileio.check_out_file(out, "--out")
     posture = parse_posture(args.posture)
     robot = make_body(args.body, appearance, Camera(offset=args.camera_offset, mirror=args.mirror), scene)
     try:
@@ -133,9 +135,7 @@ def _cmd_bench(args: argparse.Namespace) -> None:
         **run,  # type: ignore[arg-type]
         **({"pooling": args.pooling} if args.pooling else {}),
     )
-    out = Path(args.out)
-    if out.is_dir():
-        raise ValueError(f"--out {out} is a folder; name a .json file")
+    out = fileio.check_out_file(args.out, "--out")  # before the bench, not after it
     result = run_bench(config, log=None if args.quiet else lambda msg: print(msg, file=sys.stderr))
     write_bench(result, out)
     print(table(result))
