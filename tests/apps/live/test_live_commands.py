@@ -81,3 +81,39 @@ def test_a_look_the_renderer_cannot_build_is_reported_and_the_run_goes_on() -> N
     out = user.step(None, 0.0, None)
     assert "render process did not start" in out[USER_TWIN]["error"] and out[USER_TWIN]["scene"] == {}
     assert user.step(None, 0.1, None) is None  # nothing queued: nothing written
+
+
+class CountingLook:
+    """A twin look that counts its rebuilds."""
+
+    def __init__(self) -> None:
+        self.changes: list[dict] = []
+
+    def check(self, changes) -> None:
+        return None
+
+    def change(self, changes) -> None:
+        self.changes.append(dict(changes))
+
+
+def test_a_flood_of_scene_commands_rebuilds_the_twin_once_and_the_latest_scene_wins() -> None:
+    from mirror_imitation.apps.live.topics import TWIN, USER_TWIN
+    from mirror_imitation.apps.live.user import UserAgent
+
+    look = CountingLook()
+    user = UserAgent(look, period=0.05)
+    colors = ["blue", "green", "red"] * 33 + ["yellow"]
+    for i, color in enumerate(colors):
+        user.submit(_parse({"cmd": "scene", "color": color}))
+        if i == 50:
+            user.submit(_parse({"cmd": "scene", "background": "brick"}))
+    user.submit(_parse({"cmd": "joints", "degrees": {"r_elbow": 40}}))
+    user.submit(_parse({"cmd": "release"}))
+    out = user.step(None, 0.0, None)
+    assert look.changes == [{"phase2.color": "yellow", "phase2.background": "brick"}]
+    assert out[USER_TWIN]["applied"] == len(colors) + 3 and out[USER_TWIN]["held"] is False
+    assert TWIN.goal not in out  # the release came last
+    user.submit(_parse({"cmd": "release"}))
+    user.submit(_parse({"cmd": "joints", "degrees": {"r_elbow": 40}}))
+    out = user.step(None, 0.1, None)
+    assert out[USER_TWIN]["held"] is True and TWIN.goal in out and len(look.changes) == 1

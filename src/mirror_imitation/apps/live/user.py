@@ -1,7 +1,10 @@
 """The user at the dashboard as one more agent: the twin takes what the page sets, through the blackboard.
 
 The server checks a command (:mod:`.commands`) and hands it to
-:meth:`UserAgent.submit`, which queues it; the agent's next step publishes it
+:meth:`UserAgent.submit`, which queues it merged with what is already waiting
+(the latest posture or release wins; scene changes merge field by field, so a
+flood of them rebuilds the twin once): at most one posture and one scene wait
+for a step. The agent's next step publishes them
 like any other agent's output: the twin's goal and ``user.twin`` (the posture
 set, the joints that were clamped, the scene). While ``user.twin`` says the
 user holds the twin, the :class:`~.agents.TwinDriver` shows no test posture;
@@ -116,7 +119,9 @@ class UserAgent(Agent):
         self.period = period
         self.cost = 0.0
         self._lock = threading.Lock()
-        self._queue: list[Command] = []
+        self._pose: Command | None = None  # the latest joints/random/release command waiting
+        self._scene: Command | None = None  # every scene change waiting, merged (the latest value of each field wins)
+        self._waiting = 0  # how many commands the two stand for
         self.held = False
         self.posture: np.ndarray | None = None
         self.scene: dict[str, Any] = {}
@@ -129,12 +134,19 @@ class UserAgent(Agent):
                 raise CommandError(409, "there is no twin to restyle: the imitator watches a video or a webcam")
             self.look.check(command.scene)
         with self._lock:
-            self._queue.append(command)
+            self._waiting += 1
+            if command.kind != "scene":
+                self._pose = command  # a later posture (or release) makes an earlier one moot
+            elif self._scene is None:
+                self._scene = command
+            else:  # one rebuild of the twin for a burst of scene changes, not one each
+                self._scene = Command("scene", clamped=command.clamped, scene={**self._scene.scene, **command.scene})
 
     def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
         """Publish the queued commands (nothing when none came)."""
         with self._lock:
-            queue, self._queue = self._queue, []
+            queue = [c for c in (self._pose, self._scene) if c is not None]
+            waiting, self._pose, self._scene, self._waiting = self._waiting, None, None, 0
         if not queue:
             return None
         out: dict[str, Any] = {}
@@ -158,7 +170,7 @@ class UserAgent(Agent):
             else:
                 self.held, self.posture, clamped = True, command.posture, command.clamped
                 out[TWIN.goal] = Goal.to(command.posture)
-            self.applied += 1
+        self.applied += waiting
         out[USER_TWIN] = {
             "held": self.held,
             "posture": None if self.posture is None else self.posture.tolist(),
