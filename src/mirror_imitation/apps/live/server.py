@@ -32,6 +32,7 @@ import logging
 import secrets
 import socket
 import threading
+import weakref
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 from importlib import resources
@@ -65,6 +66,11 @@ log = logging.getLogger(__name__)
 
 TICK_S = 0.25
 """Seconds between two messages to a browser."""
+
+MAX_STREAMS = 16
+"""At most this many ``/events`` streams at once (a few tabs); one more is answered 503."""
+MAX_CONNECTIONS = 64
+"""At most this many connections and requests at once (uvicorn answers 503 beyond)."""
 
 IMAGES = {"mirror": MIRROR_FRAME, "twin": TWIN_FRAME, "imitator": IMITATOR_FRAME}
 
@@ -287,6 +293,10 @@ def _controls(dashboard: Dashboard) -> str:
     ).replace("<", "\\u003c")
 
 
+def _release(streams: list[int]) -> None:
+    streams[0] -= 1
+
+
 def make_app(dashboard: Dashboard, allowed: frozenset[str] | None = LOCAL_NAMES) -> Any:
     """The Starlette app of the dashboard, answering only Host names in ``allowed`` (None: any)."""
     from starlette.applications import Starlette
@@ -311,16 +321,31 @@ def make_app(dashboard: Dashboard, allowed: frozenset[str] | None = LOCAL_NAMES)
         except CommandError as err:
             return PlainTextResponse(f"error: {err}", status_code=err.status)
 
-    async def events(request: Request) -> StreamingResponse:
+    streams = [0]  # open /events streams (the event loop is one thread)
+
+    async def events(request: Request) -> Response:
+        if streams[0] >= MAX_STREAMS:
+            return PlainTextResponse(
+                f"error: the dashboard streams to at most {MAX_STREAMS} pages at once; close another tab and reload",
+                status_code=503,
+                headers={"Retry-After": "5"},
+            )
+
         async def stream() -> AsyncIterator[str]:
             cursor: dict[str, Any] = {}
-            while not dashboard.closing:
-                if await request.is_disconnected():
-                    return
-                yield f"data: {json.dumps(dashboard.message(cursor))}\n\n"
-                await asyncio.sleep(TICK_S)
+            try:
+                while not dashboard.closing:
+                    if await request.is_disconnected():
+                        return
+                    yield f"data: {json.dumps(dashboard.message(cursor))}\n\n"
+                    await asyncio.sleep(TICK_S)
+            finally:
+                release()
 
-        return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
+        body = stream()
+        streams[0] += 1
+        release = weakref.finalize(body, _release, streams)  # once: at the end, or when a stream never started is gone
+        return StreamingResponse(body, media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
 
     routes = [
         Route("/", index),
@@ -354,6 +379,7 @@ class DashboardServer:
             timeout_graceful_shutdown=2,
             lifespan="off",
             access_log=False,
+            limit_concurrency=MAX_CONNECTIONS,
         )
         self._server = uvicorn.Server(config)
         self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [self.sock]}, name="dashboard")
