@@ -79,9 +79,7 @@ def test_a_run_on_a_full_cache_disk_finishes(
     assert caplog.text.count("disk is full") == 2  # the stream and the twin, each named once
 
 
-def test_a_folder_at_a_recordings_path_is_named_not_a_temp_file(
-    cache: Path, caplog: pytest.LogCaptureFixture
-) -> None:
+def test_a_folder_at_a_recordings_path_is_named_not_a_temp_file(cache: Path, caplog: pytest.LogCaptureFixture) -> None:
     config = _config()
     path = keycache.stream_path(config)
     path.mkdir(parents=True)
@@ -111,9 +109,7 @@ def test_a_crafted_memory_file_is_not_a_valid_memory(tmp_path: Path) -> None:
         AssociativeMemory.load(path)
 
 
-def test_values_replaced_in_a_well_formed_recording_are_caught(
-    cache: Path, caplog: pytest.LogCaptureFixture
-) -> None:
+def test_values_replaced_in_a_well_formed_recording_are_caught(cache: Path, caplog: pytest.LogCaptureFixture) -> None:
     config = _config()
     keycache.write_stream(config, _recording())
     path = keycache.stream_path(config)
