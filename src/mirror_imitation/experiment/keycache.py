@@ -11,9 +11,9 @@ appearance and view, encoder, pooling, VAE, body).
 Each recording is named by the hash of everything that determines it
 (:func:`stream_spec`, :func:`twin_spec`) and written atomically as one
 ``.npz`` under ``<cache>/recordings/``. A recording is read only when it is
-whole and its own: one that cannot be read (cut short, a bad CRC), whose
-stored spec is not the one its name stands for, or whose arrays have the
-wrong shapes or non-finite values is named in a warning and recorded again.
+whole and its own (see :mod:`.recordfiles`: its digest, headers, spec);
+one whose arrays have the wrong shapes or non-finite values is named in a
+warning and recorded again.
 A phase-1 stream is open-ended (frames until the memory holds t pairs), so a
 recording holds the first N frames and is extended when a run needs more
 (see :class:`StreamFrames`).
@@ -37,14 +37,16 @@ from mirror_imitation import __version__, fileio
 from mirror_imitation.core.joints import N_DOF
 from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig, without_later_defaults
 from mirror_imitation.experiment.frames import Frame
-from mirror_imitation.experiment.recordfiles import read_recording, rejected, write_recording
+from mirror_imitation.experiment.recordfiles import finite, read_recording, rejected, write_recording
 from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.sim.backdrop import WALL_VERSION, background_kind
 from mirror_imitation.sim.scene import Scene, parse_scene, twin_look
 
 log = logging.getLogger(__name__)
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""The version of how recorded frames are made: 2 since the twin stands on the mirror's white (255, not 230) and
+PyBullet's projection is centred on its pixels (a flip no longer moves the image by one pixel)."""
 WARMUP_DRAW = 2
 """The version of how a focus's warm-up postures are drawn (part of a focused recording's name)."""
 
@@ -177,6 +179,8 @@ class TwinRecording:
 
     keys: dict[str, np.ndarray]
     keep: dict[str, np.ndarray] | None = None
+    alignment: dict[str, float] | None = None
+    """How ``align`` aligned the twin's stream (see :meth:`~mirror_imitation.perception.fitted.FittedFocus.alignment`)."""
 
 
 def stream_path(config: ExperimentConfig) -> Path:
@@ -187,10 +191,6 @@ def stream_path(config: ExperimentConfig) -> Path:
 def twin_path(config: ExperimentConfig) -> Path:
     """Where the twin recording of a config lives."""
     return recordings_dir() / f"twin-{spec_hash(twin_spec(config))}.npz"
-
-
-def _finite(*arrays: np.ndarray) -> bool:
-    return all(a.dtype.kind == "f" and bool(np.isfinite(a).all()) for a in arrays)
 
 
 def _stream_problem(data: Mapping[str, np.ndarray], key_dim: int | None, encoder: str | None) -> str | None:
@@ -209,7 +209,7 @@ def _stream_problem(data: Mapping[str, np.ndarray], key_dim: int | None, encoder
         return f"holds keys of width {keys.shape[1]}, but its encoder makes keys of width {key_dim}"
     if encoder is not None and str(data["encoder"]) != encoder:
         return f"was made by encoder {str(data['encoder'])!r}, not {encoder!r}"
-    if not _finite(postures, values, keys):
+    if not finite(postures, values, keys):
         return "is damaged (it holds numbers that are not finite)"
     return None
 
@@ -254,7 +254,7 @@ def _twin_problem(keys: Mapping[str, np.ndarray], shown: Mapping[str, int] | Non
             return f"holds keys/{name} of shape {array.shape}, not (N, width)"
         if key_dim is not None and array.shape[1] != key_dim:
             return f"holds keys/{name} of width {array.shape[1]}, but its encoder makes keys of width {key_dim}"
-        if not _finite(array):
+        if not finite(array):
             return f"is damaged (keys/{name} holds numbers that are not finite)"
     widths = {array.shape[1] for array in keys.values()}
     if len(widths) > 1:
@@ -282,13 +282,16 @@ def load_twin(
         rejected(path, problem)
         return None
     keep = {k.removeprefix("keep/"): v for k, v in data.items() if k.startswith("keep/")}
-    return TwinRecording(keys, keep or None)
+    alignment = json.loads(str(data["alignment"])) if "alignment" in data else None
+    return TwinRecording(keys, keep or None, alignment)
 
 
 def write_twin(config: ExperimentConfig, recording: TwinRecording) -> None:
     """Write a config's twin recording (atomically)."""
     arrays = {f"keys/{k}": v for k, v in recording.keys.items()}
     arrays |= {f"keep/{k}": v for k, v in (recording.keep or {}).items()}
+    if recording.alignment is not None:
+        arrays["alignment"] = np.array(json.dumps(recording.alignment, sort_keys=True))
     write_recording(twin_path(config), spec=np.array(_spec_text(twin_spec(config))), **arrays)
 
 

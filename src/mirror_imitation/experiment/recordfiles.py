@@ -72,3 +72,8 @@ def read_recording(path: Path, spec_text: str) -> dict[str, np.ndarray] | None:
         rejected(path, "is damaged (its content does not match its checksum: edited or made by an older version)")
         return None
     return data
+
+
+def finite(*arrays: np.ndarray) -> bool:
+    """Whether every array holds floating-point numbers, all finite."""
+    return all(a.dtype.kind == "f" and bool(np.isfinite(a).all()) for a in arrays)
