@@ -11,9 +11,8 @@ appearance and view, encoder, pooling, VAE, body).
 Each recording is named by the hash of everything that determines it
 (:func:`stream_spec`, :func:`twin_spec`) and written atomically as one
 ``.npz`` under ``<cache>/recordings/``. A recording is read only when it is
-whole and its own (see :mod:`.recordfiles`: its digest, headers, spec);
-one whose arrays have the wrong shapes or non-finite values is named in a
-warning and recorded again.
+whole and its own (:mod:`.recordfiles`: digest, headers, spec); one whose
+arrays have wrong shapes or non-finite values is named and recorded again.
 A phase-1 stream is open-ended (frames until the memory holds t pairs), so a
 recording holds the first N frames and is extended when a run needs more
 (see :class:`StreamFrames`).
