@@ -224,6 +224,7 @@ def test_hand_edited_config_files_fail_clearly(tmp_path: Path, capsys) -> None:
     for text, pattern in (
         (json.dumps([1, 2]), "JSON object"),
         (json.dumps({"eps": "abc"}), "eps must be a finite number"),
+        ('{"eps": 1' + "0" * 400 + "}", "eps must be a finite number, got an integer of about 401 digits"),
         ("[" * 100_000, r"c\.json is not valid JSON \(nested too deeply"),
     ):
         path.write_text(text)

@@ -140,10 +140,27 @@ def check_int(section: str, name: str, value: object, minimum: int | None = None
     return int(value)
 
 
+def finite_number(value: object) -> bool:
+    """Whether ``value`` is an int or float a float can hold finitely (an integer of 400 digits is not)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def shown(value: object) -> str:
+    """``repr(value)``, or for an integer too large for a float, how many digits it has."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 1024:
+        return f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits"
+    return repr(value)
+
+
 def check_number(section: str, name: str, value: object, *, positive: bool = False) -> float:
     """``value`` as a finite float >= 0 (> 0 if ``positive``), or a ValueError naming ``section.name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"{section}.{name} must be a finite number, got {value!r}")
+    if not finite_number(value):
+        raise ValueError(f"{section}.{name} must be a finite number, got {shown(value)}")
     if positive and value <= 0:
         raise ValueError(f"{section}.{name} must be > 0, got {value!r}")
     if value < 0:

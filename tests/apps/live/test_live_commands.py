@@ -43,6 +43,7 @@ def test_random_postures_stay_in_the_papers_ranges_with_still_wrists() -> None:
         ({"cmd": "joints", "degrees": {"knee": 3}}, None, 400, "unknown joint 'knee'"),
         ({"cmd": "joints", "degrees": {"r_elbow": "high"}}, None, 400, "finite number"),
         ({"cmd": "joints", "degrees": {"r_elbow": float("nan")}}, None, 400, "finite number"),
+        (None, b'{"cmd": "joints", "degrees": {"r_elbow": 1' + b"0" * 400 + b"}}", 400, "finite number"),
         ({"cmd": "showcase", "index": 8}, None, 400, "0..7"),
         ({"cmd": "scene"}, None, 400, "at least one of"),
         ({"cmd": "scene", "camera_offset": [0, 0]}, None, 400, "3 numbers"),

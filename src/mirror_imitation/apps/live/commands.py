@@ -61,9 +61,15 @@ class Command:
 
 
 def _number(value: object, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise CommandError(400, f"{what} must be a finite number, got {value!r}")
-    return float(value)
+    try:
+        number = float(value)
+    except OverflowError:  # an integer of 400 digits (math.isfinite raises on it too)
+        raise CommandError(400, f"{what} must be a finite number, got an integer too large for one") from None
+    if not math.isfinite(number):
+        raise CommandError(400, f"{what} must be a finite number, got {value!r}")
+    return number
 
 
 def _object(body: bytes) -> dict[str, Any]:
