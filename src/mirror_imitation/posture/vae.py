@@ -14,6 +14,8 @@ run by :class:`mirror_imitation.posture.PostureCodec` with onnxruntime.
 
 from __future__ import annotations
 
+import math
+
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -61,6 +63,11 @@ class VAEConfig:
             object.__setattr__(self, "hidden", default_hidden(self.latent_dim, self.per_arm))
         if self.epochs < 1 or self.batch_size < 1 or self.hidden < 1:
             raise ValueError("epochs, batch_size and hidden must be >= 1")
+        for name in ("lr", "noise_std", "kl_weight", "cycle_weight"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
+                flag = name.replace("_", "-")
+                raise ValueError(f"--{flag} must be a finite number, got {value!r} (training would give NaN weights)")
         if not self.lr > 0 or self.noise_std < 0 or self.kl_weight < 0 or self.cycle_weight < 0:
             raise ValueError("lr must be > 0; noise_std, kl_weight and cycle_weight must be >= 0")
 
