@@ -15,7 +15,6 @@ run by :class:`mirror_imitation.posture.PostureCodec` with onnxruntime.
 from __future__ import annotations
 
 import math
-
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
