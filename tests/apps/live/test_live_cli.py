@@ -115,3 +115,20 @@ def test_the_paper_preset_runs_live_with_a_perception_batch(tmp_path, capsys) ->
     perception = {a["agent"]: a for a in metrics["live"]["agents"]}["perception"]
     assert perception["latency_ms"] > 100.0, "some step encoded a batch and was charged more than one image"
     assert metrics["live"]["perceived_frames"] > perception["steps"], "some step encoded more than one frame"
+
+
+@pytest.mark.parametrize(
+    ("value_dim", "scale", "message"),
+    [(3, 1.0, "values of dimension 3, but this run's posture model gives 2"), (2, 1e308, "cannot turn into postures")],
+)
+def test_a_memory_whose_values_the_posture_model_cannot_take_is_refused_before_anything_is_written(
+    tmp_path, capsys, value_dim: int, scale: float, message: str
+) -> None:
+    memory = AssociativeMemory(768, value_dim, capacity=5, encoder="pixels:16")
+    for i in range(3):
+        memory.add(np.full(768, i, np.float32), np.full(value_dim, scale * (i - 1)))
+    memory.save(tmp_path / "m.npz")
+    out = tmp_path / "out"
+    assert main(["live", *SMALL, "--out", str(out), "--memory", str(tmp_path / "m.npz")]) == 2
+    assert message in _error(capsys)
+    assert not out.exists()

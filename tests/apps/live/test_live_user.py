@@ -7,8 +7,9 @@ import pytest
 
 from mirror_imitation.apps.live.app import run_live
 from mirror_imitation.apps.live.commands import CommandError
+from mirror_imitation.apps.live.memoryfile import load_memory
 from mirror_imitation.apps.live.server import Dashboard
-from mirror_imitation.apps.live.session import LiveConfig, LiveSession, load_memory
+from mirror_imitation.apps.live.session import LiveConfig, LiveSession
 from mirror_imitation.apps.live.topics import LEARNER, TWIN, USER_TWIN
 from mirror_imitation.apps.live.why import THUMBNAILS_FILE
 from mirror_imitation.core.joints import JOINT_NAMES

@@ -27,8 +27,9 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import fileio
+from mirror_imitation.apps.live.memoryfile import load_memory
 from mirror_imitation.apps.live.outcome import LiveOutcome, score
-from mirror_imitation.apps.live.session import LiveConfig, LiveSession, load_memory
+from mirror_imitation.apps.live.session import LiveConfig, LiveSession
 from mirror_imitation.apps.live.sources import SourceSpec
 from mirror_imitation.apps.live.topics import PHASE
 from mirror_imitation.apps.live.why import THUMBNAILS_FILE, save_thumbnails

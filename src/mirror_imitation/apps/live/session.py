@@ -390,11 +390,3 @@ class LiveSession:
 
     def _source_agent_frames(self) -> int:
         return sum(getattr(a, "index", 0) for a in self.agents if a.name == "source-camera")
-
-
-def load_memory(path: str | Path, pipe: Pipeline) -> AssociativeMemory:
-    """A saved memory for phase 2, checked against the encoder (key dimension and name)."""
-    memory = AssociativeMemory.load(path, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.encoder.name)
-    if len(memory) == 0:
-        raise ValueError(f"{path} holds no pairs; phase 2 needs a memory that phase 1 filled")
-    return memory
