@@ -32,7 +32,14 @@ from mirror_imitation import __version__
 from mirror_imitation.core.memory import resolve_scale
 from mirror_imitation.core.rules import RULES
 from mirror_imitation.experiment.goals import GOAL_KINDS, PATHS
-from mirror_imitation.experiment.knobs import check_knobs, flat_fields, knob, later_defaults, parse_floats3
+from mirror_imitation.experiment.knobs import (
+    check_knobs,
+    finite_number,
+    flat_fields,
+    knob,
+    later_defaults,
+    parse_floats3,
+)
 from mirror_imitation.experiment.presets import PRESETS
 from mirror_imitation.perception import check_encoder_spec
 from mirror_imitation.perception.focus import canonical_focus, parse_focus
@@ -41,6 +48,7 @@ from mirror_imitation.posture.models import POSTURE_MODELS
 from mirror_imitation.sim import BODIES
 from mirror_imitation.sim.appearance import parse_color
 from mirror_imitation.sim.backdrop import background_kind
+from mirror_imitation.sim.camera import check_offset
 from mirror_imitation.sim.motion import check_step
 from mirror_imitation.sim.scene import TWIN_BACKGROUND, TWIN_COLOR, Scene, check_scene_spec, parse_scene
 
@@ -347,10 +355,11 @@ class Phase2Config:
         offset = self.camera_offset
         if isinstance(offset, (str, bytes)) or not hasattr(offset, "__len__") or len(offset) != 3:
             raise ValueError(f"phase2.camera_offset must be 3 numbers x,y,z in metres, got {offset!r}")
-        numbers = [v for v in offset if not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)]
+        numbers = [v for v in offset if finite_number(v)]
         if len(numbers) != 3:
             raise ValueError(f"phase2.camera_offset must be 3 finite numbers x,y,z in metres, got {offset!r}")
         object.__setattr__(self, "camera_offset", tuple(float(v) for v in numbers))
+        check_offset(self.camera_offset, "phase2.camera_offset (--camera-offset)")
         if self.postures_file is not None and (not isinstance(self.postures_file, str) or not self.postures_file):
             raise ValueError(f"phase2.postures_file must be a file name or null, got {self.postures_file!r}")
 

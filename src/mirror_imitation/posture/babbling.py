@@ -33,6 +33,10 @@ FORMAT_VERSION = 1
 _log = logging.getLogger(__name__)
 
 
+MAX_POSTURES = 2_000_000
+"""The largest babbling dataset (33 times the paper's): a bigger one takes hours to build, with no output."""
+
+
 @dataclass(frozen=True)
 class BabblingConfig:
     """How to build the babbling dataset.
@@ -55,6 +59,10 @@ class BabblingConfig:
             raise ValueError(f"the dataset seed must be a whole number >= 0, got {self.seed!r}")
         if self.n < 4 or self.n % 4:
             raise ValueError(f"n must be a positive multiple of 4 (the four modes equally often), got {self.n}")
+        if self.n > MAX_POSTURES:
+            raise ValueError(
+                f"the babbling dataset takes at most {MAX_POSTURES:,} postures (the paper's has 60,000), got {self.n:,}"
+            )
         if not 0 <= self.n_test < self.n:
             raise ValueError(f"n_test must be in [0, n={self.n}), got {self.n_test}")
         if any(lo >= hi for lo, hi in zip(self.box_min_mm, self.box_max_mm, strict=True)):

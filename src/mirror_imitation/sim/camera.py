@@ -10,6 +10,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MAX_OFFSET_M = 1.0
+"""The largest camera offset on any axis (metres): the camera stands 1.2 m from the robot, and farther
+off the robot leaves the view."""
+
+
+def check_offset(offset: tuple[float, float, float], what: str) -> None:
+    """Refuse a camera offset beyond :data:`MAX_OFFSET_M` on an axis (the robot would be out of view)."""
+    if np.abs(np.asarray(offset, dtype=np.float64)).max() > MAX_OFFSET_M:
+        raise ValueError(
+            f"{what} must be within {MAX_OFFSET_M:g} m on each axis, got {tuple(offset)!r}: "
+            "the robot would be out of view"
+        )
+
 
 @dataclass(frozen=True)
 class Camera:
@@ -32,6 +45,7 @@ class Camera:
             v = getattr(self, name)
             if len(v) != 3 or not np.isfinite(v).all():
                 raise ValueError(f"camera {name} must be 3 finite numbers (metres), got {v!r}")
+        check_offset(self.offset, "camera offset")
         if not 1.0 <= self.fov_deg <= 170.0:
             raise ValueError(f"camera fov_deg must be in [1, 170], got {self.fov_deg}")
         if not 16 <= self.size <= 2048:

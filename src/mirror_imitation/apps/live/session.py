@@ -57,6 +57,8 @@ DEFAULT_JOINT_SPEED = 45.0
 """Degrees per second of the fastest joint of a movement (the default)."""
 MIN_JOINT_SPEED = 0.1
 """The slowest joint speed a live run may ask for (deg/s): a slower one never gets anywhere."""
+MAX_PERCEPTION_BATCH = 256
+"""The most frames perception encodes in one call: the frame window waits for that many."""
 
 
 def _positive(name: str, value: object) -> float:
@@ -128,8 +130,12 @@ class LiveConfig:
             _positive("perception_s", self.perception_s)
         _positive("--still-threshold", self.still_threshold)
         object.__setattr__(self, "still_frames", _whole("--still-frames", self.still_frames))
-        batch = self.perception_batch
-        object.__setattr__(self, "perception_batch", _whole("--perception-batch (frames per call)", batch))
+        batch = _whole("--perception-batch (frames per call)", self.perception_batch)
+        if batch > MAX_PERCEPTION_BATCH:
+            raise ValueError(
+                f"--perception-batch (frames per call) must be at most {MAX_PERCEPTION_BATCH}, got {batch}"
+            )
+        object.__setattr__(self, "perception_batch", batch)
 
     def perception_cost(self, encoder: ImageEncoder) -> BatchCost:
         """Simulated seconds of n images in one call (:func:`~.frames.batch_cost`; one: ``perception_s``)."""
