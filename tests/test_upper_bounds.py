@@ -9,7 +9,7 @@ import pytest
 from mirror_imitation.cli import main
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.posture.babbling import MAX_POSTURES, BabblingConfig
-from mirror_imitation.sim.camera import MAX_OFFSET_M, Camera
+from mirror_imitation.sim.camera import MAX_OFFSET_M
 
 SMALL = ["--encoder", "pixels:8", "--t", "5", "--n-test", "2", "--no-progress"]
 
@@ -34,8 +34,8 @@ def test_a_dataset_too_large_to_build_is_refused(tmp_path: Path, capsys: pytest.
 
 def test_a_camera_that_would_not_see_the_robot_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(ValueError, match="out of view"):
-        Camera(offset=(0.0, MAX_OFFSET_M + 0.1, 0.0))
-    Camera(offset=(0.0, MAX_OFFSET_M, 0.0))
+        ExperimentConfig.from_preset("best", camera_offset=(0.0, MAX_OFFSET_M + 0.1, 0.0))
+    ExperimentConfig.from_preset("best", camera_offset=(0.0, MAX_OFFSET_M, 0.0))
     assert main(["run", *SMALL, "--camera-offset", "1e300,0,0", "--out", str(tmp_path / "run")]) == 2
     line = _one_error(capsys)
     assert "--camera-offset" in line and "out of view" in line and not (tmp_path / "run").exists()

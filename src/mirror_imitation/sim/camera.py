@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 
 MAX_OFFSET_M = 1.0
-"""The largest camera offset on any axis (metres): the camera stands 1.2 m from the robot, and farther
-off the robot leaves the view."""
+"""The largest camera offset on any axis a run takes (metres): the camera stands 1.2 m from the robot,
+and farther off the robot leaves the view (``render`` takes any offset, and warns when the robot is not in view)."""
 
 
 def check_offset(offset: tuple[float, float, float], what: str) -> None:
@@ -45,7 +45,6 @@ class Camera:
             v = getattr(self, name)
             if len(v) != 3 or not np.isfinite(v).all():
                 raise ValueError(f"camera {name} must be 3 finite numbers (metres), got {v!r}")
-        check_offset(self.offset, "camera offset")
         if not 1.0 <= self.fov_deg <= 170.0:
             raise ValueError(f"camera fov_deg must be in [1, 170], got {self.fov_deg}")
         if not 16 <= self.size <= 2048:
