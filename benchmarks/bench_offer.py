@@ -8,13 +8,18 @@ novelty test alone) and ``kept`` (eps 0: every pair is kept, so each offer
 also pays for whatever an add costs the next test). Rounds interleave the
 sizes; the median round is reported.
 
-    PYTHONPATH=src python benchmarks/bench_offer.py [--out benchmarks/results/offer.json]
+    OPENBLAS_NUM_THREADS=1 PYTHONPATH=src python benchmarks/bench_offer.py [--out benchmarks/results/offer.json]
+
+On a shared machine, OpenBLAS's threads fight the other processes for the
+cores and a 1600 x 3072 product takes 5-10 times longer than on one thread;
+OPENBLAS_NUM_THREADS=1 measures the work itself (the row records the setting).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from pathlib import Path
@@ -63,6 +68,7 @@ def bench(rules: tuple[str, ...], offers: int, rounds: int) -> list[dict[str, An
     for rule, dim, mode in settings:
         ms = {t: statistics.median(runs[rule, dim, mode, t]) for t in SIZES}
         rows.append({"rule": rule, "dim": dim, "mode": mode, "ms_per_offer": ms, "growth": ms[1600] / ms[100]})
+        rows[-1]["openblas_threads"] = os.environ.get("OPENBLAS_NUM_THREADS", "default")
     return rows
 
 
