@@ -19,7 +19,7 @@ can be from the exact one (from the worst cancellation among the keys and
 the values' size) and answers only when ``eps`` lies outside that band; it
 returns None otherwise, and the memory then runs the exact rule. So phase 1
 keeps exactly the pairs the exact rule keeps (``tests/core/test_novelty.py``
-compares the two on thousands of offers, and the golden runs hold bit for bit).
+compares the two on 1,500 offers, and the golden runs hold bit for bit).
 """
 
 from __future__ import annotations
