@@ -44,5 +44,5 @@ def test_a_camera_that_would_not_see_the_robot_is_refused(tmp_path: Path, capsys
 def test_a_perception_batch_without_end_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["live", "--clock", "sim", *SMALL[:-1], "--perception-batch", "1000000000", "--out", str(tmp_path / "l")]
     assert main(argv) == 2
-    assert "--perception-batch (frames per call) must be at most" in _one_error(capsys)
+    assert "(--perception-batch) must be <= " in _one_error(capsys)
     assert not (tmp_path / "l").exists()

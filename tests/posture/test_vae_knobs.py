@@ -10,7 +10,7 @@ from mirror_imitation.posture.vae import VAEConfig
 
 @pytest.mark.parametrize(("field", "value"), [("kl_weight", float("nan")), ("cycle_weight", float("inf"))])
 def test_a_weight_that_is_not_finite_is_refused(field: str, value: float) -> None:
-    with pytest.raises(ValueError, match=f"--{field.replace('_', '-')} must be a finite number"):
+    with pytest.raises(ValueError, match=f"vae.{field} must be a finite number"):
         VAEConfig(**{field: value})
 
 
