@@ -10,6 +10,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MAX_OFFSET_M = 1.0
+"""The largest camera offset on any axis a run takes (metres): the camera stands 1.2 m from the robot,
+and farther off the robot leaves the view (``render`` takes any offset, and warns when the robot is not in view)."""
+
+
+def check_offset(offset: tuple[float, float, float], what: str) -> None:
+    """Refuse a camera offset beyond :data:`MAX_OFFSET_M` on an axis (the robot would be out of view)."""
+    if np.abs(np.asarray(offset, dtype=np.float64)).max() > MAX_OFFSET_M:
+        raise ValueError(
+            f"{what} must be within {MAX_OFFSET_M:g} m on each axis, got {tuple(offset)!r}: "
+            "the robot would be out of view"
+        )
+
 
 @dataclass(frozen=True)
 class Camera:
