@@ -15,6 +15,7 @@ from mirror_imitation.cli.options import (
     name_the_option,
 )
 from mirror_imitation.experiment.config import PRESETS, ExperimentConfig
+from mirror_imitation.experiment.workercount import check_workers
 from mirror_imitation.knobs import knob
 
 
@@ -129,8 +130,7 @@ def cmd_run(args: argparse.Namespace) -> None:
         config = config_from_args(args)
         out = Path(args.out) if args.out is not None else new_run_dir("runs", config.preset)
     print(f"results: {out}", file=sys.stderr)
-    if args.render_workers < 0:
-        raise ValueError(f"--render-workers must be 0 or more, got {args.render_workers}")
+    check_workers(args.render_workers, "--render-workers")
     if args.resume is not None and args.no_cache:
         print(
             "note: --no-cache leaves out the key cache only; --resume still reuses the phase 1 saved in "
