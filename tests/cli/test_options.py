@@ -117,7 +117,14 @@ def _knob_settings() -> dict[str, dict[str, Any]]:
     from mirror_imitation.apps.live.settings import LiveConfig, ServeOptions
     from mirror_imitation.cli.live import LiveOptions
     from mirror_imitation.cli.run import RunOptions
-    from mirror_imitation.cli.tools import BenchFile, DatasetOptions, EncodeOptions, RenderOptions, TrainVaeFiles
+    from mirror_imitation.cli.tools import (
+        BenchFile,
+        DatasetOptions,
+        EncodeOptions,
+        ExportOptions,
+        RenderOptions,
+        TrainVaeFiles,
+    )
     from mirror_imitation.posture.vae import VAEConfig
 
     run = [SECTIONS, {"run": RunOptions}]
@@ -129,6 +136,7 @@ def _knob_settings() -> dict[str, dict[str, Any]]:
         "train-vae": [{"train-vae": TrainVaeFiles}, {"vae": VAEConfig}],
         "encode": [{"encode": EncodeOptions}],
         "bench": [{"bench": BenchFile}, {"bench": BenchConfig}],
+        "export": [{"export": ExportOptions}],
     }
     return {
         cmd: {str(s.knob.flag): s for group in groups for s in settings(group) if s.knob.flag is not None}

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from mirror_imitation.experiment.workercount import check_workers
 from mirror_imitation.knobs import check_knobs, knob
 from mirror_imitation.perception import ENCODERS
 from mirror_imitation.perception.focus import parse_focus
@@ -140,6 +141,11 @@ class BenchConfig:
             raise ValueError("bench needs at least one batch size and worker count")
         if any(b < 1 for b in self.batch_sizes) or any(w < 0 for w in self.workers):
             raise ValueError("batch sizes must be >= 1 and worker counts >= 0")
+        for w in self.workers:
+            check_workers(w, "bench --workers")
+        check_workers(self.run_workers, "bench --run-workers")
+        for body in self.bodies:
+            BODIES.get(body)  # an unknown body is refused here, before the bench measures anything
         for focus in self.foci:
             parse_focus(focus)
         for scene in self.focus_iou:

@@ -1,8 +1,11 @@
 """One run of the experiment into a results folder: config, memory, metrics, figures.
 
 The folder holds ``config.json`` (written first: the resolved config, seed and
-package version), ``phase1.npz`` and ``memory.npz`` (after phase 1),
-``metrics.json`` (after phase 2) and the figures. Every file is written
+package version, and beside them the provenance: software versions and model-file
+hashes), ``phase1.npz`` and ``memory.npz`` (after phase 1; ``phase1.npz`` also holds
+each frame's babbling goal), ``phase2.npz`` (what the twin showed and the imitator
+took) and ``metrics.json`` (after phase 2) and the figures; ``export`` renders the
+frames of both phases again from these. Every file is written
 atomically; an existing non-empty folder is never overwritten, and a folder
 is locked while a run writes into it. Everything that can be checked before
 the run starts (the options, the files it reads, the postures it will show,
@@ -25,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.run_sinks import Figures, ProgressBars, RerunLog, RunFolder
+from mirror_imitation.apps.run_sinks import Figures, Metrics, ProgressBars, RerunLog, RunFolder
 from mirror_imitation.apps.runfolder import (
     CONFIG_FILE,
     MEMORY_FILE,
@@ -42,6 +45,7 @@ from mirror_imitation.experiment.keycache import cache_usable
 from mirror_imitation.experiment.loop import RunSink
 from mirror_imitation.experiment.phase1 import Phase1Record
 from mirror_imitation.experiment.pipeline import Pipeline, build
+from mirror_imitation.experiment.provenance import PROVENANCE_KEY, run_provenance
 from mirror_imitation.experiment.results import RunResult
 
 if TYPE_CHECKING:
@@ -173,8 +177,9 @@ def _run(
     rerun: Path | None = None,
 ) -> RunResult:
     config = pipe.config
+    environment = run_provenance(config.body.backend, pipe.encoder, pipe.codec)
     if not resume:
-        fileio.write_json(out / CONFIG_FILE, config.to_dict())
+        fileio.write_json(out / CONFIG_FILE, {**config.to_dict(), PROVENANCE_KEY: environment})
     learner = pipe.learner()
     cached_twin = cache and rerun is None and pipe.cached_twin_keys() is not None  # a Rerun log draws the twin
     twin = None if cached_twin else pipe.twin()  # built now: it checks the simulator's cache before phase 1
@@ -184,10 +189,18 @@ def _run(
                 render_workers.view_of(body)  # the workers build their bodies while this process goes on
     try:
         saved = _load_phase1(out, config, pipe) if resume else None
-        sinks: list[RunSink] = [ProgressBars(progress), Figures(out, pipe), RunFolder(out, config)]
+        sinks: list[RunSink] = [ProgressBars(progress), RunFolder(out, pipe, learner), Figures(out, pipe), Metrics(out)]
         if rerun is not None:
             sinks.append(RerunLog(rerun, pipe, learner, twin))
-        return pipe.run(sinks, learner=learner, twin=twin, render_workers=render_workers, cache=cache, saved=saved)
+        return pipe.run(
+            sinks,
+            learner=learner,
+            twin=twin,
+            render_workers=render_workers,
+            cache=cache,
+            saved=saved,
+            environment=environment,
+        )
     finally:
         learner.close()
         if twin is not None:
@@ -198,9 +211,13 @@ def summary_line(result: RunResult, config: ExperimentConfig) -> str:
     """The last line ``run`` prints."""
     m, head = config.memory, result.headline
     raw = "" if head.nmae_raw_percent is None else f", raw {head.nmae_raw_percent:.2f}%"
+    deg = ""
+    if head.pose is not None:
+        deg = f"; mean error {head.pose.mae_deg:.2f} deg projected"
+        deg += "" if head.pose_raw is None else f", {head.pose_raw.mae_deg:.2f} deg raw"
     d = f"{m.d} -> {result.calibrated_scale:.4g} (calibrated)" if result.calibrated_scale is not None else m.d
     return (
-        f"NMAE {head.nmae_percent:.2f}% projected{raw} over {result.n_postures} postures "
+        f"NMAE {head.nmae_percent:.2f}% projected{raw}{deg} over {result.n_postures} postures "
         f"(t={m.t}, d={d}, eps={m.eps}, rule={m.rule}, encoder={result.provenance.encoder})"
     )
 

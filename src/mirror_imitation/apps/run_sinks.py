@@ -3,12 +3,13 @@
 
 - :class:`ProgressBars`: tqdm bars on stderr for phase 1 (pairs) and phase 2 (postures);
 - :class:`RunFolder`: the results folder's phase 1 (``memory.npz``, ``phase1.npz``, as soon as phase 1 is
-  over, so an interrupted run resumes from it) and ``metrics.json``; the warning of a frame cap reached;
+  over, so an interrupted run resumes from it) and ``phase2.npz``; the warning of a frame cap reached;
 - :class:`Figures`: the paper's figures in the folder;
+- :class:`Metrics`: ``metrics.json``;
 - :class:`RerunLog`: the Rerun log of the run (``--rerun``).
 
-The sinks are told the steps in the order ``run`` lists them: figures before ``metrics.json`` (a folder
-with metrics is a finished run), the Rerun log last.
+The sinks are told the steps in the order ``run`` lists them: ``phase2.npz``, the figures, then
+``metrics.json`` (a folder with metrics is a finished run), the Rerun log last.
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.runfolder import MEMORY_FILE, METRICS_FILE, PHASE1_FILE
+from mirror_imitation.apps.runfolder import MEMORY_FILE, METRICS_FILE, PHASE1_FILE, PHASE2_FILE
 from mirror_imitation.core.memory import AssociativeMemory
-from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.config.identity import phase1_json
+from mirror_imitation.experiment.goals import frame_goals
 from mirror_imitation.experiment.loop import RunSink
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Record
 from mirror_imitation.experiment.phase2 import Imitation
@@ -83,23 +84,54 @@ class ProgressBars(RunSink):
 
 
 class RunFolder(RunSink):
-    """The results folder ``out``: phase 1 saved as soon as it is made, ``metrics.json`` at the end."""
+    """The results folder ``out``: phase 1 saved as soon as it is made (with each frame's babbling goal, replayed
+    on ``learner``), and what phase 2 showed and answered (``phase2.npz``; ``export`` renders both again)."""
 
-    def __init__(self, out: Path, config: ExperimentConfig) -> None:
-        self.out, self.config = out, config
+    def __init__(self, out: Path, pipe: Pipeline, learner: Body) -> None:
+        self.out, self.pipe, self.learner = out, pipe, learner
 
     def phase1_done(self, memory: AssociativeMemory, record: Phase1Record, fresh: bool) -> None:
         """Save a phase 1 made now (one read back is there already); warn when it stopped at the frame cap."""
+        config = self.pipe.config
         if fresh:
             memory.save(self.out / MEMORY_FILE)
-            record.save(self.out / PHASE1_FILE, config=np.array(phase1_json(self.config)))
+            extra = {"config": np.array(phase1_json(config))}
+            goals = frame_goals(self.learner, self.pipe.babbling_policy(), record.postures, config.phase1.flip)
+            if goals is None:
+                log.warning(
+                    "the babbling goals of phase 1 could not be replayed; an export of %s will lack them", self.out
+                )
+            else:
+                extra["goals"] = goals
+            record.save(self.out / PHASE1_FILE, **extra)
         if record.cap_hit:
             log.warning(
                 "phase 1 stopped at the safety cap of %d frames with %d of %d pairs",
-                self.config.phase1.max_frames,
+                config.phase1.max_frames,
                 len(memory),
-                self.config.memory.t,
+                config.memory.t,
             )
+
+    def done(
+        self, result: RunResult, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation]
+    ) -> None:
+        """Write ``phase2.npz``: per test set what the twin showed (``<key>.shown``, ``.target``, ``.raw``) and
+        what the imitator did (``.taken``, ``.answers``); ``sets`` in order, ``main``."""
+        sets = self.pipe.test_sets
+        arrays: dict[str, np.ndarray] = {"sets": np.array(list(sets)), "main": np.array(sets.main)}
+        for key, ts in sets.items():
+            arrays |= {f"{key}.shown": ts.shown, f"{key}.target": ts.target}
+            arrays |= {f"{key}.taken": imitations[key].taken, f"{key}.answers": imitations[key].answers}
+            if ts.raw is not None:
+                arrays[f"{key}.raw"] = ts.raw
+        fileio.write_npz(self.out / PHASE2_FILE, **arrays)
+
+
+class Metrics(RunSink):
+    """``metrics.json`` in ``out``, the last file of a finished run."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = out
 
     def done(
         self, result: RunResult, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation]
@@ -165,5 +197,5 @@ class RerunLog(RunSink):
         from mirror_imitation.apps.rerun_log import shown_of, write_rerun_log
 
         shown = shown_of(self.pipe.test_sets, imitations)
-        write_rerun_log(self.path, learner=self.learner, twin=self.twin, record=record, shown=shown)
-        log.info("Rerun recording: %s (open it with: rerun %s)", self.path, self.path)
+        if write_rerun_log(self.path, learner=self.learner, twin=self.twin, record=record, shown=shown) is not None:
+            log.info("Rerun recording: %s (open it with: rerun %s)", self.path, self.path)

@@ -12,9 +12,9 @@ Each recording is named by the hash of everything that determines it
 (:func:`~mirror_imitation.experiment.config.identity.stream_spec`,
 :func:`~mirror_imitation.experiment.config.identity.twin_spec`) and written atomically as one
 ``.npz`` under ``<cache>/recordings/``. A recording is read only when it is
-whole and its own: one that cannot be read (cut short, a bad CRC), whose
-stored spec is not the one its name stands for, or whose arrays have the
-wrong shapes or non-finite values is named in a warning and recorded again.
+whole and its own (:mod:`.recordfiles`: its digest, headers and spec); one
+whose arrays have the wrong shapes or non-finite values is named in a warning
+and recorded again.
 A phase-1 stream is open-ended (frames until the memory holds t pairs), so a
 recording holds the first N frames and is extended when a run needs more
 (see :class:`StreamFrames`).
@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import logging
 import tempfile
-import zipfile
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import closing
 from dataclasses import dataclass, replace
@@ -39,6 +38,7 @@ from mirror_imitation.core.joints import N_DOF
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.config.identity import stream_file, stream_spec, twin_file, twin_spec
 from mirror_imitation.experiment.frames import Frame
+from mirror_imitation.experiment.recordfiles import finite, read_recording, rejected, write_recording
 
 log = logging.getLogger(__name__)
 
@@ -102,30 +102,6 @@ def twin_path(config: ExperimentConfig) -> Path:
     return recordings_dir() / twin_file(config)
 
 
-def _rejected(path: Path, why: str) -> None:
-    log.warning("the recording %s %s; recording it again", path, why)
-
-
-def _read(path: Path, spec: dict[str, Any]) -> dict[str, np.ndarray] | None:
-    """The arrays of recording ``path`` if it is readable and made for ``spec`` (else a warning and ``None``)."""
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: np.array(z[k]) for k in z.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-        _rejected(path, f"is damaged ({err})")
-        return None
-    if "spec" not in data or str(data["spec"]) != _spec_text(spec):
-        _rejected(path, "is not the one its name stands for (its stored spec differs: a foreign file)")
-        return None
-    return data
-
-
-def _finite(*arrays: np.ndarray) -> bool:
-    return all(a.dtype.kind == "f" and bool(np.isfinite(a).all()) for a in arrays)
-
-
 def _stream_problem(data: Mapping[str, np.ndarray], key_dim: int | None, encoder: str | None) -> str | None:
     """What makes a loaded stream file unusable (said after "the recording PATH"), or ``None``."""
     missing = [k for k in ("postures", "values", "keys", "encoder") if k not in data]
@@ -142,7 +118,7 @@ def _stream_problem(data: Mapping[str, np.ndarray], key_dim: int | None, encoder
         return f"holds keys of width {keys.shape[1]}, but its encoder makes keys of width {key_dim}"
     if encoder is not None and str(data["encoder"]) != encoder:
         return f"was made by encoder {str(data['encoder'])!r}, not {encoder!r}"
-    if not _finite(postures, values, keys):
+    if not finite(postures, values, keys):
         return "is damaged (it holds numbers that are not finite)"
     return None
 
@@ -153,12 +129,12 @@ def load_stream(
     """The cached stream recording of a config if it is sound (keys ``key_dim`` wide and made by
     ``encoder``, when given) and holds at least ``at_least`` frames."""
     path = stream_path(config)
-    data = _read(path, stream_spec(config))
+    data = read_recording(path, _spec_text(stream_spec(config)))
     if data is None:
         return None
     problem = _stream_problem(data, key_dim, encoder)
     if problem is not None:
-        _rejected(path, problem)
+        rejected(path, problem)
         return None
     if len(data["postures"]) < at_least:
         return None
@@ -167,7 +143,7 @@ def load_stream(
 
 def write_stream(config: ExperimentConfig, recording: StreamRecording) -> None:
     """Write a config's stream recording (atomically, replacing a shorter one)."""
-    fileio.write_npz(
+    write_recording(
         stream_path(config),
         postures=recording.postures,
         values=recording.values,
@@ -187,7 +163,7 @@ def _twin_problem(keys: Mapping[str, np.ndarray], shown: Mapping[str, int] | Non
             return f"holds keys/{name} of shape {array.shape}, not (N, width)"
         if key_dim is not None and array.shape[1] != key_dim:
             return f"holds keys/{name} of width {array.shape[1]}, but its encoder makes keys of width {key_dim}"
-        if not _finite(array):
+        if not finite(array):
             return f"is damaged (keys/{name} holds numbers that are not finite)"
     widths = {array.shape[1] for array in keys.values()}
     if len(widths) > 1:
@@ -206,13 +182,13 @@ def load_twin(
     """The cached twin keys of a config's test sets, if recorded and sound (and, when given, for test
     sets of ``shown`` postures each, by set key, with keys ``key_dim`` wide)."""
     path = twin_path(config)
-    data = _read(path, twin_spec(config))
+    data = read_recording(path, _spec_text(twin_spec(config)))
     if data is None:
         return None
     keys = {k.removeprefix("keys/"): v for k, v in data.items() if k.startswith("keys/")}
     problem = _twin_problem(keys, shown, key_dim)
     if problem is not None:
-        _rejected(path, problem)
+        rejected(path, problem)
         return None
     keep = {k.removeprefix("keep/"): v for k, v in data.items() if k.startswith("keep/")}
     alignment = json.loads(str(data["alignment"])) if "alignment" in data else None
@@ -225,7 +201,7 @@ def write_twin(config: ExperimentConfig, recording: TwinRecording) -> None:
     arrays |= {f"keep/{k}": v for k, v in (recording.keep or {}).items()}
     if recording.alignment is not None:
         arrays["alignment"] = np.array(json.dumps(recording.alignment, sort_keys=True))
-    fileio.write_npz(twin_path(config), spec=np.array(_spec_text(twin_spec(config))), **arrays)
+    write_recording(twin_path(config), spec=np.array(_spec_text(twin_spec(config))), **arrays)
 
 
 def cache_usable() -> bool:
@@ -237,6 +213,7 @@ def cache_usable() -> bool:
     folder = recordings_dir()
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        fileio.remove_stale_temps(folder)  # what a writer killed mid-write left
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe."):
             pass
     except OSError as err:
@@ -283,7 +260,7 @@ class StreamFrames:
             used = min(len(self.recorded), limit)
             differs = self._first_difference(stream, used)
             if differs is not None:
-                _rejected(
+                rejected(
                     stream_path(self.config),
                     f"does not match its babbling stream from frame {differs} on (made by another version?)",
                 )

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -89,11 +90,13 @@ def run_loop(
     twin: TwinSource,
     sinks: Sequence[RunSink] = (),
     imitator: Body | None = None,
+    environment: dict[str, Any] | None = None,
 ) -> RunResult | None:
     """Phase 1, the memory phase 2 reads (calibrated if asked), the answers to the twin, the result.
 
     ``None`` when ``phase1`` gives none. Each sink is told every step, in the order of ``sinks``, and closed
-    at the end whatever happens.
+    at the end whatever happens. ``environment``: the provenance the result carries (a run's; ``None`` in a
+    study cell).
     """
     try:
         for sink in sinks:
@@ -116,6 +119,8 @@ def run_loop(
         imitations = imitate(twin(progress), reader, codec, sets, imitator)
         seconds = time.perf_counter() - t0
         result = make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated)
+        if environment is not None:
+            result = replace(result, environment=environment)
         for sink in sinks:
             sink.done(result, memory, record, imitations)
         return result

@@ -45,6 +45,7 @@ import numpy as np
 
 from mirror_imitation.children import Child, ChildGone, serve
 from mirror_imitation.experiment.frames import Frame, encode_frames
+from mirror_imitation.experiment.workercount import check_workers
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.sim import Body, make_body
@@ -120,6 +121,7 @@ class RenderWorkers:
     ) -> None:
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ValueError(f"render workers must be a positive integer, got {n!r}")
+        check_workers(n, "the number of render workers")
         self._children: list[Child] = []
         self._replies: list[deque[str]] = []
         self._pending: deque[int] = deque()

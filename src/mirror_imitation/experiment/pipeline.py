@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -317,12 +317,14 @@ class Pipeline:
         render_workers: RenderWorkersOrCount = 0,
         cache: bool = False,
         saved: tuple[AssociativeMemory, Phase1Record] | None = None,
+        environment: dict[str, Any] | None = None,
     ) -> RunResult:
         """The whole run through :func:`~mirror_imitation.experiment.loop.run_loop`: phase 1 (or ``saved``, a
         phase 1 read back), the answers to the twin, the result; ``sinks`` watch it.
 
         ``learner`` and ``twin`` are built here (and closed) when not given; ``render_workers`` and ``cache``
-        as for :meth:`phase1` and :meth:`twin_keys` (neither changes a result).
+        as for :meth:`phase1` and :meth:`twin_keys` (neither changes a result); ``environment``: the provenance
+        the result carries.
         """
         body = learner or self.learner()
 
@@ -336,7 +338,16 @@ class Pipeline:
             return self.twin_recording(progress, render_workers, cache, twin, body)
 
         try:
-            result = run_loop(self.config, self.codec, self.test_sets, phase1, twin_keys, sinks, imitator=body)
+            result = run_loop(
+                self.config,
+                self.codec,
+                self.test_sets,
+                phase1,
+                twin_keys,
+                sinks,
+                imitator=body,
+                environment=environment,
+            )
         finally:
             if learner is None:
                 body.close()
