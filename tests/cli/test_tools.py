@@ -109,4 +109,4 @@ def test_encode_reads_every_image_given(tmp_path: Path, capsys: pytest.CaptureFi
 
 
 def test_bench_refuses_a_folder_as_its_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert "is a folder; name a .json file" in _error(["bench", "--out", str(tmp_path)], capsys)
+    assert "is a folder; name a file in it" in _error(["bench", "--out", str(tmp_path)], capsys)
