@@ -98,16 +98,16 @@ def _workers_ignore_sigint(pid: int, stderr: str) -> bool:
     return spawned >= 1 and ignoring == spawned
 
 
+def _run_under_way(out: Path) -> Callable[[int, str], bool]:
+    """Ready once the run has written its config (so it is past building its parts) and its workers ignore
+    Ctrl-C (a child does from its start: it inherits SIGINT ignored, so that alone says little of the run)."""
+    return lambda pid, stderr: (out / "config.json").is_file() and _workers_ignore_sigint(pid, stderr)
+
+
 def test_ctrl_c_during_a_run_with_render_workers_says_how_to_resume(tmp_path: Path) -> None:
     out = tmp_path / "run"
     argv = ["run", "--encoder", "pixels:8", "--t", "500", "--n-test", "2", "--render-workers", "1", "--no-progress"]
-
-    def under_way(pid: int, stderr: str) -> bool:
-        """The run has written its config (so it is past building its parts) and its worker ignores Ctrl-C
-        (a child does from its start: it inherits SIGINT ignored, so that alone says little of the run)."""
-        return (out / "config.json").is_file() and _workers_ignore_sigint(pid, stderr)
-
-    done = _ctrl_c([*argv, "--out", str(out)], under_way)
+    done = _ctrl_c([*argv, "--out", str(out)], _run_under_way(out))
     assert done.returncode == 130, done.stderr
     assert "Traceback" not in done.stderr and "KeyboardInterrupt" not in done.stderr, done.stderr
     assert f"mirror-imitation run --resume {out}" in done.stderr
@@ -118,7 +118,7 @@ def test_sigterm_of_a_run_stops_its_workers_and_says_how_to_resume(tmp_path: Pat
     left its render workers behind, each printing a BrokenPipeError traceback."""
     out = tmp_path / "run"
     argv = ["run", "--encoder", "pixels:8", "--t", "500", "--n-test", "2", "--render-workers", "2", "--no-progress"]
-    done = _ctrl_c([*argv, "--out", str(out)], _workers_ignore_sigint, lambda pid: os.kill(pid, signal.SIGTERM))
+    done = _ctrl_c([*argv, "--out", str(out)], _run_under_way(out), lambda pid: os.kill(pid, signal.SIGTERM))
     assert done.returncode == 143, done.stderr
     assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr, done.stderr
     assert f"mirror-imitation run --resume {out}" in done.stderr
