@@ -27,6 +27,7 @@ RESUME_COMMANDS: dict[str, str | None] = {
     "run": "mirror-imitation run --resume {out}",
     "study": "mirror-imitation study --resume {out}",
     "live": None,
+    "track": None,
 }
 """How each application finishes one of its interrupted folders (``None``: it cannot)."""
 

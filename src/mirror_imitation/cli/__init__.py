@@ -1,6 +1,6 @@
 """The ``mirror-imitation`` command: parse options, build a config, call an application.
 
-Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``, ``study``, ``live``, ``bench``.
+Subcommands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``run``, ``study``, ``live``, ``track``, ``bench``.
 ``mirror-imitation <command> --help`` lists each one's options. Errors the
 user can fix are printed as one ``error:`` line (exit 2); Ctrl-C during a run
 says how to resume it (exit 130). One module per command family:
@@ -18,7 +18,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from mirror_imitation import __version__
-from mirror_imitation.cli import live, run, study, tools
+from mirror_imitation.cli import live, run, study, tools, track
 from mirror_imitation.cli.options import VALUE_OPTIONS, join_negative_values
 from mirror_imitation.cli.run import add_run_arguments, config_from_args
 
@@ -37,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_command(sub, [common])
     study.add_command(sub, [common])
     live.add_command(sub, [common])
+    track.add_command(sub, [common])
     return parser
 
 

@@ -317,8 +317,8 @@ class LiveSession:
 
 
 def load_memory(path: str | Path, pipe: Pipeline) -> AssociativeMemory:
-    """A saved memory for phase 2, checked against the encoder (key dimension and name)."""
-    memory = AssociativeMemory.load(path, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.encoder.name)
+    """A saved memory for phase 2, checked against the keys (dimension, and the encoder's name with the focus)."""
+    memory = AssociativeMemory.load(path, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.key_name)
     if len(memory) == 0:
         raise ValueError(f"{path} holds no pairs; phase 2 needs a memory that phase 1 filled")
     return memory
