@@ -16,7 +16,11 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE
+from mirror_imitation.experiment.tracking import line_fit
 
 pytestmark = pytest.mark.e2e
 
@@ -142,6 +146,35 @@ def _posture(page, robot: str) -> list[float]:
     return json.loads(page.evaluate(f"document.body.dataset.{robot}"))
 
 
+L_ELBOW = 8
+"""The imitator's left elbow: with the mirror it imitates the twin's right elbow (index 3)."""
+REST = dict(zip(JOINT_NAMES, REST_POSTURE.tolist(), strict=True))
+
+
+def _settled(page, degrees: dict[str, float], joint: int = L_ELBOW, still_s: float = 1.5) -> float:
+    """Set the twin's joints from the page; the imitator's ``joint`` once it has held still for ``still_s``.
+
+    Under load a frame of the twin's new posture takes a while to reach the imitator's goal, so after the
+    twin arrived the imitator gets 2 s before its stillness counts (and at most 45 s in all).
+    """
+    page.evaluate(f"send({{cmd: 'joints', degrees: {json.dumps(degrees)}}})")
+    checks = " && ".join(
+        f"Math.abs(JSON.parse(document.body.dataset.twin)[{JOINT_NAMES.index(n)}] - {v}) < 0.5"
+        for n, v in degrees.items()
+    )
+    page.wait_for_function(checks, timeout=30_000)
+    page.wait_for_timeout(2000)
+    last, since, deadline = None, time.monotonic(), time.monotonic() + 45
+    while time.monotonic() < deadline:
+        now = _posture(page, "imitator")[joint]
+        if last is None or abs(now - last) > 0.2:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since >= still_s:
+            break
+        page.wait_for_timeout(200)
+    return float(last)
+
+
 def test_the_user_drives_the_twin_and_sees_why_the_imitator_answers(drivable, tmp_path) -> None:
     from playwright.sync_api import sync_playwright
 
@@ -212,6 +245,12 @@ def test_the_user_drives_the_twin_and_sees_why_the_imitator_answers(drivable, tm
         page.wait_for_timeout(1000)
         shot = tmp_path / "live-dashboard.png"
         page.screenshot(path=str(shot), full_page=True)
+        # The imitator's left elbow follows the twin's right elbow dragged from rest, not merely moves.
+        _settled(page, REST)
+        elbows = [30.0, 70.0, 105.0]
+        followed = [_settled(page, {"r_elbow": v}) for v in elbows]
+        slope, _ = line_fit(np.array(elbows), np.array(followed))
+        assert bool(np.all(np.diff(followed) > 0)) or slope > 0.5, (elbows, followed, slope)
         # Hand the twin back: the test postures go on and the run ends.
         page.click("#release")
         page.wait_for_function("document.getElementById('status').textContent.startsWith('done')", timeout=90_000)

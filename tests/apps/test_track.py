@@ -1,0 +1,56 @@
+"""``mirror-imitation track`` end to end: a tiny sweep through the batch run and the live session."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mirror_imitation.cli import main
+from mirror_imitation.core.joints import JOINT_NAMES, MOVING_DOF
+
+pytestmark = pytest.mark.e2e
+
+TINY = ["--encoder", "pixels:16", "--t", "20", "--steps", "3", "--max-frames", "120"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--steps", "1"], "--steps"),
+        (["--steps", "10000"], "--steps"),
+        (["--hold", "0"], "--hold"),
+        (["--postures", "p.json"], "drop --postures"),
+    ],
+)
+def test_bad_input_is_one_error_line_before_anything_is_written(extra, message, tmp_path, capsys) -> None:
+    out = tmp_path / "out"
+    assert main(["track", *TINY, *extra, "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.startswith("error:")]
+    assert len(lines) == 1 and message in lines[0]
+    assert not out.exists()
+
+
+def test_a_tiny_sweep_is_tracked_in_both_paths_with_the_same_answers(tmp_path, capsys) -> None:
+    out = tmp_path / "track"
+    argv = ["track", *TINY, "--hold", "0.5", "--joint-speed", "90", "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "| twin joint | imitator joint | batch slope | batch r | live slope | live r |" in printed
+    data = json.loads((out / "tracking.json").read_text())
+    assert data["steps"] == 3 and data["mirror"] is True
+    sweep = json.loads((out / "sweep.json").read_text())
+    assert len(sweep) == 8 * 3
+    assert (out / "batch" / "metrics.json").is_file() and (out / "live" / "metrics.json").is_file()
+    batch, live = data["paths"]["batch"], data["paths"]["live"]
+    names = [JOINT_NAMES[j] for j in MOVING_DOF]
+    assert list(batch["joints"]) == list(live["joints"]) == list(live["answered"]) == names
+    for name in names:
+        row = batch["joints"][name]
+        assert row["imitator_joint"] == JOINT_NAMES[(JOINT_NAMES.index(name) + 5) % 10]
+        assert len(row["swept_deg"]) == len(row["answers_deg"]) == 3 and np.isfinite(row["slope"])
+        assert row["r"] is None or -1 - 1e-9 <= row["r"] <= 1 + 1e-9
+    # The same memory and the same image (focus included) give the same answer in both paths.
+    assert live["answered_vs_batch_max_deg"] == 0.0
+    assert live["answered"] == batch["joints"]
+    assert live["status"] == "done"
