@@ -76,6 +76,17 @@ def served(tmp_path):
 
 
 @pytest.fixture
+def followable(tmp_path):
+    """The dashboard's phase 2 from the memory of a batch run of the ``imitate`` preset (t = 200): the same
+    image gives the same answer in both paths, so what the imitator answers is the batch run's."""
+    batch = tmp_path / "batch"
+    argv = [sys.executable, "-m", "mirror_imitation.cli", "run", "--preset", "imitate", "--n-test", "2"]
+    subprocess.run([*argv, "--out", str(batch), "--no-progress", "-q"], check=True, timeout=900)
+    extra = ["--preset", "imitate", "--memory", str(batch / "memory.npz"), "--n-test", "50", "--no-showcase"]
+    yield from _serve(tmp_path, [*extra, "--joint-speed", "90", "--hold", "2"])
+
+
+@pytest.fixture
 def drivable(tmp_path):
     extra = ["--preset", "imitate", "--t", "60", "--n-test", "4", "--no-showcase", "--joint-speed", "90"]
     yield from _serve(tmp_path, [*extra, "--hold", "0.5"])
@@ -245,12 +256,6 @@ def test_the_user_drives_the_twin_and_sees_why_the_imitator_answers(drivable, tm
         page.wait_for_timeout(1000)
         shot = tmp_path / "live-dashboard.png"
         page.screenshot(path=str(shot), full_page=True)
-        # The imitator's left elbow follows the twin's right elbow dragged from rest, not merely moves.
-        _settled(page, REST)
-        elbows = [30.0, 70.0, 105.0]
-        followed = [_settled(page, {"r_elbow": v}) for v in elbows]
-        slope, _ = line_fit(np.array(elbows), np.array(followed))
-        assert bool(np.all(np.diff(followed) > 0)) or slope > 0.5, (elbows, followed, slope)
         # Hand the twin back: the test postures go on and the run ends.
         page.click("#release")
         page.wait_for_function("document.getElementById('status').textContent.startsWith('done')", timeout=90_000)
@@ -264,3 +269,23 @@ def test_the_user_drives_the_twin_and_sees_why_the_imitator_answers(drivable, tm
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["live"]["status"] == "done" and metrics["live"]["complete"] and metrics["n_postures"] == 4
     assert (out / "thumbnails.npz").is_file()
+
+
+def test_the_imitator_follows_an_elbow_dragged_on_the_page(followable) -> None:
+    from playwright.sync_api import sync_playwright
+
+    proc, url, out = followable
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1280, "height": 1400})
+        page.goto(url)
+        page.wait_for_function("!document.getElementById('drive').disabled", timeout=90_000)
+        page.wait_for_function("document.body.dataset.imitator !== undefined", timeout=30_000)
+        # From rest, the twin's right elbow to three settings: the imitator's left elbow (a mirror) follows.
+        _settled(page, REST)
+        elbows = [30.0, 70.0, 105.0]
+        followed = [_settled(page, {"r_elbow": v}) for v in elbows]
+        slope, _ = line_fit(np.array(elbows), np.array(followed))
+        assert bool(np.all(np.diff(followed) > 0)) or slope > 0.5, (elbows, followed, slope)
+        assert page.inner_text("#errors") == ""
+        browser.close()
