@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mirror_imitation import fileio
 from mirror_imitation.cli.options import add_options, build_from
 from mirror_imitation.experiment.config import BodyConfig, PerceptionConfig, Phase2Config
 from mirror_imitation.knobs import default_of, knob, parse_floats3
@@ -139,6 +140,7 @@ def _cmd_render(args: argparse.Namespace) -> None:
         raise ValueError(f"--out {out} is a folder; name an image file such as {out / 'robot.png'}")
     if out.suffix.lower() not in IMAGE_FORMATS:
         raise ValueError(f"--out {out}: name the image file with one of {', '.join(sorted(IMAGE_FORMATS))}")
+    fileio.check_out_file(out, "--out")
     posture = parse_posture(options.posture)
     robot = make_body(options.body, appearance, Camera(offset=options.camera_offset, mirror=options.mirror), scene)
     try:
@@ -226,9 +228,7 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     from mirror_imitation.apps.bench import run_bench, table, write_bench
     from mirror_imitation.apps.bench_config import BenchConfig
 
-    out = Path(build_from(args, BenchFile, "bench").out)
-    if out.is_dir():
-        raise ValueError(f"--out {out} is a folder; name a .json file")
+    out = fileio.check_out_file(build_from(args, BenchFile, "bench").out, "--out")  # before the bench, not after
     config = build_from(args, BenchConfig, "bench")
     result = run_bench(config, log=None if args.quiet else lambda msg: print(msg, file=sys.stderr))
     write_bench(result, out)
