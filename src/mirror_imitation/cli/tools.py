@@ -1,4 +1,4 @@
-"""The tool commands: ``render``, ``dataset``, ``train-vae``, ``encode`` and ``bench``.
+"""The tool commands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``bench`` and ``export``.
 
 Every option is a knob: of a command's own settings here (:class:`RenderOptions`,
 :class:`DatasetOptions`, :class:`TrainVaeFiles`, :class:`EncodeOptions`, :class:`BenchFile`),
@@ -236,6 +236,41 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     print(f"wrote {out}")
 
 
+def _cmd_export(args: argparse.Namespace) -> None:
+    """Export a run folder and print what was written."""
+    from mirror_imitation.apps.export import export_lerobot
+
+    options: ExportOptions = build_from(args, ExportOptions, "export")
+    report = export_lerobot(options.run_dir, options.lerobot, fps=options.fps)
+    if not args.quiet:
+        for line in report.checked:
+            print(f"checked: {line}", file=sys.stderr)
+    print(report.line())
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """What ``export`` reads and where it writes the LeRobot datasets."""
+
+    run_dir: str = field(
+        default="",
+        metadata=knob("run_dir", help="a finished run folder (mirror-imitation run --out RUN_DIR)", metavar="RUN_DIR"),
+    )
+    lerobot: str = field(
+        default="",
+        metadata=knob(
+            "--lerobot",
+            help="a new folder: OUT/mirror (phase 1) and OUT/twin (phase 2), each a LeRobot v3.0 dataset",
+            metavar="OUT",
+            required=True,
+        ),
+    )
+    fps: int = field(
+        default=10,  # apps.export.DEFAULT_FPS (not imported here: the parser stays light)
+        metadata=knob("--fps", help="frames per second of the datasets", option_default=True),
+    )
+
+
 def add_commands(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
     """Add the tool commands to the subcommands ``sub``."""
     from mirror_imitation.apps.bench_config import BenchConfig
@@ -270,3 +305,11 @@ def add_commands(sub: argparse._SubParsersAction, parents: list[argparse.Argumen
     add_options(p, BenchFile, "bench")
     add_options(p, BenchConfig, "bench")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser(
+        "export",
+        parents=parents,
+        help="write a finished run as LeRobot v3.0 datasets (frames rendered again; needs the export extra)",
+    )
+    add_options(p, ExportOptions, "export")
+    p.set_defaults(func=_cmd_export)
