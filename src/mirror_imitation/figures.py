@@ -198,15 +198,17 @@ def plot_imitations(
     title: str = "Showcase postures",
     raw: np.ndarray | None = None,
     render: PostureRenderer | None = None,
+    twin_render: PostureRenderer | None = None,
 ) -> None:
     """Fig. 2: the twin's postures above, the imitator's below (seen in its mirror), with each NMAE.
 
     With ``raw`` (the twin's actual postures, as the imitator should take
     them) each column also shows the raw NMAE beside the projected one.
-    ``render`` (a :class:`PostureRenderer` of ``body``) lets several figures share their bodies.
+    ``render`` (a :class:`PostureRenderer` of ``body``) lets several figures share their bodies;
+    ``twin_render`` renders the twin when it is a body of another shape.
     """
     with PostureRenderer(body) as own:
-        top = (render or own)(shown, twin_color)
+        top = (twin_render or render or own)(shown, twin_color)
         bottom = (render or own)(taken, "red", mirror=mirror)
     errors = nmae_per_posture(taken, target)
     raw_errors = None if raw is None else nmae_per_posture(taken, raw)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import multiprocessing
 import os
 import signal
@@ -191,7 +192,8 @@ def test_closing_a_pool_with_a_chunk_in_flight_stops_the_worker_at_once() -> Non
     pool.close()  # idempotent
 
 
-def test_a_pool_started_without_a_view_needs_one_and_renders_the_backend_it_was_started_for() -> None:
+def test_a_pool_started_without_a_view_needs_one_and_renders_each_views_backend() -> None:
+    """A pool of one backend renders its own body, and a twin of another backend in a view of its own."""
     with RenderWorkers(1, "pybullet-icub") as pool:
         with pytest.raises(ValueError, match=r"pool.view"):
             pool.submit([np.zeros(10)])
@@ -200,10 +202,19 @@ def test_a_pool_started_without_a_view_needs_one_and_renders_the_backend_it_was_
             images = next(iter(rendered_chunks(body, "pybullet-icub", np.zeros((3, 10)), chunk=8, workers=pool)))
             body.set_posture(np.zeros(10))
             np.testing.assert_array_equal(images[0], body.render())
-            with pytest.raises(ValueError, match="renders 'pybullet-icub', not 'mujoco-icub'"):
-                next(iter(rendered_chunks(body, "mujoco-icub", np.zeros((3, 10)), chunk=8, workers=pool)))
+            own = images[0]
         finally:
             body.close()
+        if importlib.util.find_spec("mujoco") is None or importlib.util.find_spec("dm_control") is None:
+            return  # the other backend needs the extra humanoid
+        other = make_body("mujoco-humanoid", camera=Camera())
+        try:
+            images = next(iter(rendered_chunks(other, "mujoco-humanoid", np.zeros((2, 10)), chunk=8, workers=pool)))
+            other.set_posture(np.zeros(10))
+            np.testing.assert_array_equal(images[1], other.render())
+            assert not np.array_equal(images[1], own)
+        finally:
+            other.close()
 
 
 def test_the_twin_sets_rendered_as_one_stream_give_each_set_its_own_keys() -> None:

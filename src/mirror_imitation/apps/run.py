@@ -200,9 +200,9 @@ def _run(
     cached_twin = cache and rerun is None and pipe.cached_twin_keys() is not None  # a Rerun recording draws the twin
     twin = None if cached_twin else pipe.twin()  # built now: it checks the simulator's cache before phase 1
     if not isinstance(render_workers, int):
-        for body in (learner, twin):
+        for body, backend in ((learner, config.body.backend), (twin, config.body.twin_backend)):
             if body is not None:
-                render_workers.view_of(body)  # the workers build their bodies while this process goes on
+                render_workers.view_of(body, backend)  # the workers build their bodies while this process goes on
     try:
         saved = _load_phase1(out, config, pipe) if resume else None
         if saved is not None:
@@ -254,7 +254,9 @@ def _figures(
     show = sets["showcase"]
     main = sets[sets.main]
     first = slice(0, 8)
-    with PostureRenderer(config.body.backend) as render:
+    twin_body = config.body.twin_backend
+    with PostureRenderer(config.body.backend) as render, PostureRenderer(twin_body) as twin_render:
+        twin = None if twin_body == config.body.backend else twin_render
         plot_imitations(
             show.shown,
             imitations["showcase"].taken,
@@ -264,6 +266,7 @@ def _figures(
             mirror=config.phase1.mirror,
             body=config.body.backend,
             render=render,
+            twin_render=twin,
         )
         plot_imitations(
             main.shown[first],
@@ -276,6 +279,7 @@ def _figures(
             title=f"The first {len(main.shown[first])} {main.name} postures",
             raw=None if main.raw is None else main.raw[first],
             render=render,
+            twin_render=twin,
         )
     target_latents = pipe.codec.encode(sets[sets.main].target)
     plot_phase2_latents(memory.values, target_latents, imitations[sets.main].answers, out / "phase2_latents.png")

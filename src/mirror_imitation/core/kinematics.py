@@ -142,6 +142,21 @@ class ArmKinematics:
         """Wrist positions (N, 3) in metres for arm angles (N, 5) or (5,) in degrees."""
         return self._forward(np.atleast_2d(np.asarray(arm_deg, dtype=np.float64)))[0]
 
+    def segments(self, arm_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The arm's segments for arm angles (N, 5) or (5,) in degrees: ``(elbow, wrist, upper, fore)``.
+
+        ``elbow`` (N, 3) is the elbow joint's origin and ``wrist`` (N, 3) the
+        wrist point (metres); ``upper`` (N, 3) is the unit direction of the
+        upper arm (the shoulder-yaw axis, pointing from the shoulder to the
+        elbow) and ``fore`` (N, 3) the unit direction from the elbow to the wrist.
+        """
+        wrist, axes, origins = self._forward(np.atleast_2d(np.asarray(arm_deg, dtype=np.float64)))
+        elbow = origins[:, 3]
+        upper = axes[:, 2] * np.sign(np.einsum("ij,ij->i", axes[:, 2], elbow - origins[:, 2]))[:, None]
+        fore = wrist - elbow
+        fore /= np.linalg.norm(fore, axis=1, keepdims=True)
+        return elbow, wrist, upper / np.linalg.norm(upper, axis=1, keepdims=True), fore
+
     def _forward(self, arm_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Wrist positions (N,3), and world axes (N,4,3) and origins (N,4,3) of the IK joints."""
         n = arm_deg.shape[0]

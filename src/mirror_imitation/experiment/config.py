@@ -187,16 +187,39 @@ class PerceptionConfig:
 
 @dataclass(frozen=True)
 class BodyConfig:
-    """The body backend (a name in :data:`mirror_imitation.sim.BODIES`) of both robots."""
+    """The body backends (names in :data:`mirror_imitation.sim.BODIES`): the learner's and the twin's.
+
+    ``twin`` None (or the learner's own) is a twin of the learner's body, as
+    before the twin could differ.
+    """
 
     backend: str = field(
         default="pybullet-icub", metadata=knob("--body", help="body backend", name="body", metavar="NAME")
     )
+    twin: str | None = field(
+        default=None,
+        metadata=knob(
+            "--twin-body",
+            help="the twin's body backend (the learner keeps --body), e.g. mujoco-humanoid",
+            name="twin_body",
+            unset="the learner's --body",
+            metavar="NAME",
+            later=True,
+        ),
+    )
 
     def __post_init__(self) -> None:
         check_knobs(self, "body")
-        if not isinstance(self.backend, str) or self.backend not in BODIES:
-            raise ValueError(f"unknown body backend {self.backend!r}; backends: {', '.join(BODIES.names())}")
+        for name, value in (("body", self.backend), ("twin_body", self.twin)):
+            if (value is not None or name == "body") and (not isinstance(value, str) or value not in BODIES):
+                raise ValueError(f"unknown {name} backend {value!r}; backends: {', '.join(BODIES.names())}")
+        if self.twin == self.backend:
+            object.__setattr__(self, "twin", None)  # the learner's own body: named and hashed as before
+
+    @property
+    def twin_backend(self) -> str:
+        """The twin's body backend: ``twin``, or the learner's own."""
+        return self.twin or self.backend
 
 
 @dataclass(frozen=True)
@@ -605,6 +628,7 @@ class ExperimentConfig:
         Later knobs at their defaults and a clean scene are left out, as in :meth:`config_hash`.
         """
         data = without_later_defaults(self.to_dict(), later_defaults(self.section_types()))
+        data["body"].pop("twin", None)  # the twin's body is seen in phase 2 only
         return {name: data[name] for name in ("memory", "perception", "body", "phase1", "posture")}
 
     def config_hash(self) -> str:

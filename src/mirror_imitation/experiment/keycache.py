@@ -119,7 +119,7 @@ def twin_spec(config: ExperimentConfig) -> dict[str, Any]:
         "kind": "twin",
         "format": FORMAT_VERSION,
         "package": __version__,
-        "body": config.body.backend,
+        "body": config.body.twin_backend,
         **_keys(config),
         "posture": _section(config, "posture"),
         "mirror": config.phase1.mirror,

@@ -63,8 +63,9 @@ class RenderWorkerError(RuntimeError):
 def _render_loop(conn: multiprocessing.connection.Connection, backend: str) -> None:
     """A worker's life: build a body for each view it is sent, render each chunk of postures, until ``None``.
 
-    Messages in: ``("view", id, appearance, camera, scene)`` builds a body
-    (answered ``("built", id)``), ``("render", id, postures)`` renders with
+    Messages in: ``("view", id, appearance, camera, scene, body)`` builds a
+    body of backend ``body`` (``None``: the pool's ``backend``; answered
+    ``("built", id)``), ``("render", id, postures)`` renders with
     that body (answered ``("images", array)``), ``None`` ends. The worker
     ignores Ctrl-C (SIGINT, which a terminal sends to the whole process
     group): the main process handles it and stops the worker, which also ends
@@ -79,11 +80,11 @@ def _render_loop(conn: multiprocessing.connection.Connection, backend: str) -> N
             if message is None:
                 return
             if message[0] == "view":
-                _, view, appearance, camera, scene = message
+                _, view, appearance, camera, scene, body = message
                 try:
-                    bodies[view] = make_body(backend, appearance, camera, scene)
+                    bodies[view] = make_body(body or backend, appearance, camera, scene)
                 except Exception as err:
-                    conn.send(("error", f"could not build body {backend!r}: {err}"))
+                    conn.send(("error", f"could not build body {body or backend!r}: {err}"))
                     return
                 conn.send(("built", view))
                 continue
@@ -107,7 +108,8 @@ def _render_loop(conn: multiprocessing.connection.Connection, backend: str) -> N
 class RenderWorkers:
     """``n`` render processes of one body ``backend``; chunks go to them in turn (round robin).
 
-    Each worker keeps a body per *view* (appearance, camera, scene): a pool
+    Each worker keeps a body per *view* (appearance, camera, scene, and a
+    backend other than the pool's for a twin of another body): a pool
     started once serves phase 1's mirror view and phase 2's twin alike
     (:meth:`view` registers one and has every worker build it). Given a view
     at construction, the pool waits until every worker has built it (so a
@@ -166,18 +168,22 @@ class RenderWorkers:
         """The workers' process ids."""
         return [int(p.pid) for p in self._procs]
 
-    def view(self, appearance: Appearance, camera: Camera, scene: Scene | None = None) -> int:
-        """The id of a view (every worker builds its body, once, in the background)."""
-        key = pickle.dumps((appearance, camera, scene))
+    def view(
+        self, appearance: Appearance, camera: Camera, scene: Scene | None = None, backend: str | None = None
+    ) -> int:
+        """The id of a view (every worker builds its body, once, in the background); ``backend``: a body
+        backend other than the pool's."""
+        backend = None if backend == self.backend else backend
+        key = pickle.dumps((appearance, camera, scene) if backend is None else (appearance, camera, scene, backend))
         if key not in self._views:
             self._views[key] = len(self._views)
             for i in range(len(self._conns)):
-                self._send(i, ("view", self._views[key], appearance, camera, scene), "built")
+                self._send(i, ("view", self._views[key], appearance, camera, scene, backend), "built")
         return self._views[key]
 
-    def view_of(self, body: Body) -> int:
-        """The id of ``body``'s view (its appearance, camera and scene)."""
-        return self.view(body.appearance, body.camera, getattr(body, "scene", None))
+    def view_of(self, body: Body, backend: str | None = None) -> int:
+        """The id of ``body``'s view (its appearance, camera and scene; ``backend``: its body backend if not the pool's)."""
+        return self.view(body.appearance, body.camera, getattr(body, "scene", None), backend)
 
     def wait(self) -> None:
         """Block until every worker has started and built the views registered so far (a body that cannot be
@@ -287,9 +293,7 @@ running :class:`RenderWorkers` pool shared by the phases (0: render in this proc
 def pool_for(workers: Workers, backend: str, body: Body) -> Iterator[tuple[RenderWorkers, int]]:
     """A pool to render ``body``'s view and that view's id: ``workers`` itself, or a new pool of that many."""
     if isinstance(workers, RenderWorkers):
-        if workers.backend != backend:
-            raise ValueError(f"the render pool renders {workers.backend!r}, not {backend!r}")
-        yield workers, workers.view_of(body)
+        yield workers, workers.view_of(body, backend)
         return
     with RenderWorkers(workers, backend, body.appearance, body.camera, getattr(body, "scene", None)) as pool:
         yield pool, 0

@@ -25,7 +25,7 @@ from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser, babbl
 from mirror_imitation.experiment.keycache import StreamFrames, TwinRecording, load_twin, write_twin
 from mirror_imitation.experiment.phase1 import ENCODE_CHUNK, Phase1Record, Sink, observe_in, record_frames, run_phase1
 from mirror_imitation.experiment.phase2 import Imitation, answer, twin_sets_kept
-from mirror_imitation.experiment.results import RunResult, make_result
+from mirror_imitation.experiment.results import RunResult, make_result, twin_fit
 from mirror_imitation.experiment.testsets import TestSets, build_test_sets
 from mirror_imitation.perception import ImageEncoder, make_encoder
 from mirror_imitation.perception.focus import FittedFocus, FocusSpec, fit_focus, parse_focus
@@ -172,14 +172,14 @@ class Pipeline:
         return make_body(self.config.body.backend, appearance, Camera(mirror=self.config.phase1.mirror), scene)
 
     def twin(self) -> Body:
-        """The twin in ``phase2.scene``, seen through the imitator's camera (with the view offset).
+        """The twin (of ``body.twin_backend``) in ``phase2.scene``, seen through the imitator's camera (with the view offset).
 
         ``phase2.color`` and ``phase2.background`` win over the scene's when they are not the defaults
         (:func:`~mirror_imitation.sim.scene.twin_look`).
         """
         p2 = self.config.phase2
         appearance, scene = twin_look(parse_scene(p2.scene), p2.color, p2.background)
-        return make_body(self.config.body.backend, appearance, Camera(offset=p2.camera_offset), scene)
+        return make_body(self.config.body.twin_backend, appearance, Camera(offset=p2.camera_offset), scene)
 
     def new_memory(self) -> AssociativeMemory:
         """An empty memory for the config (see :func:`make_memory`), keyed by this encoder."""
@@ -320,7 +320,7 @@ class Pipeline:
             if progress:
                 progress(sets.n_shown)
             return found
-        backend = self.config.body.backend
+        backend = self.config.body.twin_backend
         body = twin or self.twin()
         own = self.learner() if learner is None and self.focus.name == "align" else None
         try:
@@ -378,10 +378,12 @@ class Pipeline:
         phase2_s: float,
         calibrated: float | None = None,
     ) -> RunResult:
-        """The typed result of a run (``calibrated``: the scale self-calibration chose)."""
-        return make_result(
-            self.test_sets, imitations, memory, self.codec, record, phase2_s, self.config.config_hash(), calibrated
-        )
+        """The typed result of a run (``calibrated``: the scale self-calibration chose; a twin of
+        another shape adds how it fitted the postures it showed)."""
+        body, sets = self.config.body, self.test_sets
+        fit = twin_fit(body.backend, body.twin_backend, [ts.shown for _, ts in sets.items()])
+        hashed = self.config.config_hash()
+        return make_result(sets, imitations, memory, self.codec, record, phase2_s, hashed, calibrated, fit)
 
 
 def for_phase2(

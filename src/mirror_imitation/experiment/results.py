@@ -14,6 +14,10 @@ version :data:`SCHEMA_VERSION`):
   ``seconds_phase1``, ``seconds_phase2``, ``encoder``, ``key_dim``,
   ``package_version``, ``config_hash`` and ``schema_version``;
 - ``d_calibrated``: the scale phase 2 used, when the robot calibrated it itself;
+- ``twin_fit`` (only with a twin of another shape whose body fits the iCub's
+  postures, ``--twin-body mujoco-humanoid``): the twin ``body``, the ``postures``
+  it showed, the ``bound_deg``, how many fitted worse (``over_bound``) and the
+  ``median_deg`` and ``max_deg`` fit error;
 - ``focus`` (only with a focus other than ``none``): per stream, ``phase1`` (the
   frames phase 1 saw) and ``phase2`` (every image the twin showed), the
   ``frames`` focused, how many kept no pixel (``empty``) or every pixel
@@ -24,6 +28,7 @@ version :data:`SCHEMA_VERSION`):
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,6 +41,9 @@ from mirror_imitation.experiment.phase1 import Phase1Record
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.sim import BODIES
+
+log = logging.getLogger(__name__)
 
 SCHEMA_VERSION = 1
 """Version of the ``metrics.json`` keys (see the module docstring)."""
@@ -84,6 +92,7 @@ class RunResult:
     provenance: Provenance
     calibrated_scale: float | None = None
     focus: dict[str, dict[str, float]] | None = None
+    twin_fit: dict[str, Any] | None = None
 
     @property
     def headline(self) -> TestSetResult:
@@ -123,6 +132,8 @@ class RunResult:
             out["d_calibrated"] = self.calibrated_scale
         if self.focus is not None:
             out["focus"] = self.focus
+        if self.twin_fit is not None:
+            out["twin_fit"] = self.twin_fit
         return out
 
 
@@ -185,8 +196,10 @@ def make_result(
     phase2_s: float,
     config_hash: str,
     calibrated_scale: float | None = None,
+    twin_fit: dict[str, Any] | None = None,
 ) -> RunResult:
-    """The typed result of a run from what its two phases produced (the memory names its encoder)."""
+    """The typed result of a run from what its two phases produced (the memory names its encoder);
+    ``twin_fit``: how a twin of another shape fitted the postures it showed (see :func:`twin_fit`)."""
     return RunResult(
         main=sets.main,
         sets=score_test_sets(sets, imitations, memory, codec),
@@ -197,4 +210,36 @@ def make_result(
         provenance=provenance(memory.encoder, memory.key_dim, config_hash),
         calibrated_scale=calibrated_scale,
         focus=focus_stats(record, imitations),
+        twin_fit=twin_fit,
     )
+
+
+def twin_fit(learner: str, twin: str, shown: list[np.ndarray]) -> dict[str, Any] | None:
+    """The ``twin_fit`` metrics: how a ``twin`` body of another shape than the ``learner``'s fitted the
+    postures it was ``shown`` (its body's ``fit_errors``, degrees), with a warning when some fit worse
+    than its bound; ``None`` for a twin of the learner's body or one that takes the angles as they are."""
+    body = BODIES.load(twin)
+    errors_of = getattr(body, "fit_errors", None)
+    if twin == learner or errors_of is None:
+        return None
+    errors = np.asarray(errors_of(np.concatenate(shown)), dtype=np.float64)
+    bound = float(getattr(body, "fit_bound_deg", 0.0))
+    fit = {
+        "body": twin,
+        "postures": int(len(errors)),
+        "bound_deg": bound,
+        "over_bound": int((errors > bound).sum()),
+        "median_deg": round(float(np.median(errors)), 4),
+        "max_deg": round(float(errors.max()), 4),
+    }
+    if fit["over_bound"]:
+        log.warning(
+            "%d of the %d postures the %s twin showed fit worse than %.1f degrees (up to %.1f); their images "
+            "show another posture (counted in metrics.json: twin_fit)",
+            fit["over_bound"],
+            len(errors),
+            twin,
+            bound,
+            fit["max_deg"],
+        )
+    return fit

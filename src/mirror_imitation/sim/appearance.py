@@ -21,6 +21,7 @@ COLORS: dict[str, tuple[float, float, float]] = {
     "yellow": (0.9, 0.78, 0.1),
     "black": (0.08, 0.08, 0.08),
     "white": (0.9, 0.9, 0.9),
+    "skin": (0.87, 0.66, 0.52),
 }
 """Named cover colours (RGB in [0, 1]) accepted by :func:`parse_color`."""
 

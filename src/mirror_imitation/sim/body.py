@@ -5,7 +5,8 @@ it. A body follows the :class:`Body` protocol (``posture``, ``set_posture``,
 ``render``, ``render_with_mask``, ``close``) and is built by name from :data:`BODIES` with
 :func:`make_body`; ``pybullet-icub`` (the iCub in headless PyBullet) is the
 first backend, ``mujoco-icub`` (the same URDF in MuJoCo; optional extra
-``mujoco``) the second. :func:`check_body` checks a backend against the contract, as
+``mujoco``) the second, ``mujoco-humanoid`` (a body of another shape, dm-control's
+CMU humanoid posed from the iCub's angles; optional extra ``humanoid``) the third. :func:`check_body` checks a backend against the contract, as
 Gymnasium's ``check_env`` does for environments. Smooth movement lives in
 :mod:`mirror_imitation.sim.motion`, not in the backends.
 """
@@ -71,6 +72,13 @@ BODIES.register(
     "mirror_imitation.sim.mujoco_icub:MujocoICub",
     accepts=Accepts(extra="mujoco"),
     doc="the iCub in MuJoCo, rendered offscreen (optional extra: pip install -e '.[mujoco]')",
+)
+BODIES.register(
+    "mujoco-humanoid",
+    "mirror_imitation.sim.mujoco_humanoid:MujocoHumanoid",
+    accepts=Accepts(extra="humanoid"),
+    doc="a human-shaped twin: dm-control's CMU humanoid in MuJoCo, its arms fitted to the iCub's "
+    "(optional extra: pip install -e '.[humanoid]')",
 )
 
 

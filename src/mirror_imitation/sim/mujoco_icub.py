@@ -39,7 +39,7 @@ import numpy as np
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE, as_posture
 from mirror_imitation.core.kinematics import urdf_path
 from mirror_imitation.sim.appearance import ICUB_RED, Appearance
-from mirror_imitation.sim.backdrop import default_wall, texture_file
+from mirror_imitation.sim.backdrop import Wall, default_wall, texture_file
 from mirror_imitation.sim.base import ClosesItself
 from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.painter import ScenePainter
@@ -55,13 +55,14 @@ WALL_GROUP = 2
 """The geom group of a scene's wall in the world."""
 
 
-def import_mujoco() -> Any:
-    """Import MuJoCo with ``MUJOCO_GL`` defaulting to ``egl``; a one-line error naming the extra if it is missing."""
+def import_mujoco(body: str = "mujoco-icub", extra: str = MUJOCO_EXTRA) -> Any:
+    """Import MuJoCo with ``MUJOCO_GL`` defaulting to ``egl``; a one-line error naming ``body`` and its
+    ``extra`` if it is missing."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import mujoco
     except ImportError as err:
-        raise ModuleNotFoundError(f"the mujoco-icub body needs MuJoCo: {MUJOCO_EXTRA}") from err
+        raise ModuleNotFoundError(f"the {body} body needs MuJoCo: {extra}") from err
     return mujoco
 
 
@@ -76,13 +77,13 @@ def mujoco_urdf_text() -> str:
     return text[:end] + _MUJOCO_ELEMENT + text[end:]
 
 
-def _with_wall(mujoco: Any, texture: np.ndarray) -> Any:
-    """The iCub model with the scene's wall behind it (see :mod:`mirror_imitation.sim.backdrop`), geom group 2."""
-    spec = mujoco.MjSpec.from_string(mujoco_urdf_text())
+def with_wall(mujoco: Any, spec: Any, texture: np.ndarray, wall: Wall | None = None) -> Any:
+    """The model of ``spec`` compiled with the scene's ``wall`` (default: the iCub's, see
+    :mod:`mirror_imitation.sim.backdrop`) behind the robot, geom group 2."""
     spec.add_texture(name="backdrop", type=mujoco.mjtTexture.mjTEXTURE_2D, file=str(texture_file(texture)))
     material = spec.add_material(name="backdrop", texrepeat=[1.0, 1.0], texuniform=False)
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "backdrop"
-    wall = default_wall()
+    wall = wall or default_wall()
     half = wall.side / 2
     quat = np.zeros(4)
     # turn the plane's normal (+z) towards the camera (-x), with the texture upright
@@ -126,6 +127,10 @@ def free_camera(mujoco: Any, camera: Camera) -> Any:
 class MujocoICub(ClosesItself):
     """One iCub in its own MuJoCo model and offscreen OpenGL context: a :class:`~mirror_imitation.sim.Body`.
 
+    Another MuJoCo body subclasses it and replaces the model (:meth:`_load_model`,
+    :meth:`_recolour`), the joints a posture sets (:meth:`_joint_addresses`,
+    :meth:`_joint_values`) and the camera it renders through (:meth:`_view_camera`).
+
     Example::
 
         robot = MujocoICub(Appearance(color=parse_color("blue")), Camera(mirror=True))
@@ -136,50 +141,77 @@ class MujocoICub(ClosesItself):
         ModuleNotFoundError: MuJoCo is not installed (the message names the extra).
     """
 
+    NAME = "mujoco-icub"
+    """The body's name in :data:`mirror_imitation.sim.BODIES`."""
+    EXTRA = MUJOCO_EXTRA
+    """How to install what the body needs."""
+
     def __init__(
         self, appearance: Appearance = Appearance(), camera: Camera = Camera(), scene: Scene | None = None
     ) -> None:
         if scene is not None and not (scene.lit_by_default and scene.shift == scene.roll == scene.zoom == 0.0):
             raise ValueError(
-                "mujoco-icub renders a scene's background, colour, noise and occlusion only; "
+                f"{self.NAME} renders a scene's background, colour, noise and occlusion only; "
                 "drop light, ambient, light_az, light_el, shadow, shift, roll and zoom or use --body pybullet-icub"
             )
-        mujoco = import_mujoco()
+        mujoco = import_mujoco(self.NAME, self.EXTRA)
         self._mj = mujoco
         self.appearance = appearance
         self.camera = camera
         self.scene = scene
-        self._painter = None if scene is None or scene.plain else ScenePainter(scene, camera, appearance.background)
+        view = self._view_camera(camera)
+        self._painter = None if scene is None or scene.plain else ScenePainter(scene, view, appearance.background)
         texture = None if self._painter is None else self._painter.wall_texture()
-        try:
-            model = (
-                mujoco.MjModel.from_xml_string(mujoco_urdf_text()) if texture is None else _with_wall(mujoco, texture)
-            )
-        except ValueError as err:
-            raise RuntimeError(f"MuJoCo cannot load the iCub URDF ({err}); reinstall icub-models==3.2.0") from err
+        model = self._load_model(texture)
         self._wall = texture is not None
-        red = np.all(np.abs(model.geom_rgba[:, :3] - np.array(ICUB_RED)) < 1e-3, axis=1)
-        model.geom_rgba[red, :3] = appearance.color
-        model.vis.global_.fovy = camera.fov_deg
+        self._recolour(model)
+        model.vis.global_.fovy = view.fov_deg
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, camera.size)
         model.vis.global_.offheight = max(model.vis.global_.offheight, camera.size)
         model.vis.quality.offsamples = 0  # no multisampling: edges do not blend with the black clear colour
         model.vis.headlight.ambient[:] = 0.35
         model.vis.headlight.diffuse[:] = 0.55
         self._model, self._data = model, mujoco.MjData(model)
-        missing = [n for n in JOINT_NAMES if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) < 0]
-        if missing:
-            raise RuntimeError(f"the iCub URDF lacks joints {missing}; is icub-models==3.2.0 installed?")
-        self._qpos = np.array([model.joint(n).qposadr[0] for n in JOINT_NAMES])
+        self._qpos = self._joint_addresses(model)
         self._option = mujoco.MjvOption()
         self._option.geomgroup[:] = 0
         self._option.geomgroup[VISUAL_GROUP] = 1
         self._option.geomgroup[WALL_GROUP] = 1
-        self._cam = free_camera(mujoco, camera)
+        self._cam = free_camera(mujoco, view)
         self._gl: Any = None
         self._open_gl()
         self._posture = REST_POSTURE.copy()
         self.set_posture(REST_POSTURE)
+
+    def _view_camera(self, camera: Camera) -> Camera:
+        """The camera the model is rendered through (the iCub's own: ``camera`` itself)."""
+        return camera
+
+    def _load_model(self, texture: np.ndarray | None) -> Any:
+        """The compiled model, with the scene's wall textured by ``texture`` if there is one."""
+        mujoco = self._mj
+        try:
+            if texture is None:
+                return mujoco.MjModel.from_xml_string(mujoco_urdf_text())
+            return with_wall(mujoco, mujoco.MjSpec.from_string(mujoco_urdf_text()), texture)
+        except ValueError as err:
+            raise RuntimeError(f"MuJoCo cannot load the iCub URDF ({err}); reinstall icub-models==3.2.0") from err
+
+    def _recolour(self, model: Any) -> None:
+        """Paint the cover parts (the geoms of the URDF's red material) ``appearance.color``."""
+        red = np.all(np.abs(model.geom_rgba[:, :3] - np.array(ICUB_RED)) < 1e-3, axis=1)
+        model.geom_rgba[red, :3] = self.appearance.color
+
+    def _joint_addresses(self, model: Any) -> np.ndarray:
+        """The ``qpos`` addresses :meth:`_joint_values` fills: the 10 paper joints."""
+        missing = [n for n in JOINT_NAMES if self._mj.mj_name2id(model, self._mj.mjtObj.mjOBJ_JOINT, n) < 0]
+        if missing:
+            raise RuntimeError(f"the iCub URDF lacks joints {missing}; is icub-models==3.2.0 installed?")
+        return np.array([model.joint(n).qposadr[0] for n in JOINT_NAMES])
+
+    def _joint_values(self, posture: np.ndarray) -> np.ndarray:
+        """The joint positions (radians) of a posture (degrees, clamped), at :meth:`_joint_addresses`."""
+        return np.deg2rad(posture)
 
     def _open_gl(self) -> None:
         mujoco, size = self._mj, self.camera.size
@@ -207,7 +239,7 @@ class MujocoICub(ClosesItself):
     def set_posture(self, posture: Sequence[float] | np.ndarray) -> np.ndarray:
         """Take ``posture`` at once (degrees, paper order), clamped into the paper's ranges; the posture taken."""
         p = as_posture(posture)
-        self._data.qpos[self._qpos] = np.deg2rad(p)
+        self._data.qpos[self._qpos] = self._joint_values(p)
         self._mj.mj_kinematics(self._model, self._data)
         self._posture = p
         return p.copy()

@@ -6,8 +6,9 @@ A command is a small JSON object with a ``cmd``:
   the twin's posture); a value outside the paper's range is clamped, and the answer names it;
 - ``{"cmd": "showcase", "index": i}``: one of the showcase postures (Fig. 2 of the paper);
 - ``{"cmd": "random"}``: a posture drawn uniformly in the paper's ranges (the wrists stay at 0);
-- ``{"cmd": "scene", "color": ..., "background": ..., "camera_offset": [x, y, z]}``: the twin's
-  look (any of the three; an offset beyond :data:`MAX_OFFSET_M` is clamped);
+- ``{"cmd": "scene", "color": ..., "background": ..., "camera_offset": [x, y, z], "body": ...}``:
+  the twin's look (any of the four; an offset beyond :data:`MAX_OFFSET_M` is clamped; ``body``
+  is the twin's body backend, e.g. ``mujoco-humanoid``: the learner keeps its own);
 - ``{"cmd": "release"}``: the twin goes back to the test postures.
 
 :func:`parse_command` turns the request body into a :class:`Command` or raises
@@ -123,8 +124,12 @@ def _scene(data: dict[str, Any]) -> Command:
         kept = [min(max(v, -MAX_OFFSET_M), MAX_OFFSET_M) for v in values]
         clamped += [axis for axis, v, k in zip("xyz", values, kept, strict=True) if v != k]
         changes["phase2.camera_offset"] = tuple(kept)
+    if "body" in data:
+        if not isinstance(data["body"], str) or not data["body"].strip() or len(data["body"]) > 100:
+            raise CommandError(400, "scene body must be the name of a body backend, e.g. mujoco-humanoid")
+        changes["body.twin"] = data["body"].strip()
     if not changes:
-        raise CommandError(400, "scene needs at least one of color, background, camera_offset")
+        raise CommandError(400, "scene needs at least one of color, background, camera_offset, body")
     return Command("scene", clamped=tuple(f"camera_offset.{a}" for a in clamped), scene=changes)
 
 

@@ -59,6 +59,7 @@ from mirror_imitation.apps.live.topics import (
 )
 from mirror_imitation.apps.live.why import explain
 from mirror_imitation.core.joints import JOINT_NAMES, MOVING_DOF, PAPER_RANGES_DEG, REST_POSTURE
+from mirror_imitation.sim import BODIES
 from mirror_imitation.sim.backdrop import PHOTOS
 
 log = logging.getLogger(__name__)
@@ -283,6 +284,8 @@ def _controls(dashboard: Dashboard) -> str:
             "mirror": bool(dashboard.session.pipe.config.phase1.mirror),
             "value_dim": int(dashboard.session.memory.value_dim),
             "photos": sorted(PHOTOS),
+            "bodies": BODIES.names(),
+            "twin_body": dashboard.session.pipe.config.body.twin_backend,
         }
     ).replace("<", "\\u003c")
 

@@ -28,6 +28,7 @@ from mirror_imitation.apps.live.commands import Command, CommandError
 from mirror_imitation.apps.live.messages import BodyView, Goal
 from mirror_imitation.apps.live.topics import TWIN, USER_TWIN
 from mirror_imitation.experiment.pipeline import Pipeline
+from mirror_imitation.sim import make_body
 from mirror_imitation.sim.backdrop import background_kind
 
 log = logging.getLogger(__name__)
@@ -53,7 +54,9 @@ class TwinLook:
         from mirror_imitation.apps.live.render import RenderProcess
 
         try:
-            proc = RenderProcess(pipe.config.body.backend, body.appearance, body.camera, getattr(body, "scene", None))
+            proc = RenderProcess(
+                pipe.config.body.twin_backend, body.appearance, body.camera, getattr(body, "scene", None)
+            )
         except BaseException:
             body.close()
             raise
@@ -78,14 +81,17 @@ class TwinLook:
         """Refuse look ``changes`` (phase-2 config fields) the twin cannot take, before anything changes.
 
         Raises:
-            CommandError: an invalid colour or offset, or a background that names a file (the page reads no files).
+            CommandError: an invalid colour, offset or body, a body whose extra is not installed, or a
+                background that names a file (the page reads no files).
         """
         background = changes.get("phase2.background")
         try:
             if background is not None and background_kind(background) == "file":
                 raise ValueError(f"background {background!r}: the page may choose a colour or a photo, not a file")
-            self.pipe.config.override(dict(changes))
-        except ValueError as err:
+            config = self.pipe.config.override(dict(changes))
+            if config.body.twin_backend != self.pipe.config.body.twin_backend:
+                make_body(config.body.twin_backend).close()  # a missing extra is named now, not mid-run
+        except (ValueError, ModuleNotFoundError) as err:
             raise CommandError(400, str(err)) from None
 
     def change(self, changes: Mapping[str, Any]) -> None:
