@@ -56,6 +56,7 @@ def test_a_flat_version_1_config_still_loads() -> None:
         "scene",
         "twin_scene",
         "focus",
+        "twin_body",
     }
     assert set(FIELDS) == set(old) - {"preset", "package_version"} | later
     assert c.phase1.scene == c.phase2.scene == "clean"  # version 1 knew no scenes

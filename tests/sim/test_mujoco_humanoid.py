@@ -207,3 +207,27 @@ def test_the_camera_frames_it_as_the_icub_is_framed() -> None:
         finally:
             body.close()
     assert 0.7 < shares["mujoco-humanoid"] / shares["pybullet-icub"] < 1.3
+
+
+@needs_humanoid
+def test_a_photo_wall_stands_behind_it_as_behind_the_icub_in_its_own_colours() -> None:
+    """The wall is moved and scaled with the camera, so both bodies see the same photo; recolouring the
+    humanoid leaves the wall alone."""
+    from mirror_imitation.sim.scene import look, parse_scene
+
+    appearance, scene = look(parse_scene("clean:background=brick"), color="blue")
+    images, masks = [], []
+    for name in ("mujoco-icub", "mujoco-humanoid"):
+        body = make_body(name, appearance, Camera(), scene)
+        try:
+            body.set_posture(ARMS_DOWN)
+            image, mask = body.render_with_mask()
+        finally:
+            body.close()
+        images.append(image.astype(np.int16))
+        masks.append(mask)
+    wall = ~(masks[0] | masks[1])
+    assert wall.mean() > 0.6
+    assert np.abs(images[0][wall] - images[1][wall]).mean() < 12  # the same bricks, not tinted blue
+    blue_body = images[1][masks[1]].mean(axis=0)
+    assert blue_body[2] > blue_body[0] + 40

@@ -55,6 +55,8 @@ SKIN = COLORS["skin"]
 """The humanoid's own colour (shown when the appearance asks for the robot's own red)."""
 TO_ROOT_FRAME = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 """The model's frame (x left, y up, z forward) turned into the iCub's root frame (-y left, z up, -x forward)."""
+MATERIAL = "self"
+"""The model's one material, of every part of the body."""
 ARM_JOINTS = ("humerusrz", "humerusry", "humerusrx", "radiusrx")
 """The joints of one arm the fit sets, after the side's letter (``r``, ``l``)."""
 
@@ -215,7 +217,7 @@ class MujocoHumanoid(MujocoICub):
 
     def _recolour(self, model: Any) -> None:
         colour = SKIN if np.allclose(self.appearance.color, ICUB_RED) else self.appearance.color
-        model.mat_rgba[:, :3] = colour
+        model.mat_rgba[model.material(MATERIAL).id, :3] = colour
 
     def _joint_addresses(self, model: Any) -> np.ndarray:
         return np.array([model.joint(side + name).qposadr[0] for side in "rl" for name in ARM_JOINTS])

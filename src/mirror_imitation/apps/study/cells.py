@@ -29,7 +29,7 @@ from mirror_imitation.experiment.keycache import (
 from mirror_imitation.experiment.phase1 import Phase1Recorder, replay
 from mirror_imitation.experiment.phase2 import answer
 from mirror_imitation.experiment.pipeline import for_phase2, load_codec, load_test_sets, make_memory
-from mirror_imitation.experiment.results import RunResult, make_result
+from mirror_imitation.experiment.results import RunResult, make_result, twin_fit
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.perception.focused import focused_name
 from mirror_imitation.posture.codec import PostureCodec
@@ -104,7 +104,8 @@ def replay_cell(
     keep = twin.keep or {}
     imitations = {key: answer(twin.keys[key], reader, codec, keep.get(key)) for key in sets}
     seconds = time.perf_counter() - t2
-    return make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated)
+    fit = twin_fit(config.body.backend, config.body.twin_backend, [ts.shown for _, ts in sets.items()])
+    return make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated, fit)
 
 
 def run_cells(cells: list[tuple[str, dict[str, Any]]], stream_frames: int, key_dim: int | None = None) -> list[Any]:
