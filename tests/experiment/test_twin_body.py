@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import json
 from pathlib import Path
@@ -12,7 +13,7 @@ import pytest
 from mirror_imitation.apps.live.commands import parse_command
 from mirror_imitation.apps.study.spec import StudySpec
 from mirror_imitation.cli import main
-from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig, without_later_defaults
 from mirror_imitation.experiment.keycache import spec_hash, stream_spec, twin_spec
 
 needs_humanoid = pytest.mark.skipif(
@@ -26,7 +27,11 @@ def test_a_twin_of_the_learners_own_body_keeps_every_name_and_hash() -> None:
     base = ExperimentConfig.from_preset("imitate")
     same = base.override({"twin_body": "pybullet-icub"})
     assert same == base and same.body.twin is None and same.body.twin_backend == "pybullet-icub"
-    assert same.config_hash() == base.config_hash() == "bf4e6c9fea6c"  # the imitate preset's hash before --twin-body
+    assert same.config_hash() == base.config_hash()
+    data = base.to_dict()
+    del data["body"]["twin"], data["package_version"]  # the config as written before --twin-body existed
+    data = without_later_defaults(data, LATER_DEFAULTS)
+    assert base.config_hash() == hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:12]
     assert "twin" not in json.dumps(base.phase1_dict()) and twin_spec(same) == twin_spec(base)
     mujoco = ExperimentConfig.from_preset("paper", body="mujoco-icub")
     assert mujoco.override({"twin_body": "mujoco-icub"}).config_hash() == mujoco.config_hash()

@@ -378,11 +378,9 @@ class Pipeline:
         phase2_s: float,
         calibrated: float | None = None,
     ) -> RunResult:
-        """The typed result of a run (``calibrated``: the scale self-calibration chose; a twin of
-        another shape adds how it fitted the postures it showed)."""
-        body, sets = self.config.body, self.test_sets
+        """The typed result of a run (``calibrated``: the scale self-calibration chose; with a twin of another shape its fit)."""
+        body, sets, hashed = self.config.body, self.test_sets, self.config.config_hash()
         fit = twin_fit(body.backend, body.twin_backend, [ts.shown for _, ts in sets.items()])
-        hashed = self.config.config_hash()
         return make_result(sets, imitations, memory, self.codec, record, phase2_s, hashed, calibrated, fit)
 
 
