@@ -14,7 +14,7 @@ from mirror_imitation.apps.live.commands import parse_command
 from mirror_imitation.apps.study.spec import StudySpec
 from mirror_imitation.cli import main
 from mirror_imitation.experiment.config import LATER_DEFAULTS, ExperimentConfig, without_later_defaults
-from mirror_imitation.experiment.keycache import spec_hash, stream_spec, twin_spec
+from mirror_imitation.experiment.config.identity import spec_hash, stream_spec, twin_spec
 
 needs_humanoid = pytest.mark.skipif(
     importlib.util.find_spec("mujoco") is None or importlib.util.find_spec("dm_control") is None,
@@ -84,3 +84,56 @@ def test_a_run_with_a_humanoid_twin_reports_its_fit(tmp_path: Path, capsys) -> N
     assert metrics["errors_heldout_percent"] != mine["errors_heldout_percent"]  # another twin's images
     config = json.loads((out / "config.json").read_text())
     assert config["body"] == {"backend": "pybullet-icub", "twin": "mujoco-humanoid"}
+
+
+@needs_humanoid
+def test_the_dashboards_twin_takes_another_body_and_a_missing_extra_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.metadata
+
+    from mirror_imitation.apps.live.commands import CommandError
+    from mirror_imitation.apps.live.user import TwinLook
+    from mirror_imitation.experiment.pipeline import build
+    from mirror_imitation.sim.mujoco_humanoid import MujocoHumanoid
+
+    pipe = build(ExperimentConfig.from_preset("paper", encoder="pixels:8", n_test=2, dataset_n=240))
+    look = TwinLook(pipe, process=False)
+    try:
+        assert not isinstance(look.body, MujocoHumanoid)
+        with pytest.raises(CommandError, match="unknown twin_body backend 'nobody'"):
+            look.check({"body.twin": "nobody"})
+        look.check({"body.twin": "mujoco-humanoid"})
+        look.change({"body.twin": "mujoco-humanoid"})
+        assert isinstance(look.body, MujocoHumanoid) and look.render(np.zeros(10)).shape == (224, 224, 3)
+        look.change({"body.twin": "pybullet-icub"})
+        real = importlib.metadata.distribution
+
+        def distribution(name: str) -> importlib.metadata.Distribution:
+            if name == "dm-control":
+                raise importlib.metadata.PackageNotFoundError(name)
+            return real(name)
+
+        monkeypatch.setattr(importlib.metadata, "distribution", distribution)
+        with pytest.raises(CommandError, match=r"\.\[humanoid\]"):
+            look.check({"body.twin": "mujoco-humanoid"})
+    finally:
+        look.close()
+
+
+def test_a_run_whose_twin_body_lacks_its_extra_is_one_error_line_naming_it(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys
+) -> None:
+    import importlib.metadata
+
+    real = importlib.metadata.distribution
+
+    def distribution(name: str) -> importlib.metadata.Distribution:
+        if name == "dm-control":
+            raise importlib.metadata.PackageNotFoundError(name)
+        return real(name)
+
+    monkeypatch.setattr(importlib.metadata, "distribution", distribution)  # as if dm-control were not installed
+    assert main(["run", "--twin-body", "mujoco-humanoid", "--out", str(tmp_path / "r"), *TINY]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()  # "results: FOLDER" first, as every run says
+    errors = [line for line in lines if line.startswith("error:")]
+    assert errors == [lines[-1]] and errors[0].startswith("error: the mujoco-humanoid body needs")
+    assert ".[humanoid]" in errors[0] and not any("Traceback" in line for line in lines)
