@@ -1,4 +1,4 @@
-"""The tool commands: ``render``, ``dataset``, ``train-vae``, ``encode`` and ``bench``.
+"""The tool commands: ``render``, ``dataset``, ``train-vae``, ``encode``, ``bench`` and ``export``.
 
 Every option is a knob: of a command's own settings here (:class:`RenderOptions`,
 :class:`DatasetOptions`, :class:`TrainVaeFiles`, :class:`EncodeOptions`, :class:`BenchFile`),
@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mirror_imitation import fileio
 from mirror_imitation.cli.options import add_options, build_from
 from mirror_imitation.experiment.config import BodyConfig, PerceptionConfig, Phase2Config
 from mirror_imitation.knobs import default_of, knob, parse_floats3
@@ -139,6 +140,7 @@ def _cmd_render(args: argparse.Namespace) -> None:
         raise ValueError(f"--out {out} is a folder; name an image file such as {out / 'robot.png'}")
     if out.suffix.lower() not in IMAGE_FORMATS:
         raise ValueError(f"--out {out}: name the image file with one of {', '.join(sorted(IMAGE_FORMATS))}")
+    fileio.check_out_file(out, "--out")
     posture = parse_posture(options.posture)
     robot = make_body(options.body, appearance, Camera(offset=options.camera_offset, mirror=options.mirror), scene)
     try:
@@ -226,14 +228,47 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     from mirror_imitation.apps.bench import run_bench, table, write_bench
     from mirror_imitation.apps.bench_config import BenchConfig
 
-    out = Path(build_from(args, BenchFile, "bench").out)
-    if out.is_dir():
-        raise ValueError(f"--out {out} is a folder; name a .json file")
+    out = fileio.check_out_file(build_from(args, BenchFile, "bench").out, "--out")  # before the bench, not after
     config = build_from(args, BenchConfig, "bench")
     result = run_bench(config, log=None if args.quiet else lambda msg: print(msg, file=sys.stderr))
     write_bench(result, out)
     print(table(result))
     print(f"wrote {out}")
+
+
+def _cmd_export(args: argparse.Namespace) -> None:
+    """Export a run folder and print what was written."""
+    from mirror_imitation.apps.export import export_lerobot
+
+    options: ExportOptions = build_from(args, ExportOptions, "export")
+    report = export_lerobot(options.run_dir, options.lerobot, fps=options.fps)
+    if not args.quiet:
+        for line in report.checked:
+            print(f"checked: {line}", file=sys.stderr)
+    print(report.line())
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """What ``export`` reads and where it writes the LeRobot datasets."""
+
+    run_dir: str = field(
+        default="",
+        metadata=knob("run_dir", help="a finished run folder (mirror-imitation run --out RUN_DIR)", metavar="RUN_DIR"),
+    )
+    lerobot: str = field(
+        default="",
+        metadata=knob(
+            "--lerobot",
+            help="a new folder: OUT/mirror (phase 1) and OUT/twin (phase 2), each a LeRobot v3.0 dataset",
+            metavar="OUT",
+            required=True,
+        ),
+    )
+    fps: int = field(
+        default=10,  # apps.export.DEFAULT_FPS (not imported here: the parser stays light)
+        metadata=knob("--fps", help="frames per second of the datasets", option_default=True),
+    )
 
 
 def add_commands(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -270,3 +305,11 @@ def add_commands(sub: argparse._SubParsersAction, parents: list[argparse.Argumen
     add_options(p, BenchFile, "bench")
     add_options(p, BenchConfig, "bench")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser(
+        "export",
+        parents=parents,
+        help="write a finished run as LeRobot v3.0 datasets (frames rendered again; needs the export extra)",
+    )
+    add_options(p, ExportOptions, "export")
+    p.set_defaults(func=_cmd_export)
