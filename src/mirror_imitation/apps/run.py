@@ -184,9 +184,9 @@ def _run(
     cached_twin = cache and rerun is None and pipe.cached_twin_keys() is not None  # a Rerun log draws the twin
     twin = None if cached_twin else pipe.twin()  # built now: it checks the simulator's cache before phase 1
     if not isinstance(render_workers, int):
-        for body in (learner, twin):
+        for body, backend in ((learner, config.body.backend), (twin, config.body.twin_backend)):
             if body is not None:
-                render_workers.view_of(body)  # the workers build their bodies while this process goes on
+                render_workers.view_of(body, backend)  # the workers build their bodies while this process goes on
     try:
         saved = _load_phase1(out, config, pipe) if resume else None
         sinks: list[RunSink] = [ProgressBars(progress), RunFolder(out, pipe, learner), Figures(out, pipe), Metrics(out)]

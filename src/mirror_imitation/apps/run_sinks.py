@@ -157,7 +157,9 @@ class Figures(RunSink):
         show = sets["showcase"]
         main = sets[sets.main]
         first = slice(0, 8)
-        with PostureRenderer(config.body.backend) as render:
+        twin_body = config.body.twin_backend
+        with PostureRenderer(config.body.backend) as render, PostureRenderer(twin_body) as twin_render:
+            twin = None if twin_body == config.body.backend else twin_render
             plot_imitations(
                 show.shown,
                 imitations["showcase"].taken,
@@ -167,6 +169,7 @@ class Figures(RunSink):
                 mirror=config.phase1.mirror,
                 body=config.body.backend,
                 render=render,
+                twin_render=twin,
             )
             plot_imitations(
                 main.shown[first],
@@ -179,6 +182,7 @@ class Figures(RunSink):
                 title=f"The first {len(main.shown[first])} {main.name} postures",
                 raw=None if main.raw is None else main.raw[first],
                 render=render,
+                twin_render=twin,
             )
         target_latents = self.pipe.codec.encode(main.target)
         plot_phase2_latents(memory.values, target_latents, imitations[sets.main].answers, out / "phase2_latents.png")

@@ -23,7 +23,7 @@ from mirror_imitation.experiment.keycache import TwinRecording
 from mirror_imitation.experiment.parts import phase2_memory
 from mirror_imitation.experiment.phase1 import Phase1Event, Phase1Record, Sink
 from mirror_imitation.experiment.phase2 import Imitation, answer
-from mirror_imitation.experiment.results import RunResult, make_result
+from mirror_imitation.experiment.results import RunResult, make_result, twin_fit
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.posture.codec import PostureCodec
 
@@ -118,7 +118,8 @@ def run_loop(
 
         imitations = imitate(twin(progress), reader, codec, sets, imitator)
         seconds = time.perf_counter() - t0
-        result = make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated)
+        fit = twin_fit(config.body.backend, config.body.twin_backend, [ts.shown for _, ts in sets.items()])
+        result = make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated, fit)
         if environment is not None:
             result = replace(result, environment=environment)
         for sink in sinks:

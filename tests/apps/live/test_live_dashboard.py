@@ -16,7 +16,11 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE
+from mirror_imitation.experiment.tracking import line_fit
 
 pytestmark = pytest.mark.e2e
 
@@ -69,6 +73,17 @@ def _serve(tmp_path, extra: list[str]):
 def served(tmp_path):
     extra = ["--encoder", "pixels:16", "--t", "60", "--n-test", "2", "--no-showcase", "--joint-speed", "60"]
     yield from _serve(tmp_path, [*extra, "--hold", "0.5"])
+
+
+@pytest.fixture
+def followable(tmp_path):
+    """The dashboard's phase 2 from the memory of a batch run of the ``imitate`` preset (t = 200): the same
+    image gives the same answer in both paths, so what the imitator answers is the batch run's."""
+    batch = tmp_path / "batch"
+    argv = [sys.executable, "-m", "mirror_imitation.cli", "run", "--preset", "imitate", "--n-test", "2"]
+    subprocess.run([*argv, "--out", str(batch), "--no-progress", "-q"], check=True, timeout=900)
+    extra = ["--preset", "imitate", "--memory", str(batch / "memory.npz"), "--n-test", "50", "--no-showcase"]
+    yield from _serve(tmp_path, [*extra, "--joint-speed", "90", "--hold", "2"])
 
 
 @pytest.fixture
@@ -140,6 +155,35 @@ def _post(url: str, body: bytes, headers: dict[str, str]) -> tuple[int, str]:
 
 def _posture(page, robot: str) -> list[float]:
     return json.loads(page.evaluate(f"document.body.dataset.{robot}"))
+
+
+L_ELBOW = 8
+"""The imitator's left elbow: with the mirror it imitates the twin's right elbow (index 3)."""
+REST = dict(zip(JOINT_NAMES, REST_POSTURE.tolist(), strict=True))
+
+
+def _settled(page, degrees: dict[str, float], joint: int = L_ELBOW, still_s: float = 1.5) -> float:
+    """Set the twin's joints from the page; the imitator's ``joint`` once it has held still for ``still_s``.
+
+    Under load a frame of the twin's new posture takes a while to reach the imitator's goal, so after the
+    twin arrived the imitator gets 2 s before its stillness counts (and at most 45 s in all).
+    """
+    page.evaluate(f"send({{cmd: 'joints', degrees: {json.dumps(degrees)}}})")
+    checks = " && ".join(
+        f"Math.abs(JSON.parse(document.body.dataset.twin)[{JOINT_NAMES.index(n)}] - {v}) < 0.5"
+        for n, v in degrees.items()
+    )
+    page.wait_for_function(checks, timeout=30_000)
+    page.wait_for_timeout(2000)
+    last, since, deadline = None, time.monotonic(), time.monotonic() + 45
+    while time.monotonic() < deadline:
+        now = _posture(page, "imitator")[joint]
+        if last is None or abs(now - last) > 0.2:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since >= still_s:
+            break
+        page.wait_for_timeout(200)
+    return float(last)
 
 
 def test_the_user_drives_the_twin_and_sees_why_the_imitator_answers(drivable, tmp_path) -> None:
@@ -225,3 +269,23 @@ def test_the_user_drives_the_twin_and_sees_why_the_imitator_answers(drivable, tm
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["live"]["status"] == "done" and metrics["live"]["complete"] and metrics["n_postures"] == 4
     assert (out / "thumbnails.npz").is_file()
+
+
+def test_the_imitator_follows_an_elbow_dragged_on_the_page(followable) -> None:
+    from playwright.sync_api import sync_playwright
+
+    proc, url, out = followable
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        page = browser.new_page(viewport={"width": 1280, "height": 1400})
+        page.goto(url)
+        page.wait_for_function("!document.getElementById('drive').disabled", timeout=90_000)
+        page.wait_for_function("document.body.dataset.imitator !== undefined", timeout=30_000)
+        # From rest, the twin's right elbow to three settings: the imitator's left elbow (a mirror) follows.
+        _settled(page, REST)
+        elbows = [30.0, 70.0, 105.0]
+        followed = [_settled(page, {"r_elbow": v}) for v in elbows]
+        slope, _ = line_fit(np.array(elbows), np.array(followed))
+        assert bool(np.all(np.diff(followed) > 0)) or slope > 0.5, (elbows, followed, slope)
+        assert page.inner_text("#errors") == ""
+        browser.close()

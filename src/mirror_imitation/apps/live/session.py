@@ -317,9 +317,9 @@ class LiveSession:
 
 
 def load_memory(path: str | Path, pipe: Pipeline) -> AssociativeMemory:
-    """A saved memory for phase 2, checked against the encoder (key dimension and name) and the posture model
-    (its values' dimension, and values it decodes to finite postures)."""
-    memory = AssociativeMemory.load(path, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.encoder.name)
+    """A saved memory for phase 2, checked against the keys (dimension, and the encoder's name with the focus)
+    and the posture model (its values' dimension, and values it decodes to finite postures)."""
+    memory = AssociativeMemory.load(path, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.key_name)
     if len(memory) == 0:
         raise ValueError(f"{path} holds no pairs; phase 2 needs a memory that phase 1 filled")
     if memory.value_dim != pipe.codec.latent_dim:

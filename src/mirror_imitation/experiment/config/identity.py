@@ -85,6 +85,7 @@ def phase1_dict(config: Sectioned) -> dict[str, Any]:
     Later knobs at their defaults and a clean scene are left out, as in :func:`config_hash`.
     """
     data = without_later_defaults(config_to_dict(config), later_defaults(config.section_types()))
+    data["body"].pop("twin", None)  # the twin's body is seen in phase 2 only
     return {name: data[name] for name in PHASE1_SECTIONS}
 
 
@@ -169,7 +170,7 @@ def twin_spec(config: Sectioned) -> dict[str, Any]:
         "kind": "twin",
         "format": RECORDING_FORMAT,
         "package": __version__,
-        "body": config.body.backend,
+        "body": config.body.twin_backend,
         **_keys(config),
         "posture": _section(config, "posture"),
         "mirror": config.phase1.mirror,
