@@ -164,7 +164,7 @@ class RenderWorkers:
         key = pickle.dumps((appearance, camera, scene) if backend is None else (appearance, camera, scene, backend))
         if key not in self._views:
             self._views[key] = len(self._views)
-            for i in range(len(self._conns)):
+            for i in range(len(self._children)):
                 self._send(i, ("view", self._views[key], appearance, camera, scene, backend), "built")
         return self._views[key]
 

@@ -33,7 +33,7 @@ from mirror_imitation.experiment.parts import (
 )
 from mirror_imitation.experiment.phase1 import Phase1Record, Sink, observe_in, record_frames, run_phase1
 from mirror_imitation.experiment.phase2 import Imitation, twin_sets_kept
-from mirror_imitation.experiment.results import RunResult, make_result
+from mirror_imitation.experiment.results import RunResult, make_result, twin_fit
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.perception.focus import FittedFocus, FocusSpec, fit_focus, parse_focus, reference_of
