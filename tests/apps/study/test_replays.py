@@ -14,6 +14,7 @@ from mirror_imitation.apps.study.runner import run_study
 from mirror_imitation.apps.study.spec import StudySpec
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.keycache import load_stream, load_twin, stream_path, twin_path
+from mirror_imitation.experiment.recordfiles import write_recording
 from mirror_imitation.fileio import CACHE_ENV, cache_dir
 
 pytestmark = pytest.mark.e2e
@@ -24,10 +25,12 @@ KEY_DIM = 192  # pixels:8: 8 x 8 pixels x 3 colours
 
 
 def _rewrite(path: Path, change) -> None:
+    """Change a recording's arrays and write it back whole, with the digest of its new content (so what is
+    caught is the change itself, not the digest: an edit without it is damage, tests/experiment/test_recordfiles.py)."""
     with np.load(path, allow_pickle=False) as z:
-        arrays = {k: np.array(z[k]) for k in z.files}
+        arrays = {k: np.array(z[k]) for k in z.files if k != "digest"}
     change(arrays)
-    np.savez(path, **arrays)
+    assert write_recording(path, **arrays)
 
 
 @pytest.fixture(scope="module")
