@@ -151,7 +151,8 @@ def _controls_of(page: str) -> str:
 
 
 def _fake_dashboard() -> Any:
-    config = SimpleNamespace(phase1=SimpleNamespace(mirror=True))
+    """A dashboard's state without a session running: the real config of the paper preset, no agents."""
+    config = ExperimentConfig.from_preset("paper")
     session = SimpleNamespace(pipe=SimpleNamespace(config=config), memory=SimpleNamespace(value_dim=2))
     return SimpleNamespace(token="t", showcase=[], session=session, closing=False, message=lambda cursor: {"n": 1})
 
