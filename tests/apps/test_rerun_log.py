@@ -54,7 +54,14 @@ def test_a_small_run_writes_a_recording_the_rerun_sdk_reads_back(tmp_path) -> No
     frames, shown = metrics["frames"], 8 + 2
     assert rows["/mirror/image"] == frames and rows["/memory/pairs"] == frames
     assert all(rows[f"/learner/joints/{j}"] == frames for j in JOINT_NAMES)
-    for entity in ("/twin/image", "/imitator/image", "/imitation/nmae", "/imitator/answer/0", "/imitator/answer/1"):
+    for entity in (
+        "/twin/image",
+        "/imitator/image",
+        "/imitation/nmae",
+        "/imitator/answer/0",
+        "/imitator/answer/1",
+        "/imitator/why/weights",
+    ):
         assert rows[entity] == shown, entity
     assert all(rows[f"/{robot}/joints/{j}"] == shown for robot in ("twin", "imitator") for j in JOINT_NAMES)
     # the three 3-D bodies: the URDF logged once each, a transform of every named joint per step

@@ -90,6 +90,8 @@ class Shown:
     target: np.ndarray
     taken: np.ndarray
     answers: np.ndarray
+    weights: np.ndarray | None = None
+    """Why each answer: the memory's attention weights over its stored pairs (N, t), when known."""
 
 
 @dataclass(frozen=True)
@@ -127,6 +129,9 @@ class _Log:
     def joints(self, entity: str, posture: np.ndarray) -> None:
         for name, angle in zip(JOINT_NAMES, np.asarray(posture, dtype=np.float64), strict=True):
             self.scalar(f"{entity}/{name}", angle)
+
+    def bars(self, entity: str, values: np.ndarray) -> None:
+        self.stream.log(entity, self.rr.BarChart(np.asarray(values, dtype=np.float64)))
 
     def vector(self, entity: str, values: Iterable[float]) -> None:
         for i, value in enumerate(values):
@@ -209,6 +214,9 @@ def _phase2(log: _Log, learner: Body, twin: Body | None, shown: list[Shown]) -> 
             log.joints("imitator/joints", taken)
             log.bodies.pose("imitator", taken)
             log.vector("imitator/answer", np.nan_to_num(part.answers[i]))
+            if part.weights is not None:
+                log.bars("imitator/why/weights", part.weights[i])
+                log.scalar("imitator/why/top_pair", float(np.argmax(part.weights[i])))
             log.scalar("imitation/nmae", errors[i])
 
 
@@ -221,12 +229,15 @@ def _trace(log: _Log, trace: Trace) -> None:
         log.scalar("clock/nmae", error)
 
 
-def shown_of(sets: Any, imitations: dict[str, Any]) -> list[Shown]:
-    """The :class:`Shown` parts of a run from its test sets and imitations (by test-set key, showcase first)."""
+def shown_of(sets: Any, imitations: dict[str, Any], memory: Any = None) -> list[Shown]:
+    """The :class:`Shown` parts of a run from its test sets and imitations (by test-set key, showcase first);
+    with the ``memory`` and the keys it was asked (``Imitation.queries``), each answer's why-weights too."""
     out = []
     for key, ts in sets.items():
         if key in imitations:
             imitation = imitations[key]
             n = len(imitation.taken)
-            out.append(Shown(key, ts.shown[:n], ts.target[:n], imitation.taken, imitation.answers))
+            queries = getattr(imitation, "queries", None)
+            weights = None if memory is None or queries is None or not len(queries) else memory.query(queries)[1]
+            out.append(Shown(key, ts.shown[:n], ts.target[:n], imitation.taken, imitation.answers, weights))
     return out

@@ -200,6 +200,6 @@ class RerunLog(RunSink):
         """Write the log."""
         from mirror_imitation.apps.rerun_log import shown_of, write_rerun_log
 
-        shown = shown_of(self.pipe.test_sets, imitations)
+        shown = shown_of(self.pipe.test_sets, imitations, memory)
         if write_rerun_log(self.path, learner=self.learner, twin=self.twin, record=record, shown=shown) is not None:
             log.info("Rerun recording: %s (open it with: rerun %s)", self.path, self.path)

@@ -155,6 +155,7 @@ def test_a_live_run_writes_a_rerun_recording(tmp_path) -> None:
     assert rows["/mirror/image"] == report.metrics["frames"]
     assert rows["/twin/image"] == rows["/imitation/nmae"] == report.metrics["n_postures"]
     assert rows["/clock/nmae"] == rows["/clock/imitator/r_elbow"] == samples > 10
+    assert rows["/imitator/why/weights"] == rows["/imitator/why/top_pair"] == report.metrics["n_postures"]
 
 
 @pytest.mark.parametrize("preset", ["best", "imitate"])

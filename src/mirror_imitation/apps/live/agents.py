@@ -17,7 +17,7 @@ same kinds of agents:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -110,6 +110,8 @@ class AssociationAgent(Agent):
 
     def __init__(self, step: Phase1Step, codec: PostureCodec, max_frames: int, cost: float) -> None:
         self.phase1 = step
+        self.last_key: np.ndarray | None = None
+        """The key of the latest phase-2 answer (for the why-weights of what the imitator took)."""
         self.codec = codec
         self.max_frames = max_frames
         self.cost = cost
@@ -135,6 +137,7 @@ class AssociationAgent(Agent):
         if percept.frame.source == MIRROR_FRAME:
             return None
         answer, _ = self.phase1.memory.query(percept.key)
+        self.last_key = np.asarray(percept.key)
         goal = Goal.to(
             self.codec.decode(answer), latent=answer, frame_time=percept.frame.time, frame_index=percept.frame.index
         )
@@ -241,9 +244,18 @@ class TwinDriver(Agent):
     writes = frozenset({PHASE2_ERROR, TWIN.goal, PHASE2_RESULT, TWIN_DONE})
 
     def __init__(
-        self, shows: list[Shown], hold_s: float, period: float, mirror: bool, value_dim: int, user: bool = False
+        self,
+        shows: list[Shown],
+        hold_s: float,
+        period: float,
+        mirror: bool,
+        value_dim: int,
+        user: bool = False,
+        key_of_answer: Callable[[], np.ndarray | None] | None = None,
     ) -> None:
         self.shows = shows
+        self.key_of_answer = key_of_answer
+        self.keys: list[np.ndarray | None] = []
         self.value_dim = value_dim
         self.user = user
         if user:
@@ -293,6 +305,7 @@ class TwinDriver(Agent):
         answer = board.value(ANSWER)
         self.taken.append(learner.posture.copy())
         self.answers.append(np.full(self.value_dim, np.nan) if answer is None else np.asarray(answer))
+        self.keys.append(None if self.key_of_answer is None or answer is None else self.key_of_answer())
         error = float(nmae_per_posture(learner.posture, show.target)[0])
         out[PHASE2_RESULT] = {"set": show.set_key, "index": show.index, "nmae": error, "done": self.i + 1}
         self.i += 1

@@ -188,7 +188,7 @@ def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> None:
         learner=session.learner,
         twin=None if session.twin is None else session.twin.body,
         record=outcome.record,
-        shown=shown_of(outcome.sets, outcome.imitations),
+        shown=shown_of(outcome.sets, outcome.imitations, outcome.memory),
         trace=Trace(outcome.trace_t, outcome.trace_target, outcome.trace_imitator),
         application="mirror-imitation-live",
     )

@@ -93,6 +93,7 @@ class LiveSession:
             p1.mirror,
             pipe.codec.latent_dim,
             user=self.user is not None,
+            key_of_answer=lambda: self.association.last_key,
         )
         if live.game and source is None:
             raise ValueError("the game needs a person to watch: give --source webcam[:N] or --source video FILE")
@@ -278,8 +279,11 @@ class LiveSession:
         for key, ts in self.sets.items():
             n = max(0, min(len(ts.shown), done - start))
             if n:
+                keys = self.driver.keys[start : start + n]
                 imitations[key] = Imitation(
-                    np.stack(self.driver.answers[start : start + n]), np.stack(self.driver.taken[start : start + n])
+                    np.stack(self.driver.answers[start : start + n]),
+                    np.stack(self.driver.taken[start : start + n]),
+                    queries=np.stack(keys) if keys and all(k is not None for k in keys) else None,
                 )
             start += len(ts.shown)
         phase2_goals = [e.value for e in goals if e.name == LEARNER.goal and e.value.frame_index is not None]
