@@ -173,6 +173,11 @@ def test_the_frame_cap_bounds_the_finest_step(tmp_path: Path, capsys, postures: 
     [
         (["--pooling", "grid:0"], "grid:G"),
         (["--encoder", "dinov2-vits14", "--pooling", "grid:100"], "grid:100 asks for more cells"),
+        (["--encoder", "dinov2-vits14", "--pooling", "bodygrid:0"], r"bodygrid:G \(e\.g\. bodygrid:2\)"),
+        (["--encoder", "dinov2-vits14", "--pooling", "bodygrid:x"], r"bodygrid:G .*got bodygrid:x"),
+        (["--encoder", "dinov2-vits14", "--pooling", "body:3"], r"'body' takes no ':arg'"),
+        (["--encoder", "dinov2-vits14", "--pooling", "bodygrid:17"], "bodygrid:17 asks for more cells.*G <= 16"),
+        (["--pooling", "body"], r"'pixels' has no token pooling 'body'"),
         (["--t", "6000"], r"--max-frames"),
         (["--t", "1000000"], r"--t.*at most"),
         (["--body", "nope"], "unknown body backend"),

@@ -31,9 +31,12 @@ def test_every_rule_conforms(name: str) -> None:
 
 @pytest.mark.parametrize("name", POOLINGS.names())
 def test_every_pooling_gives_one_vector_per_image(name: str) -> None:
-    tokens = np.random.default_rng(0).normal(size=(3, 1 + 16, 5)).astype(np.float32)
+    rng = np.random.default_rng(0)
+    tokens = rng.normal(size=(3, 1 + 16, 5)).astype(np.float32)
     spec = f"{name}:2" if POOLINGS.get(name).accepts.arg is not None else name
-    out = pool_tokens(tokens, spec)
+    coverage = (rng.random((3, 4, 4)) < 0.5) * rng.random((3, 4, 4))  # the body's share of each patch
+    coverage[2] = 0  # an image with no body
+    out = pool_tokens(tokens, spec, coverage)
     assert out.ndim == 2 and out.shape[0] == 3 and np.isfinite(out).all()
 
 

@@ -81,6 +81,8 @@ def test_a_flat_version_1_config_still_loads() -> None:
         ({"twin_scene": 3}, r"phase2\.scene \(--twin-scene\) must be a scene spec"),
         ({"pooling": 3}, "pooling must be a name"),
         ({"pooling": "grid:0"}, "grid:G"),
+        ({"pooling": "bodygrid:0"}, "bodygrid:G"),
+        ({"pooling": "body:3"}, "takes no ':arg'"),
         ({"pooling": "mean", "encoder": "pixels"}, "no token pooling"),
         ({"max_frames": 10}, r"max_frames \(--max-frames.*must be >= t"),
         ({"step_deg": float("inf")}, "step_deg"),

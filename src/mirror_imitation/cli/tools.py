@@ -112,7 +112,9 @@ class EncodeOptions:
     pooling: str = field(
         default=default_of(PerceptionConfig, "pooling"),
         metadata=knob(
-            "--pooling", help="token pooling of ViT encoders (cls, mean, grid:G, cls+mean)", option_default=True
+            "--pooling",
+            help="token pooling of ViT encoders (cls, mean, grid:G, cls+mean, body, bodygrid:G)",
+            option_default=True,
         ),
     )
 

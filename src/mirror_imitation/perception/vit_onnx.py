@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation.perception.images import as_image_batch, resize_images
-from mirror_imitation.perception.pooling import check_pooling_spec, pool_tokens
+from mirror_imitation.perception.pooling import check_pooling_spec, needs_body, patch_coverage, patch_side, pool_tokens
 from mirror_imitation.perception.vit_files import DINOV2_BLOCKS, dinov2_backbone_path, random_vit_path
 
 log = logging.getLogger(__name__)
@@ -114,6 +114,9 @@ class OnnxEncoder:
     they differ) after normalisation ``norm``.  A 3-D output (N, T, D) is pooled
     (token 0 taken as CLS); a 2-D output (N, D) is used as is.  A model whose
     batch dimension is fixed (e.g. 1) is fed exactly that many images per run.
+    A pooling that reads the body (``body``, ``bodygrid:G``) gets each patch's
+    body coverage, found in the resized images the model ran on
+    (:func:`~mirror_imitation.perception.pooling.patch_coverage`).
     """
 
     def __init__(
@@ -169,13 +172,15 @@ class OnnxEncoder:
         self.batch_size = self.fixed_batch or batch_size
         self.pad = pad or self.fixed_batch is not None
         self.pooling, self.norm, self.threads = pooling, norm, threads
-        probe = self._run(np.zeros((1, *self.size, 3), dtype=np.uint8))
+        self.reads_body = needs_body(pooling)
+        black = np.zeros((1, *self.size, 3), dtype=np.uint8)
+        probe = self._infer(black)
         if probe.ndim == 2 and pooling != "cls":
             raise ValueError(f"{self.path} outputs one vector per image (N, D); pooling {pooling!r} needs tokens")
         if probe.ndim not in (2, 3):
             raise ValueError(f"{self.path}: output {self._output!r} has shape {probe.shape}; need (N, D) or (N, T, D)")
         self.n_tokens = probe.shape[1] if probe.ndim == 3 else None
-        self.dim = int(self._features(probe).shape[1])
+        self.dim = int(self._features(probe, black).shape[1])
         self.name = name or f"onnx:{self.path.resolve()}[{pooling},size={self.size[0]}x{self.size[1]},norm={norm}]"
 
     def reopen(self, settings: SessionSettings) -> None:
@@ -197,7 +202,11 @@ class OnnxEncoder:
 
     def _run(self, images: np.ndarray) -> np.ndarray:
         """Run uint8 NHWC images (at most one chunk) through the model; raw output."""
-        x = NORMALISATIONS[self.norm](resize_images(images, self.size).astype(np.float32))
+        return self._infer(resize_images(images, self.size))
+
+    def _infer(self, resized: np.ndarray) -> np.ndarray:
+        """Run uint8 NHWC images already of ``size`` (at most one chunk) through the model; raw output."""
+        x = NORMALISATIONS[self.norm](resized.astype(np.float32))
         x = np.ascontiguousarray(x.transpose(0, 3, 1, 2), dtype=np.float32)
         n = x.shape[0]
         if self.pad and n < self.batch_size:
@@ -205,8 +214,19 @@ class OnnxEncoder:
         out = self._session.run([self._output], {self._input.name: x})[0]
         return np.asarray(out)[:n]
 
-    def _features(self, out: np.ndarray) -> np.ndarray:
-        return out if out.ndim == 2 else pool_tokens(out, self.pooling)
+    def _features(self, out: np.ndarray, resized: np.ndarray) -> np.ndarray:
+        """Pool the raw output ``out`` of the images ``resized`` (as the model saw them)."""
+        if out.ndim == 2:
+            return out
+        if not self.reads_body:
+            return pool_tokens(out, self.pooling)
+        coverage = patch_coverage(resized, patch_side(out.shape[1], self.pooling.partition(":")[0]))
+        return pool_tokens(out, self.pooling, coverage)
+
+    def _encode_chunk(self, chunk: np.ndarray) -> np.ndarray:
+        """Features of one chunk of uint8 NHWC images."""
+        resized = resize_images(chunk, self.size)
+        return self._features(self._infer(resized), resized)
 
     def tokens(self, images: np.ndarray) -> np.ndarray:
         """The model's raw output for uint8 images, before pooling: (N, T, D) tokens or (N, D)."""
@@ -218,7 +238,7 @@ class OnnxEncoder:
         """Encode uint8 (N, H, W, 3) or (H, W, 3) images into (N, dim) float32."""
         batch = as_image_batch(images)
         step = self.batch_size
-        chunks = [self._features(self._run(batch[i : i + step])) for i in range(0, batch.shape[0], step)]
+        chunks = [self._encode_chunk(batch[i : i + step]) for i in range(0, batch.shape[0], step)]
         feats = np.concatenate(chunks).astype(np.float32) if chunks else np.zeros((0, self.dim), np.float32)
         if not np.isfinite(feats).all():
             raise FloatingPointError(f"{self.name} produced non-finite features; check the model file and norm")

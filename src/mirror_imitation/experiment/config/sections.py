@@ -120,7 +120,8 @@ class PerceptionConfig:
         ),
     )
     pooling: str = field(
-        default="cls", metadata=knob("--pooling", help="ViT pooling: cls, mean, grid:G, cls+mean", metavar="P")
+        default="cls",
+        metadata=knob("--pooling", help="ViT pooling: cls, mean, grid:G, cls+mean, body, bodygrid:G", metavar="P"),
     )
     focus: str = field(
         default="none",
