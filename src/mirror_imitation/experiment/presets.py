@@ -18,7 +18,10 @@ moves when the robot moves is the robot: chosen on the validation split by
 before any photo; ``--focus none`` gives the earlier preset and its numbers) with the
 view undone by the still body (``align``: chosen on the validation split by
 ``studies/align-shift.toml``, where it turned a 5 cm view shift from 14.8% into 9.5%
-and left the clean scene as it was; ``--focus motion`` gives the preset before it);
+and left the clean scene as it was; ``--focus motion`` gives the preset before it), and it
+stores t = 400 pairs (chosen on the validation split by ``studies/imitate-t-align.toml``:
+7.48% clean and 8.60% under a 5 cm shift, against 8.21% and 9.47% at t = 200, for about
+twice phase 1's frames, 499 against 243; ``--t 200`` gives the preset before it);
 ``imitate-vit`` is the earlier ``imitate`` (no focus) with the DINOv2 grid:4
 features.
 """
@@ -73,7 +76,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "best": _BEST,
     "best-vit": _BEST_VIT,
     "best-vit-int8": {**_BEST_VIT, "encoder": "dinov2-vits14-int8"},
-    "imitate": {**_IMITATE, "focus": "align"},
+    "imitate": {**_IMITATE, "focus": "align", "t": 400},
     "imitate-vit": {**_IMITATE, "encoder": "dinov2-vits14", "pooling": "grid:4"},
     "best-vit-block6": {**_BEST_VIT, "encoder": "dinov2-vits14:6"},
 }

@@ -19,6 +19,12 @@ from mirror_imitation.apps.study.spec import MAX_CELLS, MAX_SEEDS, StudySpec, pa
         ({"seeds": -3}, r"study field 'seeds': seeds must be whole numbers >= 0, got -3"),
         ({"seeds": "0-100000000"}, rf"study field 'seeds'.*100000001 seeds; a study takes at most {MAX_SEEDS}"),
         ({"seeds": 1.5}, r"study field 'seeds': seeds must be 'A-B'"),
+        ({"pinned": 3}, r"study field 'pinned' must be tables of one preset's overrides"),
+        (
+            {"presets": ["best"], "pinned": {"paper": {"t": 5}}},
+            r"\[pinned.paper\] pins a preset the study does not run",
+        ),
+        ({"pinned": {"paper": 5}}, r"\[pinned.paper\] must be a table of knob = value"),
     ],
 )
 def test_a_bad_field_is_one_error_that_names_it(data: dict, pattern: str) -> None:
@@ -42,3 +48,22 @@ def test_too_many_cells_are_refused_before_any_is_made() -> None:
 def test_seeds_keep_their_forms() -> None:
     assert parse_seeds("0-4") == (0, 1, 2, 3, 4) and parse_seeds(7) == (7,) and parse_seeds("2, 5") == (2, 5)
     assert len(parse_seeds(f"0-{MAX_SEEDS - 1}")) == MAX_SEEDS
+
+
+def test_a_pin_overrides_its_own_preset_only_and_the_grid_and_conditions_override_it() -> None:
+    spec = StudySpec.from_mapping(
+        {
+            "presets": ["paper", "best"],
+            "fixed": {"t": 7, "d": 0.3},
+            "pinned": {"paper": {"t": 9}},
+            "conditions": {"a": {}, "b": {"d": 0.4}},
+        }
+    )
+    by = {(c.preset, c.condition): c.config for c in spec.cells()}
+    assert by["paper", "a"].memory.t == 9 and by["best", "a"].memory.t == 7  # the pin over [fixed], its preset only
+    assert by["paper", "b"].memory.d == 0.4  # a condition over the pin and [fixed]
+    assert spec.to_dict()["pinned"] == {"paper": {"t": 9}}
+    assert StudySpec.from_mapping(spec.to_dict()) == spec  # study.json round trip
+    assert "pinned" not in StudySpec.from_mapping({"presets": ["paper"]}).to_dict()  # old study.json files unchanged
+    with pytest.raises(ValueError, match=r"study cell \(preset paper, condition default"):
+        StudySpec.from_mapping({"pinned": {"paper": {"t": -1}}}).cells()

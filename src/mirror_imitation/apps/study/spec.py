@@ -7,6 +7,8 @@ A spec is a small TOML file::
     seeds = "0-4"                 # or a list: [0, 1, 2, 3, 4]
     [fixed]                       # overrides of every cell (flat config names)
     split = "test"
+    [pinned.paper]                # overrides of one preset's cells only (what it was
+    t = 100                       #   when the study was measured), over [fixed]
     [grid]                        # every combination of these values
     t = [10, 25, 50, 100, 200, 400]
     [conditions.red]              # named conditions (optional; default: one, "default")
@@ -149,6 +151,7 @@ class StudySpec:
     grid: dict[str, tuple[Any, ...]]
     conditions: dict[str, dict[str, Any]] = field(default_factory=lambda: {"default": {}})
     fixed: dict[str, Any] = field(default_factory=dict)
+    pinned: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", self.name):
@@ -158,6 +161,13 @@ class StudySpec:
         for preset in self.presets:
             if preset not in PRESETS:
                 raise ValueError(f"unknown preset {preset!r}; presets: {', '.join(PRESETS)}")
+        for preset, pins in self.pinned.items():
+            if preset not in self.presets:
+                raise ValueError(
+                    f"[pinned.{preset}] pins a preset the study does not run; presets: {', '.join(self.presets)}"
+                )
+            if not isinstance(pins, Mapping):
+                raise ValueError(f"[pinned.{preset}] must be a table of knob = value, e.g. [pinned.{preset}] t = 200")
         for knob, values in self.grid.items():
             if knob not in FIELDS and "." not in knob:
                 raise ValueError(f"unknown knob {knob!r} in the grid; knobs: {', '.join(sorted(FIELDS))}")
@@ -186,7 +196,7 @@ class StudySpec:
         """A spec from parsed TOML (or the same built inline); a field of the wrong type is named with its type."""
         if not isinstance(data, Mapping):
             raise ValueError(f"a study spec is a table of keys (name, presets, seeds, grid, ...), got {_kind(data)}")
-        known = {"name", "presets", "preset", "seeds", "grid", "conditions", "fixed"}
+        known = {"name", "presets", "preset", "seeds", "grid", "conditions", "fixed", "pinned"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"unknown study key(s) {unknown}; keys: {', '.join(sorted(known))}")
@@ -220,6 +230,12 @@ class StudySpec:
             grid=grid,
             conditions=conditions,
             fixed=dict(_table(data, "fixed", "a table of knob = value, e.g. [fixed] split = 'test'")),
+            pinned={
+                k: dict(v) if isinstance(v, Mapping) else v
+                for k, v in _table(
+                    data, "pinned", "tables of one preset's overrides, e.g. [pinned.imitate] t = 200"
+                ).items()
+            },
         )
 
     @classmethod
@@ -246,6 +262,16 @@ class StudySpec:
                 for k, v in self.conditions.items()
             },
             "fixed": {k: list(v) if isinstance(v, tuple) else v for k, v in self.fixed.items()},
+            **(
+                {
+                    "pinned": {
+                        p: {k: list(v) if isinstance(v, tuple) else v for k, v in pins.items()}
+                        for p, pins in self.pinned.items()
+                    }
+                }
+                if self.pinned
+                else {}
+            ),
         }
 
     def cells(self) -> list[Cell]:
@@ -256,7 +282,7 @@ class StudySpec:
             self.presets, self.conditions.items(), itertools.product(*self.grid.values()), self.seeds
         ):
             point = tuple(zip(knobs, values, strict=True))
-            overrides = {**self.fixed, **dict(point), **condition, "seed": seed}
+            overrides = {**self.fixed, **self.pinned.get(preset, {}), **dict(point), **condition, "seed": seed}
             overrides = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
             try:
                 config = ExperimentConfig.from_preset(preset).override(overrides)
