@@ -12,6 +12,7 @@ import pytest
 import mirror_imitation
 from mirror_imitation.core.memory import AssociativeMemory, softmax
 from mirror_imitation.core.rules import RULES
+from mirror_imitation.fileio import write_npz
 
 
 def filled(
@@ -224,6 +225,31 @@ def test_query_errors() -> None:
         memory.add(np.ones(10), [0.0, 1.0])
     with pytest.raises(ValueError, match="NaN"):
         memory.add(np.full(384, np.nan), [0.0, 1.0])
+
+
+@pytest.mark.parametrize("rule", ["dot", "cosine"])
+def test_a_key_or_value_that_is_not_finite_is_never_stored(rule: str, tmp_path) -> None:
+    memory = AssociativeMemory(4, 2, rule=rule, d=0.1, capacity=5)
+    nan_key, huge_key = np.array([0.1, np.nan, 0.2, 0.3]), np.array([1e39, 0.0, 0.0, 0.0])  # 1e39: inf as float32
+    for offer in (memory.add, memory.offer, memory.would_add, memory.would_add_exact):  # empty, then not
+        for key in (nan_key, np.array([np.inf, 0.0, 0.0, 0.0])):
+            with pytest.raises(ValueError, match="key contains NaN or infinite values; the memory stores finite keys"):
+                offer(key, [0.0, 0.0])
+        with pytest.raises(ValueError, match="value contains NaN or infinite values; .*posture model"):
+            offer(np.ones(4), [0.0, np.nan])
+        memory.add(np.arange(4.0) * (len(memory) + 1), [0.0, 1.0])
+    with pytest.raises(ValueError, match="key contains NaN"):
+        memory.add(huge_key, [0.0, 0.0])
+    memory.add(-np.arange(4.0), [1.0, 0.0])
+    assert len(memory) == 5 and np.isfinite(memory.keys).all()
+    assert not memory.offer(nan_key, [0.0, 0.0])  # a full memory takes nothing, asked no question
+    memory.save(tmp_path / "m.npz")
+    with np.load(tmp_path / "m.npz") as z:
+        keys, values, meta = z["keys"].copy(), z["values"], z["meta"]
+    keys[1, 2] = np.nan
+    write_npz(tmp_path / "bad.npz", keys=keys, values=values, meta=meta)
+    with pytest.raises(ValueError, match=r"bad.npz is not a valid memory file \(pair 1: key contains NaN"):
+        AssociativeMemory.load(tmp_path / "bad.npz")
 
 
 def test_blocks_answer_each_value_block_from_its_own_key_part() -> None:

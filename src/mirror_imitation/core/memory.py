@@ -18,6 +18,11 @@ key splits into as many equal parts as there are blocks and value block i is
 read by attention over key part i alone (its own weights). A pair is stored
 for all blocks at once, when any block's answer is more than ``eps`` from its
 value. One block (the default) is the paper's memory.
+
+Only finite pairs are stored: adding (or offering) a key or value with a NaN
+or infinite number is a ValueError, so no answer is ever made of one (the
+experiment checks its keys before it offers them; see
+``mirror_imitation.experiment.badkeys``).
 """
 
 from __future__ import annotations
@@ -40,6 +45,10 @@ from mirror_imitation.fileio import read_npz, write_npz
 FORMAT = "mirror_imitation.AssociativeMemory"
 FORMAT_VERSION = 1
 _REAL = (int, float, np.integer, np.floating)
+_FINITE_ONLY = {
+    "key": "the memory stores finite keys only (a NaN key carries no pose: check the encoder and its focus)",
+    "value": "the memory stores finite values only (check the posture model that made it)",
+}
 
 
 def softmax(scores: np.ndarray) -> np.ndarray:
@@ -47,6 +56,14 @@ def softmax(scores: np.ndarray) -> np.ndarray:
     shifted = scores - scores.max(axis=-1, keepdims=True)
     weights = np.exp(shifted)
     return weights / weights.sum(axis=-1, keepdims=True)
+
+
+def _finite_key(key: npt.ArrayLike) -> np.ndarray:
+    """A key offered to the memory as float64; a ValueError if any of it is NaN or infinite."""
+    q = np.asarray(key, dtype=np.float64)
+    if not np.isfinite(q).all():
+        raise ValueError(f"key contains NaN or infinite values; {_FINITE_ONLY['key']}")
+    return q
 
 
 def resolve_scale(d: float | str, key_dim: int) -> float:
@@ -166,9 +183,10 @@ class AssociativeMemory:
         arr = np.asarray(x)
         if arr.shape != (dim,):
             raise ValueError(f"{what} must have shape ({dim},) for this memory, got shape {arr.shape}")
-        arr = arr.astype(dtype)
+        with np.errstate(over="ignore"):  # a number too large for float32 is inf, refused just below
+            arr = arr.astype(dtype)
         if not np.isfinite(arr).all():
-            raise ValueError(f"{what} contains NaN or infinite values")
+            raise ValueError(f"{what} contains NaN or infinite values; {_FINITE_ONLY[what]}")
         return arr
 
     def add(self, key: npt.ArrayLike, value: npt.ArrayLike) -> None:
@@ -207,10 +225,10 @@ class AssociativeMemory:
         :meth:`would_add_exact`, so both keep the same pairs.
         """
         v = self._vector(value, self.value_dim, "value", np.float64)
+        q = _finite_key(key)
         if self._count == 0:
             return True
-        q = np.asarray(key, dtype=np.float64)
-        if self.rule == "cosine" and q.shape == (self.key_dim,) and np.isfinite(q).all():
+        if self.rule == "cosine" and q.shape == (self.key_dim,):
             n = self._count
             stored = (self._keys64[:n], self._key_sq[:n], self._key_sum, self._key_dot_sum[:n], self._values[:n])
             decided = cosine_novelty(*stored, q, v, self._slices, self.scale_phase1, self.eps)
@@ -221,13 +239,17 @@ class AssociativeMemory:
     def would_add_exact(self, key: npt.ArrayLike, value: npt.ArrayLike) -> bool:
         """The novelty test by the rule's own scores (:meth:`query`), the reference of :meth:`would_add`."""
         v = self._vector(value, self.value_dim, "value", np.float64)
+        q = _finite_key(key)
         if self._count == 0:
             return True
-        answer, _ = self.query(key, scale=self.scale_phase1)
+        answer, _ = self.query(q, scale=self.scale_phase1)
         return any(bool(np.linalg.norm(v[vs] - answer[vs]) > self.eps) for _, vs in self._slices)
 
     def offer(self, key: npt.ArrayLike, value: npt.ArrayLike) -> bool:
-        """Add the pair if the memory is not full and :meth:`would_add` holds; return whether it was added."""
+        """Add the pair if the memory is not full and :meth:`would_add` holds; return whether it was added.
+
+        A key or value with a NaN or infinite number is a ValueError (unless the memory is full).
+        """
         if self.full or not self.would_add(key, value):
             return False
         self.add(key, value)
@@ -375,6 +397,11 @@ class AssociativeMemory:
                 f"{p} is not a valid memory file (keys {keys.shape}, values {values.shape}, len {n}, "
                 f"capacity {memory.capacity} disagree)"
             )
-        for key, value in zip(keys, values, strict=True):
-            memory.add(key, value)
+        for i, (key, value) in enumerate(zip(keys, values, strict=True)):
+            try:
+                memory.add(key, value)
+            except ValueError as err:
+                raise ValueError(
+                    f"{p} is not a valid memory file (pair {i}: {err}); re-create it with AssociativeMemory.save"
+                ) from err
         return memory
