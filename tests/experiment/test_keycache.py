@@ -127,3 +127,24 @@ def test_a_cache_that_cannot_be_written_is_left_out_with_one_warning(
     assert caplog.text.count("cannot be written") == 1 and "goes without it" in caplog.text
     monkeypatch.undo()
     assert keycache.cache_usable()
+
+
+def test_a_recording_keeps_the_encoders_nan_keys_but_not_nan_postures(
+    in_cache: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    config = _config()
+    rng = np.random.default_rng(0)
+    keys = rng.uniform(0, 1, (4, 6)).astype(np.float32)
+    keys[1, 2] = np.nan  # what the encoder gave: a replay must meet it, as the run that recorded it did
+    good = keycache.StreamRecording(rng.normal(size=(4, 10)), rng.normal(size=(4, 2)), keys, "pixels:8")
+    keycache.write_stream(config, good)
+    found = keycache.load_stream(config)
+    assert found is not None and np.isnan(found.keys[1, 2])
+    keycache.write_twin(config, keycache.TwinRecording({"heldout": keys}))
+    assert np.isnan(keycache.load_twin(config).keys["heldout"][1, 2])
+    postures = good.postures.copy()
+    postures[0, 0] = np.inf
+    keycache.write_stream(config, keycache.StreamRecording(postures, good.values, keys, "pixels:8"))
+    with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
+        assert keycache.load_stream(config) is None
+    assert "postures or values that are not finite" in caplog.text

@@ -39,6 +39,7 @@ from mirror_imitation.apps.runfolder import (
     resume_command,
 )
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.badkeys import counts_from_json
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.config.identity import memory_identity, phase1_json, saved_memory_identity
 from mirror_imitation.experiment.keycache import cache_usable
@@ -86,6 +87,7 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
                 float(seconds),
                 np.array(z["keys"]) if "keys" in z.files else None,
                 np.array(z["focus_keep"]) if "focus_keep" in z.files else None,
+                counts_from_json(z["bad_keys"]) if "bad_keys" in z.files else None,
             )
             saved = json.loads(str(z["config"])) if "config" in z.files else None
         memory = AssociativeMemory.load(out / MEMORY_FILE)

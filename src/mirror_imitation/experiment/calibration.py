@@ -5,7 +5,8 @@ frames whose pair it did not keep. So it can try scales and keep the one
 whose answers are closest to what it felt:
 
 - ``frames``: the error of A_d(k) on the keys of the frames it did not keep
-  (at most :data:`MAX_FRAMES` of them, evenly spread over phase 1);
+  (at most :data:`MAX_FRAMES` of them, evenly spread over phase 1; a frame
+  whose key is not finite is left out: it says nothing of any scale);
 - ``loo``: leave-one-out on the stored pairs: each stored key is answered by
   the other pairs.
 
@@ -65,7 +66,7 @@ def calibrate(memory: AssociativeMemory, record: Phase1Record, codec: PostureCod
     if method == "frames":
         if record.keys is None:
             raise ValueError("calibrating on frames needs the frames' keys: run phase 1 with keep_keys=True")
-        unkept = np.flatnonzero(~record.kept)
+        unkept = np.flatnonzero(~record.kept & np.isfinite(record.keys).all(axis=1))
         if len(unkept) == 0:
             return Calibration(method, memory.scale, {})
         pick = unkept[np.linspace(0, len(unkept) - 1, min(MAX_FRAMES, len(unkept))).round().astype(int)]

@@ -13,8 +13,10 @@ Each recording is named by the hash of everything that determines it
 :func:`~mirror_imitation.experiment.config.identity.twin_spec`) and written atomically as one
 ``.npz`` under ``<cache>/recordings/``. A recording is read only when it is
 whole and its own (:mod:`.recordfiles`: its digest, headers and spec); one
-whose arrays have the wrong shapes or non-finite values is named in a warning
-and recorded again.
+whose arrays have the wrong shapes, or postures or values that are not
+finite, is named in a warning and recorded again. Keys are kept as the
+encoder gave them, finite or not, so a replay meets the same bad keys as the
+run that recorded them (:mod:`.badkeys`).
 A phase-1 stream is open-ended (frames until the memory holds t pairs), so a
 recording holds the first N frames and is extended when a run needs more
 (see :class:`StreamFrames`).
@@ -118,8 +120,10 @@ def _stream_problem(data: Mapping[str, np.ndarray], key_dim: int | None, encoder
         return f"holds keys of width {keys.shape[1]}, but its encoder makes keys of width {key_dim}"
     if encoder is not None and str(data["encoder"]) != encoder:
         return f"was made by encoder {str(data['encoder'])!r}, not {encoder!r}"
-    if not finite(postures, values, keys):
-        return "is damaged (it holds numbers that are not finite)"
+    if not finite(postures, values):
+        return "is damaged (it holds postures or values that are not finite)"
+    if keys.dtype.kind != "f":
+        return f"holds keys of type {keys.dtype}, not floating-point numbers"
     return None
 
 
@@ -163,8 +167,8 @@ def _twin_problem(keys: Mapping[str, np.ndarray], shown: Mapping[str, int] | Non
             return f"holds keys/{name} of shape {array.shape}, not (N, width)"
         if key_dim is not None and array.shape[1] != key_dim:
             return f"holds keys/{name} of width {array.shape[1]}, but its encoder makes keys of width {key_dim}"
-        if not finite(array):
-            return f"is damaged (keys/{name} holds numbers that are not finite)"
+        if array.dtype.kind != "f":
+            return f"holds keys/{name} of type {array.dtype}, not floating-point numbers"
     widths = {array.shape[1] for array in keys.values()}
     if len(widths) > 1:
         return f"holds keys of several widths {sorted(widths)}"

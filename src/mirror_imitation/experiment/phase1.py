@@ -10,7 +10,10 @@ mode: :func:`run_phase1` feeds it frames observed in the simulator (with
 chunked encoding, :func:`observe`, which gives bit for bit the frames of
 encoding one by one), :func:`replay` feeds it recorded frames, and the live
 mode feeds it from its agents. Each step emits a :class:`Phase1Event` to
-sinks: a progress bar, the :class:`Phase1Recorder`, later a dashboard.
+sinks: a progress bar, the :class:`Phase1Recorder`, later a dashboard. The
+step checks each key (:func:`~mirror_imitation.experiment.badkeys.key_fault`):
+a key that is not finite is never offered to the memory, and the recorder
+counts the stream's bad keys for ``metrics.json``.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import numpy as np
 
 from mirror_imitation import fileio
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.badkeys import NON_FINITE, Fault, KeyTally, counts_json, key_fault, memory_parts
 from mirror_imitation.experiment.frames import Frame, encode_frames
 from mirror_imitation.experiment.goals import BabblingPolicy, babble
 from mirror_imitation.perception import ImageEncoder
@@ -41,12 +45,14 @@ ENCODE_CHUNK = 8
 
 @dataclass(frozen=True)
 class Phase1Event:
-    """What one step decided: the frame, whether its pair was ``kept``, the pairs now stored."""
+    """What one step decided: the frame, whether its pair was ``kept``, the pairs now stored, and what was
+    wrong with its key (``fault``: ``"non_finite"``, never offered, or ``"constant"``; ``None``: nothing)."""
 
     frame: Frame
     kept: bool
     pairs: int
     full: bool
+    fault: Fault | None = None
 
 
 Sink = Callable[[Phase1Event], None]
@@ -54,11 +60,15 @@ Sink = Callable[[Phase1Event], None]
 
 
 class Phase1Step:
-    """Algorithm 1's step: offer a frame's (key, value) to the memory, record the decision, tell the sinks."""
+    """Algorithm 1's step: offer a frame's (key, value) to the memory, record the decision, tell the sinks.
+
+    A frame whose key is not finite is not offered (its pair is not kept); the memory holds finite keys only.
+    """
 
     def __init__(self, memory: AssociativeMemory, sinks: Sequence[Sink] = ()) -> None:
         self.memory = memory
         self.sinks = list(sinks)
+        self.parts = memory_parts(memory)
 
     @property
     def done(self) -> bool:
@@ -69,8 +79,9 @@ class Phase1Step:
         """Decide one frame; an error if the memory is already full."""
         if self.memory.full:
             raise RuntimeError(f"phase 1 is done: the memory holds its {self.memory.capacity} pairs")
-        kept = self.memory.offer(frame.key, frame.value)
-        event = Phase1Event(frame, kept, len(self.memory), self.memory.full)
+        fault = key_fault(frame.key, self.parts)
+        kept = fault != NON_FINITE and self.memory.offer(frame.key, frame.value)
+        event = Phase1Event(frame, kept, len(self.memory), self.memory.full, fault)
         for sink in self.sinks:
             sink(event)
         return event
@@ -79,8 +90,9 @@ class Phase1Step:
 @dataclass
 class Phase1Record:
     """What happened at the mirror: every frame's posture and value, which pairs were kept,
-    (when asked for, e.g. to calibrate) every frame's key, and behind a focus every frame's
-    keep fraction (``focus_keep``)."""
+    (when asked for, e.g. to calibrate) every frame's key, behind a focus every frame's
+    keep fraction (``focus_keep``), and the stream's bad keys (``bad_keys``, the counts of
+    :meth:`~mirror_imitation.experiment.badkeys.BadKeys.counts`; ``None``: not known)."""
 
     postures: np.ndarray
     values: np.ndarray
@@ -89,6 +101,7 @@ class Phase1Record:
     seconds: float
     keys: np.ndarray | None = None
     focus_keep: np.ndarray | None = None
+    bad_keys: dict[str, int] | None = None
 
     def save(self, path: str | Path, **extra: np.ndarray) -> None:
         """Write the record (and ``extra`` arrays) to an ``.npz`` file atomically."""
@@ -97,12 +110,15 @@ class Phase1Record:
             extra = {**extra, "keys": self.keys}
         if self.focus_keep is not None:
             extra = {**extra, "focus_keep": self.focus_keep}
+        if self.bad_keys is not None:
+            extra = {**extra, "bad_keys": counts_json(self.bad_keys)}
         fileio.write_npz(path, postures=self.postures, values=self.values, kept=self.kept, info=info, **extra)
 
 
 @dataclass
 class Phase1Recorder:
-    """A sink that keeps every frame's posture, value and decision (and, if asked, its key)."""
+    """A sink that keeps every frame's posture, value and decision (and, if asked, its key), and counts
+    the stream's bad keys."""
 
     keep_keys: bool = False
     postures: list[np.ndarray] = field(default_factory=list)
@@ -110,6 +126,7 @@ class Phase1Recorder:
     kept: list[bool] = field(default_factory=list)
     keys: list[np.ndarray] = field(default_factory=list)
     focus_keep: list[float] = field(default_factory=list)
+    tally: KeyTally = field(default_factory=KeyTally)
 
     def __call__(self, event: Phase1Event) -> None:
         self.postures.append(event.frame.posture)
@@ -119,6 +136,7 @@ class Phase1Recorder:
             self.keys.append(event.frame.key)
         if event.frame.keep is not None:
             self.focus_keep.append(event.frame.keep)
+        self.tally.add(event.frame.key, event.fault)
 
     def record(self, cap_hit: bool, seconds: float) -> Phase1Record:
         """The frames seen so far as a :class:`Phase1Record`."""
@@ -127,7 +145,14 @@ class Phase1Recorder:
         keys = np.stack(self.keys) if self.keep_keys else None
         keep = np.array(self.focus_keep) if self.focus_keep else None
         return Phase1Record(
-            np.stack(self.postures), np.stack(self.values), np.array(self.kept), cap_hit, seconds, keys, keep
+            np.stack(self.postures),
+            np.stack(self.values),
+            np.array(self.kept),
+            cap_hit,
+            seconds,
+            keys,
+            keep,
+            self.tally.counts(),
         )
 
 

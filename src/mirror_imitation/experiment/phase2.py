@@ -6,7 +6,9 @@ a camera or a video file are later sources of the same kind. For each image
 the imitator answers v = A(F(image)), decodes o = G(v) and takes o.
 :func:`twin_keys` renders and encodes the twin's images chunk by chunk (in
 render worker processes when asked, while this one encodes), and
-:func:`answer` turns keys into what the imitator does.
+:func:`answer` turns keys into what the imitator does (a key that is not
+finite is answered with the mean stored posture, never NaN: see
+:mod:`~mirror_imitation.experiment.badkeys`).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 
 from mirror_imitation.core.joints import as_postures
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.badkeys import finite_answers
 from mirror_imitation.experiment.phase1 import ENCODE_CHUNK
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.perception.focused import encode_kept
@@ -187,7 +190,9 @@ class Imitation:
     keep: np.ndarray | None = None
     alignment: dict[str, float] | None = None
     queries: np.ndarray | None = None
-    """The keys the memory was asked (N, n), for the key-quality metrics."""
+    """The keys the memory was asked (N, n), for the key-quality and bad-key metrics."""
+    mean_answered: np.ndarray | None = None
+    """Which images (N,) had a key that was not finite and so got the mean stored value (``None``: none did)."""
 
 
 def answer(
@@ -199,7 +204,10 @@ def answer(
 ) -> Imitation:
     """What the memory answers for keys (N, n): the latents A(q) and the postures G(A(q)), clamped into range.
 
-    ``keep`` and ``alignment``: what the focus did to the stream, carried along for the metrics.
+    A key that is not finite is answered with the mean stored value (flagged in ``mean_answered``; see
+    :func:`~mirror_imitation.experiment.badkeys.finite_answers`). ``keep`` and ``alignment``: what the
+    focus did to the stream, carried along for the metrics.
     """
-    answers, _ = memory.query(keys)
-    return Imitation(answers, as_postures(codec.decode(answers)), keep, alignment, np.asarray(keys))
+    answers, bad = finite_answers(memory, keys)
+    taken = as_postures(codec.decode(answers))
+    return Imitation(answers, taken, keep, alignment, np.asarray(keys), bad if bad.any() else None)

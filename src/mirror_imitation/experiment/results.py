@@ -39,7 +39,14 @@ version :data:`SCHEMA_VERSION`):
 - ``key_quality``: how well the keys carry the pose, whatever the readout, on
   the main set: ``rank_correlation`` (key distances against posture distances
   over the stored pairs), ``nearest_key_nmae_percent`` and
-  ``joint_oracle_nmae_percent`` (see :mod:`~mirror_imitation.experiment.keyquality`).
+  ``joint_oracle_nmae_percent`` (see :mod:`~mirror_imitation.experiment.keyquality`);
+- ``bad_keys``: per stream, ``phase1`` (the frames phase 1 saw) and ``phase2``
+  (every image the twin showed), the keys checked (``frames``), how many were
+  ``non_finite`` (phase 1 did not store their pairs; phase 2 answered them with
+  the mean stored posture), how many ``constant`` (every feature of a key, or of
+  an arm's part, the same number), and ``all_identical`` (1: every finite key of
+  the stream the same); a stream with a bad key is named in one warning (see
+  :mod:`~mirror_imitation.experiment.badkeys`).
 """
 
 from __future__ import annotations
@@ -53,6 +60,7 @@ import numpy as np
 from mirror_imitation import __version__
 from mirror_imitation.core.joints import MOVING_DOF, as_postures, nmae_per_posture
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.badkeys import bad_key_metrics
 from mirror_imitation.experiment.errors import HANDS, PoseErrors, pose_errors
 from mirror_imitation.experiment.keyquality import key_quality
 from mirror_imitation.experiment.phase1 import Phase1Record
@@ -127,6 +135,8 @@ class RunResult:
     focus: dict[str, dict[str, float]] | None = None
     twin_fit: dict[str, Any] | None = None
     key_quality: dict[str, float] | None = None
+    bad_keys: dict[str, dict[str, int]] | None = None
+    """Per stream, how many keys were not finite or constant (:func:`~mirror_imitation.experiment.badkeys.bad_key_metrics`)."""
     environment: dict[str, Any] | None = None
     """The run's software versions and model-file hashes (:func:`~mirror_imitation.experiment.provenance.run_provenance`)."""
 
@@ -173,6 +183,8 @@ class RunResult:
             out["twin_fit"] = self.twin_fit
         if self.key_quality is not None:
             out["key_quality"] = self.key_quality
+        if self.bad_keys is not None:
+            out["bad_keys"] = self.bad_keys
         if self.environment is not None:
             out["provenance"] = self.environment
         return out
@@ -258,6 +270,7 @@ def make_result(
         focus=focus_stats(record, imitations),
         twin_fit=twin_fit,
         key_quality=main_key_quality(sets, imitations, memory, codec),
+        bad_keys=run_bad_keys(record, imitations, memory),
     )
 
 
@@ -270,6 +283,16 @@ def main_key_quality(
         return None
     ts = sets[sets.main]
     return key_quality(memory, codec, queries, ts.raw if ts.raw is not None else ts.target)
+
+
+def run_bad_keys(
+    record: Phase1Record, imitations: dict[str, Imitation], memory: AssociativeMemory
+) -> dict[str, dict[str, int]] | None:
+    """The ``bad_keys`` metrics of both streams (the twin's only when every set kept the keys it asked), each
+    stream with a bad key named in one warning (:func:`~mirror_imitation.experiment.badkeys.bad_key_metrics`)."""
+    queries = [i.queries for i in imitations.values()]
+    twin = [q for q in queries if q is not None]
+    return bad_key_metrics(record.bad_keys, twin if queries and len(twin) == len(queries) else None, memory)
 
 
 def twin_fit(learner: str, twin: str, shown: list[np.ndarray]) -> dict[str, Any] | None:

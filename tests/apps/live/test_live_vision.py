@@ -6,8 +6,8 @@ import pytest
 from mirror_imitation.apps.live.agents import AssociationAgent
 from mirror_imitation.apps.live.blackboard import Blackboard
 from mirror_imitation.apps.live.clock import BatchCost, SimClock, SimClockRunner
-from mirror_imitation.apps.live.messages import BodyState, CameraFrame
-from mirror_imitation.apps.live.topics import LEARNER, MIRROR_FRAME, PERCEPT, PHASE, PHASE1_EVENT
+from mirror_imitation.apps.live.messages import BodyState, CameraFrame, Percept, Picture
+from mirror_imitation.apps.live.topics import ANSWER, LEARNER, MIRROR_FRAME, PERCEPT, PHASE, PHASE1_EVENT, TWIN_FRAME
 from mirror_imitation.apps.live.vision import FP32_BATCH_MARGINAL, CameraAgent, PerceptionAgent, batch_cost
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.core.memory import AssociativeMemory
@@ -156,3 +156,19 @@ def test_phase_1_ends_in_the_middle_of_a_batch_when_the_memory_is_full() -> None
     association.step(board, 0.0, board.write(PERCEPT, percepts[0]))
     out = association.step(board, 0.0, board.write(PERCEPT, percepts[1]))
     assert out[PHASE] == 2 and association.frames == 2 and "earlier" not in out[PHASE1_EVENT]
+
+
+def test_phase_2_answers_a_key_that_is_not_finite_with_the_mean_stored_posture() -> None:
+    rng = np.random.default_rng(5)
+    codec = IdentityCodec()
+    memory = AssociativeMemory(4, codec.latent_dim, rule="cosine", d=0.1, capacity=6)
+    for _ in range(6):
+        memory.add(rng.normal(size=4), codec.encode(rng.uniform(-20, 20, 10)))
+    association = AssociationAgent(Phase1Step(memory, []), codec, max_frames=10, cost=0.002)
+    board = Blackboard(SimClock())
+    board.write(PHASE, 2)
+    frame = CameraFrame(TWIN_FRAME, 0, 0.0, REST_POSTURE.copy(), 0, Picture(None, REST_POSTURE))
+    percept = Percept(np.array([0.1, np.nan, 0.3, 0.4], np.float32), frame, 0)
+    out = association.step(board, 0.0, board.write(PERCEPT, percept))
+    np.testing.assert_array_equal(out[ANSWER], memory.values.mean(axis=0))
+    assert np.isfinite(out[LEARNER.goal].posture).all() and len(memory) == 6

@@ -24,6 +24,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from mirror_imitation.apps.export.runread import RunRecord
+from mirror_imitation.experiment.badkeys import finite_answers
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.sim import Body, make_body
@@ -116,7 +117,7 @@ def check_frames(record: RunRecord) -> list[str]:
         shown = record.sets[0]
         with opened(twin_body(config)) as twin:
             image = next(render(twin, shown.shown[:1]))
-        answer, _ = record.memory.query(encoder.encode(image[None]))
+        answer, _ = finite_answers(record.memory, encoder.encode(image[None]))  # as phase 2 answered it
         if not np.allclose(answer[0], shown.answers[0], rtol=0, atol=1e-6):
             raise ValueError(
                 f"the twin's first {shown.key} image of {record.folder} renders differently now: the memory's "

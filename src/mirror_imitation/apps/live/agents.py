@@ -44,6 +44,7 @@ from mirror_imitation.apps.live.topics import (
 )
 from mirror_imitation.apps.live.why import thumbnail
 from mirror_imitation.core.joints import REST_POSTURE, as_posture, mirror_posture, nmae_per_posture
+from mirror_imitation.experiment.badkeys import finite_answers
 from mirror_imitation.experiment.goals import BabblingPolicy
 from mirror_imitation.experiment.phase1 import Frame, Phase1Step
 from mirror_imitation.posture.codec import PostureCodec
@@ -94,8 +95,9 @@ class BodyAgent(Agent):
 class AssociationAgent(Agent):
     """Phase 1: offers each mirror percept's (key, H(posture at the frame's time)); phase 2: the imitator's goal.
 
-    Phase 1 is the shared :class:`~mirror_imitation.experiment.phase1.Phase1Step`;
-    it ends (``phase`` = 2) when the memory holds its pairs or after ``max_frames`` frames.
+    Phase 1 is the shared :class:`~mirror_imitation.experiment.phase1.Phase1Step` (a key that is not
+    finite is never stored); in phase 2 such a key is answered with the mean stored posture. Phase 1
+    ends (``phase`` = 2) when the memory holds its pairs or after ``max_frames`` frames.
     A batched percept (:meth:`~.messages.Percept.batch`) offers every frame of
     its batch in time order, and its step costs ``cost`` per frame offered. In
     phase 2 only the newest percept of a batch sets the goal: the older frames
@@ -136,7 +138,7 @@ class AssociationAgent(Agent):
             return self._learn(percept.batch())
         if percept.frame.source == MIRROR_FRAME:
             return None
-        answer, _ = self.phase1.memory.query(percept.key)
+        answer, _ = finite_answers(self.phase1.memory, percept.key)  # a key that is not finite: the mean posture
         self.last_key = np.asarray(percept.key)
         goal = Goal.to(
             self.codec.decode(answer), latent=answer, frame_time=percept.frame.time, frame_index=percept.frame.index
