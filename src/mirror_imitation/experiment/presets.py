@@ -21,7 +21,10 @@ view undone by the still body (``align``: chosen on the validation split by
 and left the clean scene as it was; ``--focus motion`` gives the preset before it), and it
 stores t = 400 pairs (chosen on the validation split by ``studies/imitate-t-align.toml``:
 7.48% clean and 8.60% under a 5 cm shift, against 8.21% and 9.47% at t = 200, for about
-twice phase 1's frames, 499 against 243; ``--t 200`` gives the preset before it);
+twice phase 1's frames, 499 against 243; ``--t 200`` gives the preset before it), and its
+key is the focused image at 48 x 48 per arm (``pixels:48``, chosen at t = 400 on the
+validation split by ``studies/imitate-tune-400.toml``: 6.84% clean and 7.41% before brick,
+against 7.48% and 8.35% with ``pixels:32``; ``--encoder pixels:32`` gives the preset before);
 ``imitate-vit`` is the earlier ``imitate`` (no focus) with the DINOv2 grid:4
 features.
 """
@@ -76,7 +79,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "best": _BEST,
     "best-vit": _BEST_VIT,
     "best-vit-int8": {**_BEST_VIT, "encoder": "dinov2-vits14-int8"},
-    "imitate": {**_IMITATE, "focus": "align", "t": 400},
+    "imitate": {**_IMITATE, "focus": "align", "t": 400, "encoder": "pixels:48"},
     "imitate-vit": {**_IMITATE, "encoder": "dinov2-vits14", "pooling": "grid:4"},
     "best-vit-block6": {**_BEST_VIT, "encoder": "dinov2-vits14:6"},
 }

@@ -80,9 +80,22 @@ def followable(tmp_path):
     """The dashboard's phase 2 from the memory of a batch run of the ``imitate`` preset (t = 200): the same
     image gives the same answer in both paths, so what the imitator answers is the batch run's."""
     batch = tmp_path / "batch"
-    argv = [sys.executable, "-m", "mirror_imitation.cli", "run", "--preset", "imitate", "--t", "200", "--n-test", "2"]
+    argv = [
+        sys.executable,
+        "-m",
+        "mirror_imitation.cli",
+        "run",
+        "--preset",
+        "imitate",
+        "--t",
+        "200",
+        "--encoder",
+        "pixels:32",
+    ]
+    argv += ["--n-test", "2"]
     subprocess.run([*argv, "--out", str(batch), "--no-progress", "-q"], check=True, timeout=900)
-    extra = ["--preset", "imitate", "--t", "200", "--memory", str(batch / "memory.npz"), "--n-test", "50"]
+    extra = ["--preset", "imitate", "--t", "200", "--encoder", "pixels:32", "--memory", str(batch / "memory.npz")]
+    extra += ["--n-test", "50"]
     extra.append("--no-showcase")
     yield from _serve(tmp_path, [*extra, "--joint-speed", "90", "--hold", "2"])
 
