@@ -13,6 +13,7 @@ from mirror_imitation.apps.live.app import run_live
 from mirror_imitation.apps.live.session import LiveConfig
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.pipeline import build
 
 pytestmark = pytest.mark.e2e
 
@@ -160,6 +161,8 @@ def test_a_live_run_writes_a_rerun_recording(tmp_path) -> None:
 
 @pytest.mark.parametrize("preset", ["best", "imitate"])
 def test_every_preset_family_runs_live_on_the_sim_clock(preset, tmp_path) -> None:
+    """Each stored pair's key is that of its posture rendered again (the image and the posture are of one instant),
+    and phase 1 offers the memory frames at least --step-deg apart."""
     config = ExperimentConfig.from_preset(preset, **SMALL)
     report = run_live(config, LIVE, tmp_path / preset, announce=lambda text: None)
     metrics = report.metrics
@@ -167,6 +170,22 @@ def test_every_preset_family_runs_live_on_the_sim_clock(preset, tmp_path) -> Non
     assert metrics["pairs"] == 5 and np.isfinite(metrics["nmae_raw_percent"])
     memory = _memory(tmp_path / preset)
     assert memory.values.shape == (5, 8 if preset == "imitate" else 2)
+    with np.load(tmp_path / preset / "phase1.npz") as z:
+        postures, kept = z["postures"], z["kept"]
+    steps = np.abs(np.diff(postures, axis=0)).max(axis=1)
+    assert np.all(steps >= config.phase1.step_deg), "phase 1 offers frames --step-deg apart, as the batch run does"
+    if preset == "imitate":  # 20 degrees between frames, more than the arm moves between two frames at 90 deg/s
+        assert metrics["live"]["skipped_frames"] > 0
+    pipe = build(config)
+    learner = pipe.learner()
+    try:
+        encoder = pipe.stream_encoder(pipe.learner_focus(learner))
+        for posture, key in zip(postures[kept], memory.keys, strict=True):
+            learner.set_posture(posture)
+            again = encoder.encode(learner.render()[None])[0]
+            np.testing.assert_allclose(key, again, rtol=1e-5, atol=1e-6, err_msg="a pair's image and posture differ")
+    finally:
+        learner.close()
 
 
 def _record() -> None:

@@ -148,6 +148,22 @@ def test_phase_1_offers_every_frame_of_a_batch_in_order() -> None:
     assert len(events) == 10 and events[-1]["pairs"] == len(memory)
 
 
+def test_phase_1_offers_only_frames_a_step_apart() -> None:
+    percepts, _ = _stream(batch=4, frames=10, every=3)
+    memory = AssociativeMemory(percepts[0].key.shape[0], IdentityCodec().latent_dim, capacity=100)
+    recorder = Phase1Recorder()
+    codec = IdentityCodec()
+    association = AssociationAgent(Phase1Step(memory, [recorder]), codec, 1000, 0.002, frame_step_deg=3.0)
+    board = Blackboard(SimClock())
+    for percept in percepts:
+        out = association.step(board, 0.0, board.write(PERCEPT, percept))
+        assert out is None or association.step_cost() == pytest.approx(0.002 * association.offered)
+    assert [p[1] for p in recorder.postures] == [0, 3, 6, 9] and association.frames == 4
+    assert association.skipped == 6 and sum(association.frames_per_goal.values()) == 10
+    with pytest.raises(ValueError, match=">= 0 degrees"):
+        AssociationAgent(Phase1Step(memory, []), codec, 1000, 0.002, frame_step_deg=-1.0)
+
+
 def test_phase_1_ends_in_the_middle_of_a_batch_when_the_memory_is_full() -> None:
     percepts, _ = _stream(batch=4, frames=10, every=3)
     memory = AssociativeMemory(percepts[0].key.shape[0], IdentityCodec().latent_dim, capacity=100)

@@ -97,7 +97,11 @@ class AssociationAgent(Agent):
 
     Phase 1 is the shared :class:`~mirror_imitation.experiment.phase1.Phase1Step` (a key that is not
     finite is never stored); in phase 2 such a key is answered with the mean stored posture. Phase 1
-    ends (``phase`` = 2) when the memory holds its pairs or after ``max_frames`` frames.
+    ends (``phase`` = 2) when the memory holds its pairs or after ``max_frames`` frames offered.
+    With ``frame_step_deg`` > 0 a mirror frame is offered only once some joint has moved that many
+    degrees since the last frame offered (the batch run's frames are ``step_deg`` apart; a camera
+    faster than the arm would otherwise offer many near-duplicate frames of fewer movements); the
+    others are counted in :attr:`skipped`.
     A batched percept (:meth:`~.messages.Percept.batch`) offers every frame of
     its batch in time order, and its step costs ``cost`` per frame offered. In
     phase 2 only the newest percept of a batch sets the goal: the older frames
@@ -110,8 +114,15 @@ class AssociationAgent(Agent):
     reads = frozenset({PERCEPT, PHASE})
     writes = frozenset({LEARNER.goal, ANSWER, PAIRS, PHASE1_EVENT, PHASE})
 
-    def __init__(self, step: Phase1Step, codec: PostureCodec, max_frames: int, cost: float) -> None:
+    def __init__(
+        self, step: Phase1Step, codec: PostureCodec, max_frames: int, cost: float, frame_step_deg: float = 0.0
+    ) -> None:
+        if not frame_step_deg >= 0:
+            raise ValueError(f"the step between offered frames is >= 0 degrees, got {frame_step_deg!r}")
         self.phase1 = step
+        self.frame_step_deg = float(frame_step_deg)
+        self.last_offered: np.ndarray | None = None
+        self.skipped = 0
         self.last_key: np.ndarray | None = None
         """The key of the latest phase-2 answer (for the why-weights of what the imitator took)."""
         self.codec = codec
@@ -149,22 +160,28 @@ class AssociationAgent(Agent):
         """The simulated seconds of the last step: ``cost`` for each frame it offered (at least one)."""
         return self.cost * max(1, self.offered)
 
-    def _learn(self, batch: tuple[Percept, ...]) -> Mapping[str, Any]:
+    def _learn(self, batch: tuple[Percept, ...]) -> Mapping[str, Any] | None:
         events: list[dict[str, Any]] = []
         ended = False
         for percept in batch:
             frame = percept.frame
+            self.frames_per_goal[frame.goal_seq] = self.frames_per_goal.get(frame.goal_seq, 0) + 1
+            if not self._far_enough(frame.posture):
+                self.skipped += 1
+                continue
+            self.last_offered = np.asarray(frame.posture, dtype=np.float64)
             value = self.codec.encode(frame.posture)
             event = self.phase1(Frame(self.frames, frame.posture, value, percept.key))
             self.frames += 1
             self.offered += 1
-            self.frames_per_goal[frame.goal_seq] = self.frames_per_goal.get(frame.goal_seq, 0) + 1
             if event.kept:
                 self.thumbnails.append(thumbnail(frame.image))
             events.append({"value": value.tolist(), "kept": event.kept, "pairs": event.pairs})
             ended = event.full or self.frames >= self.max_frames
             if ended:
                 break
+        if not events:
+            return None
         out: dict[str, Any] = {
             PAIRS: events[-1]["pairs"],
             PHASE1_EVENT: {**events[-1], "earlier": events[:-1]} if len(events) > 1 else events[-1],
@@ -172,6 +189,12 @@ class AssociationAgent(Agent):
         if ended:
             out[PHASE] = 2
         return out
+
+    def _far_enough(self, posture: np.ndarray) -> bool:
+        """Whether a frame in ``posture`` is offered: the first, or some joint ``frame_step_deg`` from the last offered."""
+        if self.last_offered is None or self.frame_step_deg <= 0:
+            return True
+        return float(np.abs(np.asarray(posture, dtype=np.float64) - self.last_offered).max()) >= self.frame_step_deg
 
 
 class BabblingAgent(Agent):

@@ -43,6 +43,7 @@ class LiveOutcome:
     source_latents: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     thumbnails: list[np.ndarray] = field(default_factory=list)
     perceived_frames: int = 0
+    skipped_frames: int = 0
 
     @property
     def complete(self) -> bool:
@@ -85,6 +86,7 @@ class LiveOutcome:
             "movements": len(fpm),
             "dropped_frames": self.dropped_frames,
             "perceived_frames": self.perceived_frames,
+            "skipped_frames": self.skipped_frames,
             "lag_s": self.lag_s(),
             "frame_to_goal_latency_ms": round(1000 * float(np.mean(self.goal_latencies_s)), 2)
             if self.goal_latencies_s

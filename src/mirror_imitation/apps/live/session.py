@@ -84,7 +84,11 @@ class LiveSession:
         self._processes: list[Any] = []
         p1 = pipe.config.phase1
         self.association = AssociationAgent(
-            Phase1Step(self.memory, [self.recorder]), pipe.codec, p1.max_frames, live.association_s
+            Phase1Step(self.memory, [self.recorder]),
+            pipe.codec,
+            p1.max_frames,
+            live.association_s,
+            frame_step_deg=live.frame_step(p1.step_deg),
         )
         self.driver = TwinDriver(
             self._shows(),
@@ -303,6 +307,7 @@ class LiveSession:
             frames_per_movement=fpm,
             dropped_frames=self.perception.dropped,
             perceived_frames=self.perception.encoded,
+            skipped_frames=self.association.skipped,
             goal_latencies_s=latencies,
             trace_t=np.array([t for t, _, _ in trace]),
             trace_target=np.array([p for _, p, _ in trace]).reshape(-1, 10),

@@ -41,7 +41,10 @@ class LiveConfig:
     and ``driver_period_s`` (how often the imitation is sampled).
     ``perception_batch`` N > 1: in phase 1 perception encodes the mirror's
     newest frame and up to N - 1 unseen ones in one call (:mod:`.frames`;
-    phase 2 wants only the newest).
+    phase 2 wants only the newest). ``frame_step_deg``: phase 1 offers a
+    mirror frame only once some joint moved that far since the last one
+    offered (None: the config's ``step_deg``, as the batch run spaces its
+    frames; 0: every frame perceived).
     """
 
     joint_speed: float = field(
@@ -73,6 +76,16 @@ class LiveConfig:
             "dropping them (1: the newest only)",
             minimum=1,
             maximum=MAX_PERCEPTION_BATCH,
+        ),
+    )
+    frame_step_deg: float | None = field(
+        default=None,
+        metadata=knob(
+            "--frame-step",
+            help="phase 1: offer the memory a mirror frame only once some joint moved this many degrees since "
+            "the last frame offered (0: every frame)",
+            unset="the run's --step-deg, the spacing of the batch run's frames",
+            minimum=0,
         ),
     )
     showcase: bool = field(
@@ -125,6 +138,10 @@ class LiveConfig:
 
     def __post_init__(self) -> None:
         check_knobs(self, "live")
+
+    def frame_step(self, step_deg: float) -> float:
+        """The degrees between the mirror frames phase 1 offers, for a config babbling ``step_deg`` a frame."""
+        return step_deg if self.frame_step_deg is None else self.frame_step_deg
 
     def perception_cost(self, encoder: ImageEncoder) -> BatchCost:
         """Simulated seconds of n images in one call (:func:`~.frames.batch_cost`; one: ``perception_s``)."""
