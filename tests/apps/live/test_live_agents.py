@@ -53,11 +53,12 @@ def test_live_babbling_draws_the_batch_runs_goals_for_any_posture_model(kind) ->
     board = Blackboard(SimClock())
     expected = chooser()
     for _ in range(4):
-        arrived = board.write(
-            "learner.arrived", 0 if board.read("learner.goal") is None else board.read("learner.goal").seq
-        )
-        out = agent.step(board, 0.0, arrived)
+        seen = board.write("phase1.seen", 0 if board.read("learner.goal") is None else board.read("learner.goal").seq)
+        out = agent.step(board, 0.0, seen)
         goal = board.write("learner.goal", out["learner.goal"])
         want = expected.next(REST_POSTURE)
         np.testing.assert_array_equal(goal.value.posture, want.posture)
         assert goal.value.latent.shape == (codec.latent_dim,)
+    assert agent.trigger_for(1) == "phase1.seen", "the arm holds at its goal until phase 1 saw it there"
+    stale = board.write("phase1.seen", board.read("learner.goal").seq - 1)
+    assert agent.step(board, 0.0, stale) is None, "a frame of the goal before is no reason to move on"

@@ -36,7 +36,7 @@ def pipe():
 
 
 def _session(pipe, error: BaseException) -> LiveSession:
-    session = LiveSession(pipe, LiveConfig(clock="sim", showcase=False))
+    session = LiveSession(pipe, LiveConfig(clock="sim", showcase=False, frame_step_deg=0.0))  # every frame offered
     session.perception.encoder = BreaksAfter(pipe.encoder, 8, error)
     return session
 

@@ -162,7 +162,7 @@ def test_a_live_run_writes_a_rerun_recording(tmp_path) -> None:
 @pytest.mark.parametrize("preset", ["best", "imitate"])
 def test_every_preset_family_runs_live_on_the_sim_clock(preset, tmp_path) -> None:
     """Each stored pair's key is that of its posture rendered again (the image and the posture are of one instant),
-    and phase 1 offers the memory frames at least --step-deg apart."""
+    and phase 1 offers the memory frames --step-deg apart, and the arm still at the end of each movement."""
     config = ExperimentConfig.from_preset(preset, **SMALL)
     report = run_live(config, LIVE, tmp_path / preset, announce=lambda text: None)
     metrics = report.metrics
@@ -173,7 +173,9 @@ def test_every_preset_family_runs_live_on_the_sim_clock(preset, tmp_path) -> Non
     with np.load(tmp_path / preset / "phase1.npz") as z:
         postures, kept = z["postures"], z["kept"]
     steps = np.abs(np.diff(postures, axis=0)).max(axis=1)
-    assert np.all(steps >= config.phase1.step_deg), "phase 1 offers frames --step-deg apart, as the batch run does"
+    assert np.all(steps > 0), "the arm still at a goal is offered once"
+    shorter = int(np.sum(steps < config.phase1.step_deg))
+    assert shorter <= metrics["live"]["movements"], "frames --step-deg apart, and one at the end of each movement"
     if preset == "imitate":  # 20 degrees between frames, more than the arm moves between two frames at 90 deg/s
         assert metrics["live"]["skipped_frames"] > 0
     pipe = build(config)

@@ -7,7 +7,16 @@ from mirror_imitation.apps.live.agents import AssociationAgent
 from mirror_imitation.apps.live.blackboard import Blackboard
 from mirror_imitation.apps.live.clock import BatchCost, SimClock, SimClockRunner
 from mirror_imitation.apps.live.messages import BodyState, CameraFrame, Percept, Picture
-from mirror_imitation.apps.live.topics import ANSWER, LEARNER, MIRROR_FRAME, PERCEPT, PHASE, PHASE1_EVENT, TWIN_FRAME
+from mirror_imitation.apps.live.topics import (
+    ANSWER,
+    LEARNER,
+    MIRROR_FRAME,
+    PERCEPT,
+    PHASE,
+    PHASE1_EVENT,
+    PHASE1_SEEN,
+    TWIN_FRAME,
+)
 from mirror_imitation.apps.live.vision import FP32_BATCH_MARGINAL, CameraAgent, PerceptionAgent, batch_cost
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.core.memory import AssociativeMemory
@@ -162,6 +171,32 @@ def test_phase_1_offers_only_frames_a_step_apart() -> None:
     assert association.skipped == 6 and sum(association.frames_per_goal.values()) == 10
     with pytest.raises(ValueError, match=">= 0 degrees"):
         AssociationAgent(Phase1Step(memory, []), codec, 1000, 0.002, frame_step_deg=-1.0)
+
+
+def test_phase_1_offers_the_arm_still_at_a_goal_once_and_says_it_saw_it() -> None:
+    codec = IdentityCodec()
+    memory = AssociativeMemory(2, codec.latent_dim, capacity=100)
+    recorder = Phase1Recorder()
+    association = AssociationAgent(Phase1Step(memory, [recorder]), codec, 1000, 0.002, frame_step_deg=3.0)
+    board = Blackboard(SimClock())
+    seen = []
+    for i, (joint, seq, still) in enumerate([(0, 0, True), (2, 1, False), (4, 1, False), (5, 1, True), (5, 1, True)]):
+        posture = REST_POSTURE.copy()
+        posture[1] = joint
+        frame = CameraFrame(MIRROR_FRAME, i, 0.1 * i, posture, seq, Picture(_render, posture), still=still)
+        out = association.step(board, 0.1 * i, board.write(PERCEPT, Percept(np.array([joint, 1.0]), frame, 0)))
+        seen.append(None if out is None else out.get(PHASE1_SEEN))
+    assert [p[1] for p in recorder.postures] == [0, 4, 5] and association.skipped == 2
+    assert seen == [0, None, None, 1, 1], "every still frame perceived says so, offered or not"
+
+
+def test_the_camera_marks_the_frames_of_a_body_at_rest() -> None:
+    board = Blackboard(SimClock())
+    camera = _camera(1)
+    board.write(LEARNER.posture, BodyState(REST_POSTURE.copy(), 3, False))
+    assert camera.step(board, 0.0, None)[MIRROR_FRAME].still
+    board.write(LEARNER.posture, BodyState(REST_POSTURE.copy(), 4, True))
+    assert not camera.step(board, 0.05, None)[MIRROR_FRAME].still
 
 
 def test_phase_1_ends_in_the_middle_of_a_batch_when_the_memory_is_full() -> None:

@@ -25,7 +25,7 @@ import numpy as np
 
 from mirror_imitation.apps.live.blackboard import Entry, Reader
 from mirror_imitation.apps.live.clock import Agent
-from mirror_imitation.apps.live.messages import BodyState, Goal, Percept
+from mirror_imitation.apps.live.messages import BodyState, CameraFrame, Goal, Percept
 from mirror_imitation.apps.live.topics import (
     ANSWER,
     BABBLING_MOVEMENTS,
@@ -35,6 +35,7 @@ from mirror_imitation.apps.live.topics import (
     PERCEPT,
     PHASE,
     PHASE1_EVENT,
+    PHASE1_SEEN,
     PHASE2_ERROR,
     PHASE2_RESULT,
     TWIN,
@@ -99,9 +100,11 @@ class AssociationAgent(Agent):
     finite is never stored); in phase 2 such a key is answered with the mean stored posture. Phase 1
     ends (``phase`` = 2) when the memory holds its pairs or after ``max_frames`` frames offered.
     With ``frame_step_deg`` > 0 a mirror frame is offered only once some joint has moved that many
-    degrees since the last frame offered (the batch run's frames are ``step_deg`` apart; a camera
-    faster than the arm would otherwise offer many near-duplicate frames of fewer movements); the
-    others are counted in :attr:`skipped`.
+    degrees since the last frame offered, or when the arm is still at a posture not offered yet
+    (the end of a movement): the batch run's frames are ``step_deg`` apart and each movement ends
+    with a frame at its goal, while a camera faster than the arm would offer many near-duplicate
+    frames of fewer movements. The others are counted in :attr:`skipped`. Each still frame
+    perceived writes its goal's seq under ``phase1.seen``, which the babbling waits for.
     A batched percept (:meth:`~.messages.Percept.batch`) offers every frame of
     its batch in time order, and its step costs ``cost`` per frame offered. In
     phase 2 only the newest percept of a batch sets the goal: the older frames
@@ -112,7 +115,7 @@ class AssociationAgent(Agent):
 
     name = "association"
     reads = frozenset({PERCEPT, PHASE})
-    writes = frozenset({LEARNER.goal, ANSWER, PAIRS, PHASE1_EVENT, PHASE})
+    writes = frozenset({LEARNER.goal, ANSWER, PAIRS, PHASE1_EVENT, PHASE1_SEEN, PHASE})
 
     def __init__(
         self, step: Phase1Step, codec: PostureCodec, max_frames: int, cost: float, frame_step_deg: float = 0.0
@@ -163,10 +166,13 @@ class AssociationAgent(Agent):
     def _learn(self, batch: tuple[Percept, ...]) -> Mapping[str, Any] | None:
         events: list[dict[str, Any]] = []
         ended = False
+        seen: int | None = None
         for percept in batch:
             frame = percept.frame
             self.frames_per_goal[frame.goal_seq] = self.frames_per_goal.get(frame.goal_seq, 0) + 1
-            if not self._far_enough(frame.posture):
+            if frame.still:
+                seen = frame.goal_seq
+            if not self._offers(frame):
                 self.skipped += 1
                 continue
             self.last_offered = np.asarray(frame.posture, dtype=np.float64)
@@ -180,25 +186,29 @@ class AssociationAgent(Agent):
             ended = event.full or self.frames >= self.max_frames
             if ended:
                 break
-        if not events:
-            return None
-        out: dict[str, Any] = {
-            PAIRS: events[-1]["pairs"],
-            PHASE1_EVENT: {**events[-1], "earlier": events[:-1]} if len(events) > 1 else events[-1],
-        }
+        out: dict[str, Any] = {} if seen is None else {PHASE1_SEEN: seen}
+        if events:
+            out[PAIRS] = events[-1]["pairs"]
+            out[PHASE1_EVENT] = {**events[-1], "earlier": events[:-1]} if len(events) > 1 else events[-1]
         if ended:
             out[PHASE] = 2
-        return out
+        return out or None
 
-    def _far_enough(self, posture: np.ndarray) -> bool:
-        """Whether a frame in ``posture`` is offered: the first, or some joint ``frame_step_deg`` from the last offered."""
+    def _offers(self, frame: CameraFrame) -> bool:
+        """Whether ``frame`` is offered: the first, or some joint ``frame_step_deg`` from the last offered, or the
+        arm still at a posture not the last offered (every frame with ``frame_step_deg`` 0)."""
         if self.last_offered is None or self.frame_step_deg <= 0:
             return True
-        return float(np.abs(np.asarray(posture, dtype=np.float64) - self.last_offered).max()) >= self.frame_step_deg
+        moved = float(np.abs(np.asarray(frame.posture, dtype=np.float64) - self.last_offered).max())
+        return moved >= self.frame_step_deg or (frame.still and moved > 0)
 
 
 class BabblingAgent(Agent):
-    """Gives the learner its next babbling goal when its movement is done (phase 1).
+    """Gives the learner its next babbling goal when its movement is done and seen (phase 1).
+
+    A movement is done when phase 1 perceived the arm still at its goal (``phase1.seen``): the arm
+    holds at each goal until the mirror frame of it was perceived, as each of the batch run's
+    movements ends with a frame at its goal.
 
     The goals come from the run's :class:`~mirror_imitation.experiment.goals.BabblingPolicy`
     (the batch run's: latent, repertoire or cover goals, any posture model);
@@ -209,7 +219,7 @@ class BabblingAgent(Agent):
 
     name = "babbling"
     phases = frozenset({1})
-    reads = frozenset({LEARNER.arrived, LEARNER.goal, LEARNER.posture})
+    reads = frozenset({PHASE1_SEEN, LEARNER.goal, LEARNER.posture})
     writes = frozenset({LEARNER.goal, BABBLING_MOVEMENTS})
 
     def __init__(self, policy: BabblingPolicy, *, cost: float) -> None:
@@ -219,11 +229,11 @@ class BabblingAgent(Agent):
         self.movements = 0
 
     def trigger_for(self, phase: int) -> str | None:
-        """The learner's arrivals."""
-        return LEARNER.arrived
+        """Phase 1's sightings of the arm still at a goal."""
+        return PHASE1_SEEN
 
     def step(self, board: Reader, now: float, trigger: Entry | None) -> Mapping[str, Any] | None:
-        """A new goal if the learner arrived at the latest one."""
+        """A new goal if the arm was seen still at the latest one."""
         if trigger is None:
             return None
         goal = board.read(LEARNER.goal)

@@ -87,7 +87,8 @@ class CameraFrame:
     The image is the frame's :class:`Picture`, rendered on first use. ``earlier``
     holds the camera's frames just before this one that it keeps reachable
     (oldest first, each with no ``earlier`` of its own, so the memory stays
-    bounded): perception batches those it has not seen yet.
+    bounded): perception batches those it has not seen yet. ``still``: the body
+    was not moving (it had reached its goal ``goal_seq``, or had none yet).
     """
 
     source: str
@@ -97,6 +98,7 @@ class CameraFrame:
     goal_seq: int
     picture: Picture = field(repr=False)
     earlier: tuple[CameraFrame, ...] = field(default=(), repr=False)
+    still: bool = False
 
     @property
     def image(self) -> np.ndarray:

@@ -55,6 +55,7 @@ IMITATOR_FRAME = "imitator.frame"
 PERCEPT = "percept"
 PAIRS = "pairs"
 PHASE1_EVENT = "phase1.event"
+PHASE1_SEEN = "phase1.seen"
 ANSWER = "imitator.answer"
 PHASE2_RESULT = "phase2.result"
 PHASE2_ERROR = "phase2.error"
@@ -71,6 +72,7 @@ TOPICS: dict[str, str] = {
     PERCEPT: "the newest encoded frame (Percept; a batch's older frames in its earlier)",
     PAIRS: "how many pairs the memory holds",
     PHASE1_EVENT: "one decided mirror frame: {value, kept, pairs} (a batch: the older ones' in earlier)",
+    PHASE1_SEEN: "the seq of the learner's goal that phase 1 last perceived the arm still at (0: the start)",
     ANSWER: "the memory's answer A(key) to the newest twin percept (a posture feature vector)",
     PHASE2_RESULT: "the imitation of one shown posture: {set, index, nmae, done}",
     PHASE2_ERROR: "the imitation error now, NMAE in percent",

@@ -95,7 +95,9 @@ class CameraAgent(Agent):
         state: BodyState | None = board.value(self.posture_name)
         posture = REST_POSTURE if state is None else state.posture
         goal_seq = 0 if state is None else state.goal_seq
-        bare = CameraFrame(self.frame_name, self.index, now, posture, goal_seq, Picture(self.render, posture))
+        still = state is not None and not state.moving
+        picture = Picture(self.render, posture)
+        bare = CameraFrame(self.frame_name, self.index, now, posture, goal_seq, picture, still=still)
         self.index += 1
         if self.eager:
             bare.image  # noqa: B018 - render now, in the camera's own time
