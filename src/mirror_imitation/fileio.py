@@ -107,16 +107,21 @@ def check_out_file(path: str | os.PathLike[str], option: str) -> Path:
     p = Path(path).expanduser()
     if p.is_dir():
         raise ValueError(f"{option} {p} is a folder; name a file in it, such as {p / 'out.json'}")
-    folder = p.parent if str(p.parent) else Path(".")
     try:
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=f".{p.name}.probe.")
-        os.close(fd)
-        os.unlink(probe)
+        probe_writable(p)
     except OSError as err:
         raise ValueError(
             f"cannot write {option} {p} ({err.strerror or err}); choose a file in a writable folder"
         ) from None
     return p
+
+
+def probe_writable(path: Path) -> None:
+    """Create and remove a hidden temporary file beside ``path``; raises the OSError if its folder refuses it."""
+    folder = path.parent if str(path.parent) else Path(".")
+    fd, probe = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.probe.")
+    os.close(fd)
+    os.unlink(probe)
 
 
 def in_cache(path: str | os.PathLike[str]) -> bool:

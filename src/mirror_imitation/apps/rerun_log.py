@@ -28,7 +28,6 @@ from __future__ import annotations
 import importlib.util
 import logging
 import os
-import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,9 +61,7 @@ def check_rerun_log(path: str | os.PathLike[str]) -> Path:
     if not folder.is_dir():
         raise ValueError(f"the folder {folder} of the Rerun recording does not exist; create it or choose another file")
     try:
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=f".{p.name}.probe.")
-        os.close(fd)
-        os.unlink(probe)
+        fileio.probe_writable(p)
     except OSError as err:
         raise ValueError(
             f"cannot write the Rerun recording {p} ({err.strerror or err}); choose a file in a writable folder"
