@@ -41,9 +41,11 @@ def load_codec(config: ExperimentConfig) -> PostureCodec:
     return codec
 
 
-def babbling_repertoire(config: ExperimentConfig) -> np.ndarray | None:
-    """The robot's motor repertoire for ``postures`` and ``cover`` goals: the dataset's train split (else None)."""
-    if config.phase1.goals == "latent":
+def babbling_repertoire(config: ExperimentConfig, kind: str | None = None) -> np.ndarray | None:
+    """The robot's motor repertoire for ``postures`` and ``cover`` goals: the dataset's train split (else None).
+
+    ``kind``: the goals' kind (default: phase 1's)."""
+    if (kind or config.phase1.goals) == "latent":
         return None
     from mirror_imitation.posture.babbling import load_or_build
 

@@ -45,6 +45,7 @@ from mirror_imitation.sim.scene import look, parse_scene, twin_look
 
 if TYPE_CHECKING:
     from mirror_imitation.experiment.overlap import RenderWorkersOrCount
+    from mirror_imitation.experiment.selfimages import SelfImages
 
 
 @dataclass
@@ -126,16 +127,18 @@ class Pipeline:
         """An empty memory for the config (see :func:`make_memory`), keyed by this encoder."""
         return make_memory(self.config, self.encoder.dim, self.codec, self.key_name)
 
-    def goal_chooser(self, rng: np.random.Generator, first: bool = True) -> GoalChooser:
-        """The config's babbling goals drawn from ``rng`` (``first``: the showcase postures first, with ``present_test``)."""
+    def goal_chooser(self, rng: np.random.Generator, first: bool = True, kind: str | None = None) -> GoalChooser:
+        """The config's babbling goals drawn from ``rng`` (``first``: the showcase postures first, with
+        ``present_test``; ``kind``: goals of another kind than phase 1's)."""
         p1 = self.config.phase1
         shown = self.test_sets["showcase"].latents if first and p1.present_test else None
+        kind = kind or p1.goals
         return GoalChooser(
             self.codec,
             rng,
-            kind=p1.goals,
+            kind=kind,
             latent_range=p1.latent_range,
-            repertoire=babbling_repertoire(self.config),
+            repertoire=babbling_repertoire(self.config, kind),
             cover=p1.cover_candidates,
             first=shown,
         )
@@ -145,6 +148,19 @@ class Pipeline:
         p1 = self.config.phase1
         chooser = self.goal_chooser(np.random.default_rng(p1.seed) if rng is None else rng)
         return BabblingPolicy(chooser, p1.step_deg, p1.path)
+
+    def self_images(self, learner: Body, render_workers: RenderWorkersOrCount = 0, cache: bool = True) -> SelfImages:
+        """The self-images the learner babbles for its self-model (see :mod:`~mirror_imitation.experiment.selfimages`),
+        behind the focus fitted to its stream; from the key cache when they are there."""
+        from mirror_imitation.experiment.selfimages import self_policy, selfimages
+
+        def chooser(rng: np.random.Generator, kind: str) -> GoalChooser:
+            return self.goal_chooser(rng, first=False, kind=kind)
+
+        policy = self_policy(self.config, chooser)
+        return selfimages(
+            self.config, learner, self.learner_focus(learner), policy, workers=render_workers, cache=cache
+        )
 
     def babble(self, learner: Body) -> Iterator[np.ndarray]:
         """The postures ``learner`` takes as it babbles with the config's seed, step, path and goals."""

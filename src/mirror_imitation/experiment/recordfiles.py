@@ -47,6 +47,11 @@ def _digest(arrays: Mapping[str, np.ndarray]) -> str:
     return sha.hexdigest()
 
 
+def content_digest(arrays: Mapping[str, np.ndarray]) -> str:
+    """The SHA-256 a recording of ``arrays`` is written with (see :func:`write_recording`)."""
+    return _digest(arrays)
+
+
 def write_recording(path: Path, **arrays: np.ndarray) -> bool:
     """Write a recording with the digest of its content; a cache that cannot take it is one warning."""
     return fileio.write_cache_npz(path, digest=np.array(_digest(arrays)), **arrays)

@@ -13,7 +13,10 @@ Every encoder follows the :class:`ImageEncoder` protocol (``name``, ``dim``,
 - ``pixels[:S]``: raw pixels downscaled to SxS (the paper's "pixels do not
   work" baseline);
 - ``random-vit``: the ``dinov2-vits14`` graph with random weights (control for
-  pre-training).
+  pre-training);
+- ``selfmodel:embed|joints``: a small CNN per arm the robot trains on its own
+  babbling at the mirror (see :mod:`mirror_imitation.perception.selfmodel`);
+  it is fitted by the pipeline before phase 1 (the registry's own is untrained).
 
 Each entry declares what it accepts in an :class:`~mirror_imitation.registry.Accepts`:
 ``poolings`` (``"tokens"`` for an encoder whose tokens any registered pooling
@@ -124,6 +127,20 @@ for _kind, _doc in (
         accepts=Accepts(poolings=("cls",), arg="S"),
         doc=_doc,
     )
+
+
+def _check_selfmodel_kind(arg: str | None) -> None:
+    from mirror_imitation.perception.selfmodel import check_kind
+
+    check_kind(arg)
+
+
+ENCODERS.register(
+    "selfmodel",
+    "mirror_imitation.perception.selfmodel:selfmodel_factory",
+    accepts=Accepts(poolings=("cls",), arg="KIND: embed or joints", check_arg=_check_selfmodel_kind),
+    doc="a self-model the robot trains at the mirror (embed: its embedding per arm; joints: its joints)",
+)
 ENCODERS.register(
     "random-vit",
     f"{_VIT}:random_vit_factory",

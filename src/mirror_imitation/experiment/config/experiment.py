@@ -23,6 +23,7 @@ from mirror_imitation.experiment.config.sections import (
     MemoryConfig,
     PerceptionConfig,
     PostureConfig,
+    SelfModelConfig,
 )
 from mirror_imitation.experiment.presets import PRESETS
 from mirror_imitation.knobs import flat_fields
@@ -43,6 +44,7 @@ class ExperimentConfig:
     phase1: Phase1Config = field(default_factory=Phase1Config)
     phase2: Phase2Config = field(default_factory=Phase2Config)
     posture: PostureConfig = field(default_factory=PostureConfig)
+    selfmodel: SelfModelConfig = field(default_factory=SelfModelConfig)
 
     def __post_init__(self) -> None:
         if not isinstance(self.preset, str) or self.preset not in PRESETS:
@@ -72,10 +74,29 @@ class ExperimentConfig:
                 f"the focus's warm-up of {warmup} frames is longer than the twin's warm-up stream (the {train} "
                 "postures of the dataset's train split); give the focus a shorter warmup="
             )
+        if self.uses_selfmodel:
+            if not self.memory.per_arm:
+                raise ValueError(
+                    "the self-model's keys are per arm (one network per arm): add per_arm (--per-arm) or use --preset imitate"
+                )
+            if self.selfmodel.frames < self.memory.t:
+                raise ValueError(
+                    f"selfmodel.frames (--self-frames, the self-images) must be at least t ({self.memory.t}): the "
+                    f"self-model learns from more frames than the memory keeps, got {self.selfmodel.frames}"
+                )
+        elif self.selfmodel.answer == "direct":
+            raise ValueError(
+                "--answer direct answers with a self-model's joints: give --encoder selfmodel:embed or selfmodel:joints"
+            )
         if self.phase1.max_frames < self.memory.t:
             raise ValueError(
                 f"max_frames (--max-frames, the phase-1 safety cap) must be >= t ({self.memory.t}), got {self.phase1.max_frames}"
             )
+
+    @property
+    def uses_selfmodel(self) -> bool:
+        """Whether the keys come from a self-model (``--encoder selfmodel:...``), which is fitted before phase 1."""
+        return self.perception.encoder.split(":", 1)[0] == "selfmodel"
 
     @classmethod
     def from_preset(cls, preset: str = "paper", **overrides: Any) -> ExperimentConfig:

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from mirror_imitation import __version__
-from mirror_imitation.experiment.config.sections import FIELDS, SECTIONS, Sectioned
+from mirror_imitation.experiment.config.sections import FIELDS, LATER_SECTIONS, SECTIONS, Sectioned
 from mirror_imitation.perception import check_encoder_spec
 from mirror_imitation.sim.scene import Scene, parse_scene
 
@@ -56,7 +56,8 @@ def sections_from_dict(data: object) -> dict[str, Any]:
     missing = [] if version == 1 or "preset" in values else ["preset"]
     for name, section in SECTIONS.items():
         if name not in values and version != 1:
-            missing.append(name)
+            if name not in LATER_SECTIONS:
+                missing.append(name)
             continue
         raw = values.get(name, {})
         if not isinstance(raw, Mapping):

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 from mirror_imitation import __version__
 from mirror_imitation.experiment.config.files import config_to_dict
-from mirror_imitation.experiment.config.sections import LATER_DEFAULTS, Sectioned
+from mirror_imitation.experiment.config.sections import LATER_DEFAULTS, LATER_SECTIONS, Sectioned
 from mirror_imitation.knobs import later_defaults
 from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.sim.backdrop import WALL_VERSION, background_kind
@@ -63,6 +63,8 @@ def without_later_defaults(
     for section, defaults in (LATER_DEFAULTS if later is None else later).items():
         if section in data:
             data[section] = {k: v for k, v in data[section].items() if defaults.get(k, object()) != v}
+            if section in LATER_SECTIONS and not data[section]:
+                del data[section]  # a section that joined later, at its defaults
     for section in ("phase1", "phase2"):
         if section in data and "scene" in data[section] and parse_scene(data[section]["scene"]).is_clean:
             del data[section]["scene"]
@@ -86,7 +88,7 @@ def phase1_dict(config: Sectioned) -> dict[str, Any]:
     """
     data = without_later_defaults(config_to_dict(config), later_defaults(config.section_types()))
     data["body"].pop("twin", None)  # the twin's body is seen in phase 2 only
-    return {name: data[name] for name in PHASE1_SECTIONS}
+    return {name: data[name] for name in (*PHASE1_SECTIONS, *LATER_SECTIONS) if name in data}
 
 
 def phase1_json(config: Sectioned) -> str:
@@ -119,7 +121,54 @@ def _keys(config: Sectioned) -> dict[str, Any]:
     if config.perception.focus != "none":
         out["focus"] = config.perception.focus
         out["warmup_draw"] = WARMUP_DRAW
+    if _uses_selfmodel(config):
+        out["selfmodel"] = selfmodel_spec(config)
     return out
+
+
+def _uses_selfmodel(config: Sectioned) -> bool:
+    return config.perception.encoder.split(":", 1)[0] == "selfmodel"
+
+
+def selfimages_spec(config: Sectioned) -> dict[str, Any]:
+    """Everything that decides a config's self-images: the learner's body, scene and view, its focus, the
+    babbling (seed, goals, step, path; the posture model and the repertoire its goals come from), N and R."""
+    p1, sm = config.phase1, config.selfmodel
+    spec: dict[str, Any] = {
+        "kind": "selfimages",
+        "format": RECORDING_FORMAT,
+        "package": __version__,
+        "body": config.body.backend,
+        "mirror": p1.mirror,
+        "focus": config.perception.focus,
+        "warmup_draw": WARMUP_DRAW,
+        "warmup_seed": p1.seed,
+        "halves": True,
+        "posture": _section(config, "posture"),
+        "seed": p1.seed if sm.seed is None else sm.seed,
+        "goals": p1.goals if sm.goals is None else sm.goals,
+        "step_deg": p1.step_deg if sm.step_deg is None else sm.step_deg,
+        "path": p1.path,
+        "latent_range": p1.latent_range,
+        "cover_candidates": p1.cover_candidates,
+        "frames": sm.frames,
+        "resolution": sm.resolution,
+    }
+    scene = _scene(p1.scene)
+    if scene is not None:
+        spec["scene"] = scene
+    return spec
+
+
+def selfimages_file(config: Sectioned) -> str:
+    """The file name of a config's self-images in the key cache (shared by every config with the same frames)."""
+    return f"selfimages-{spec_hash(selfimages_spec(config))}.npz"
+
+
+def selfmodel_spec(config: Sectioned) -> dict[str, Any]:
+    """What decides a config's self-model: its self-images and every network and training setting."""
+    settings = {k: v for k, v in config_to_dict(config)["selfmodel"].items() if k != "answer"}
+    return {"selfimages": spec_hash(selfimages_spec(config)), **settings}
 
 
 def _scene(spec: str) -> dict[str, Any] | None:
@@ -220,6 +269,8 @@ def testsets_key(config: Sectioned) -> str:
     return repr((data["posture"], data["phase2"], config.phase1.mirror))
 
 
-def encoder_key(config: Sectioned) -> tuple[str, str, bool]:
-    """What the width of a config's keys is shared by: the encoder, its pooling and the per-arm halves."""
-    return config.perception.encoder, config.perception.pooling, config.memory.per_arm
+def encoder_key(config: Sectioned) -> tuple[object, ...]:
+    """What the width of a config's keys is shared by: the encoder, its pooling and the per-arm halves
+    (and a self-model's embedding width)."""
+    key: tuple[object, ...] = (config.perception.encoder, config.perception.pooling, config.memory.per_arm)
+    return (*key, config.selfmodel.embed) if _uses_selfmodel(config) else key
