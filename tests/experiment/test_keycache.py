@@ -1,5 +1,6 @@
 """The key cache: a run that reuses recorded frames and twin keys gives the metrics of one that makes them all."""
 
+import json
 import logging
 from pathlib import Path
 
@@ -148,3 +149,18 @@ def test_a_recording_keeps_the_encoders_nan_keys_but_not_nan_postures(
     with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
         assert keycache.load_stream(config) is None
     assert "postures or values that are not finite" in caplog.text
+
+
+
+def test_a_postures_file_edited_in_place_is_not_answered_from_its_old_recording(
+    in_cache: Path, tmp_path: Path
+) -> None:
+    posts = tmp_path / "posts.json"
+    config = ExperimentConfig.from_preset("paper", encoder="pixels:16", body="mujoco-icub", postures_file=str(posts))
+    posts.write_text(json.dumps([[10.0 * i, 5, 0, 20, 0, -10.0 * i, 5, 0, 20, 0] for i in range(3)]))
+    first = pipeline.build(config).twin_keys(cache=True)["postures"]
+    posts.write_text(json.dumps([[-30, 40, 10, 60, 0, -40, 30, 0, 50, 10]] * 3))  # the same path, other postures
+    edited = pipeline.build(config)
+    again, uncached = edited.twin_keys(cache=True)["postures"], edited.twin_keys(cache=False)["postures"]
+    assert not np.array_equal(again, first), "the edited file was answered with the keys of the old postures"
+    np.testing.assert_array_equal(again, uncached)

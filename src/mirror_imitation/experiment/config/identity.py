@@ -13,7 +13,8 @@ preset and study cell):
   what a saved memory must agree on with its config;
 - :func:`stream_spec` / :func:`twin_spec`: everything that decides a
   config's phase-1 frames or its twin's keys; :func:`spec_hash` their content
-  address, :func:`stream_file` / :func:`twin_file` the key cache's file names;
+  address, :func:`stream_file` / :func:`twin_file` the key cache's file names
+  (a ``--postures`` file is named by the postures it holds, :func:`postures_content`);
 - :func:`codec_key`, :func:`testsets_key`, :func:`twin_key`, :func:`stream_key`,
   :func:`encoder_key`: what a study worker's codecs, test sets, twin keys,
   streams and key widths are shared by.
@@ -33,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 from mirror_imitation import __version__
 from mirror_imitation.experiment.config.files import config_to_dict
 from mirror_imitation.experiment.config.sections import LATER_DEFAULTS, Sectioned
+from mirror_imitation.experiment.testsets import load_postures_file
 from mirror_imitation.knobs import later_defaults
 from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.sim.backdrop import WALL_VERSION, background_kind
@@ -155,9 +157,24 @@ def stream_spec(config: Sectioned) -> dict[str, Any]:
     return spec
 
 
-def twin_spec(config: Sectioned) -> dict[str, Any]:
-    """Everything that decides the twin's keys of a config's test sets (a clean twin scene adds nothing)."""
+def postures_content(path: str) -> str:
+    """What a postures file holds, by content: the SHA-256 of its postures (float64, as read), so a file
+    edited in place names other recordings, and the same postures in another file the same ones."""
+    return "sha256:" + hashlib.sha256(load_postures_file(path).tobytes()).hexdigest()
+
+
+def _phase2(config: Sectioned) -> dict[str, Any]:
+    """The phase-2 section with a postures file named by its content (:func:`postures_content`), not its path."""
     phase2 = _section(config, "phase2")
+    if config.phase2.postures_file is not None:
+        phase2["postures_file"] = postures_content(config.phase2.postures_file)
+    return phase2
+
+
+def twin_spec(config: Sectioned) -> dict[str, Any]:
+    """Everything that decides the twin's keys of a config's test sets (a clean twin scene adds nothing;
+    a postures file adds its content, not its path)."""
+    phase2 = _phase2(config)
     scene = _scene(phase2.pop("scene", "clean"))
     if scene is not None:
         phase2["scene"] = scene
@@ -215,8 +232,11 @@ def codec_key(config: Sectioned) -> str:
 
 
 def testsets_key(config: Sectioned) -> str:
-    """What a config's test sets are shared by: the posture and phase-2 sections and the mirror."""
+    """What a config's test sets are shared by: the posture and phase-2 sections (a postures file by its
+    content) and the mirror."""
     data = config_to_dict(config)
+    if config.phase2.postures_file is not None:
+        data["phase2"]["postures_file"] = postures_content(config.phase2.postures_file)
     return repr((data["posture"], data["phase2"], config.phase1.mirror))
 
 
