@@ -151,10 +151,7 @@ def test_a_recording_keeps_the_encoders_nan_keys_but_not_nan_postures(
     assert "postures or values that are not finite" in caplog.text
 
 
-
-def test_a_postures_file_edited_in_place_is_not_answered_from_its_old_recording(
-    in_cache: Path, tmp_path: Path
-) -> None:
+def test_a_postures_file_edited_in_place_is_not_answered_from_its_old_recording(in_cache: Path, tmp_path: Path) -> None:
     posts = tmp_path / "posts.json"
     config = ExperimentConfig.from_preset("paper", encoder="pixels:16", body="mujoco-icub", postures_file=str(posts))
     posts.write_text(json.dumps([[10.0 * i, 5, 0, 20, 0, -10.0 * i, 5, 0, 20, 0] for i in range(3)]))
