@@ -235,9 +235,14 @@ def test_hand_edited_config_files_fail_clearly(tmp_path: Path, capsys) -> None:
         (json.dumps({"eps": "abc"}), "eps must be a finite number"),
         ('{"eps": 1' + "0" * 400 + "}", "eps must be a finite number, got an integer of about 401 digits"),
         ("[" * 100_000, r"c\.json is not valid JSON \(nested too deeply"),
+        ('{"eps": 1' + "0" * 5000 + "}", r"c\.json holds an integer of 5001 digits, more than can be read \(4300\)"),
     ):
         path.write_text(text)
-        _fails(["run", "--config", str(path), "--out", str(tmp_path / "x")], capsys, pattern)
+        err = _fails(["run", "--config", str(path), "--out", str(tmp_path / "x")], capsys, pattern)
+        assert "set_int_max_str_digits" not in err
+    path.write_bytes('{"preset": "paper", "note": "café"}'.encode("latin-1"))
+    err = _fails(["run", "--config", str(path), "--out", str(tmp_path / "x")], capsys, r"c\.json is not UTF-8 text")
+    assert "codec" not in err and "save it as UTF-8" in err
     assert not (tmp_path / "x").exists()
 
 

@@ -11,6 +11,8 @@ import json
 import logging
 import math
 import os
+import re
+import sys
 import tempfile
 import time
 import zipfile
@@ -146,15 +148,37 @@ def write_json(path: str | os.PathLike[str], obj: Any) -> None:
     write_bytes(path, text.encode("utf-8"))
 
 
-def read_json(path: str | os.PathLike[str]) -> Any:
-    """Read a JSON file, naming the file in the error if it is not valid JSON."""
+def read_json(
+    path: str | os.PathLike[str], *, fix: str = "fix or delete the file", max_bytes: int | None = None
+) -> Any:
+    """Read a JSON file; every way it can be unreadable is one ValueError naming the file, ending in ``fix``.
+
+    A file larger than ``max_bytes`` is refused before it is read; one that
+    is not UTF-8 (a Latin-1 file), not JSON, nested too deeply to parse or
+    holding an integer of more digits than Python converts (4300) says so.
+    """
     p = Path(path)
+    if max_bytes is not None and (size := p.stat().st_size) > max_bytes:
+        raise ValueError(f"{p} is {size / 1e6:,.1f} MB, larger than such a file may be ({max_bytes / 1e6:g} MB); {fix}")
     try:
-        return json.loads(p.read_text(encoding="utf-8"))
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        byte = err.object[err.start : err.start + 1].hex()
+        raise ValueError(
+            f"{p} is not UTF-8 text (byte 0x{byte} at offset {err.start}: a Latin-1 file?); save it as UTF-8"
+        ) from err
+    try:
+        return json.loads(text)
     except json.JSONDecodeError as err:
-        raise ValueError(f"{p} is not valid JSON ({err}); fix or delete the file") from err
+        raise ValueError(f"{p} is not valid JSON ({err}); {fix}") from err
     except RecursionError as err:
-        raise ValueError(f"{p} is not valid JSON (nested too deeply to read); fix or delete the file") from err
+        raise ValueError(f"{p} is not valid JSON (nested too deeply to read); {fix}") from err
+    except ValueError as err:  # an integer of more than sys.get_int_max_str_digits() digits
+        found = re.search(r"has (\d+) digits", str(err))
+        digits = f"of {found[1]} digits" if found else "too long"
+        raise ValueError(
+            f"{p} holds an integer {digits}, more than can be read ({sys.get_int_max_str_digits()}); {fix}"
+        ) from err
 
 
 class ImageTooLarge(ValueError):

@@ -106,3 +106,13 @@ def test_metrics_name_the_main_set_plainly_and_every_other_set_by_its_key(codec:
     uncalibrated = make_result(sets, imitations, memory, codec, _record(), 2.345, "abc123").metrics()
     assert "d_calibrated" not in uncalibrated
     assert {k: v for k, v in uncalibrated.items()} == {k: v for k, v in metrics.items() if k != "d_calibrated"}
+    assert "postures_clamped" not in metrics, "held-out postures are never clamped"
+
+
+def test_the_clamped_angles_of_a_postures_file_are_counted_in_the_metrics(codec: PostureCodec) -> None:
+    shown = codec.decode(np.zeros((2, codec.latent_dim)))
+    clamped = {"postures": 1, "angles": 2}
+    sets = testsets.TestSets({"postures": testsets.TestSet("postures", shown, shown, clamped=clamped)}, "postures")
+    imitations = {"postures": Imitation(np.zeros((2, 2)), shown.copy())}
+    metrics = make_result(sets, imitations, _memory(codec), codec, _record(), 1.0, "abc123").metrics()
+    assert metrics["postures_clamped"] == clamped

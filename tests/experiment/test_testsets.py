@@ -47,7 +47,7 @@ def test_postures_file_errors_name_the_file_and_the_posture(tmp_path) -> None:
     with pytest.raises(ValueError, match="posture 0, angle 9 is null"):
         load_postures_file(path)
     path.write_bytes(bytes(range(256)))
-    with pytest.raises(ValueError, match=r"p\.json is not text"):
+    with pytest.raises(ValueError, match=r"p\.json is not UTF-8 text"):
         load_postures_file(path)
     with pytest.raises(ValueError, match="is a folder"):
         load_postures_file(tmp_path)
@@ -68,3 +68,46 @@ def test_the_main_set_is_named_once(tmp_path) -> None:
     mine = build_test_sets(codec, mirror=False, postures_file=str(path))
     assert mine.main == "postures" and mine["postures"].raw is None
     np.testing.assert_array_equal(mine["postures"].shown, mine["postures"].target)
+
+
+@pytest.mark.parametrize(
+    "text, says",
+    [
+        ("[[1" + "0" * 400 + ", 0, 0, 0, 0, 0, 0, 0, 0, 0]]", "angle 0 is a number of 401 characters; every angle"),
+        ("[[1" + "0" * 5000 + ", 0, 0, 0, 0, 0, 0, 0, 0, 0]]", "holds an integer of 5001 digits"),
+        ("[" * 100_000, r"not valid JSON \(nested too deeply"),
+        (json.dumps([[0] * 10] * 5001), "holds 5001 postures; a postures file may hold at most 5000"),
+    ],
+)
+def test_a_postures_file_beyond_what_can_be_read_is_one_clear_error(text: str, says: str, tmp_path) -> None:
+    path = tmp_path / "p.json"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=says):
+        load_postures_file(path)
+
+
+def test_a_huge_postures_file_is_refused_by_its_size_before_it_is_read(tmp_path, monkeypatch) -> None:
+    path = tmp_path / "p.json"
+    with path.open("wb") as f:
+        f.truncate(2 * 10**9)  # sparse: 2 GB on paper, nothing on disk
+    monkeypatch.setattr(type(path), "read_text", lambda *a, **k: pytest.fail("the file was read"))
+    with pytest.raises(ValueError, match=r"is 2,000.0 MB, larger than such a file may be \(10 MB\)"):
+        load_postures_file(path)
+
+
+def test_out_of_range_angles_are_clamped_with_one_warning_and_counted(tmp_path, caplog) -> None:
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps([[0, 5, 0, 20, 0, 0, 0, 0, 20, 0], [1000, 5, 0, 20, 0, 0, 0, 0, 1e300, 0]]))
+    with caplog.at_level("WARNING", logger="mirror_imitation"):
+        sets = build_test_sets(PostureCodec.default(), mirror=False, postures_file=str(path))
+    assert sets["postures"].clamped == {"postures": 1, "angles": 2}
+    assert caplog.text.count("outside the joints' ranges") == 1 and "1 of 2 postures" in caplog.text
+    assert np.abs(sets["postures"].shown).max() < 1000
+    path.write_text(json.dumps([[0, 5, 0, 20, 0, 0, 0, 0, 20, 0]]))
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="mirror_imitation"):
+        assert build_test_sets(PostureCodec.default(), mirror=False, postures_file=str(path))["postures"].clamped == {
+            "postures": 0,
+            "angles": 0,
+        }
+    assert "outside" not in caplog.text

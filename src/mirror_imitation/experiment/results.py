@@ -46,7 +46,10 @@ version :data:`SCHEMA_VERSION`):
   the mean stored posture), how many ``constant`` (every feature of a key, or of
   an arm's part, the same number), and ``all_identical`` (1: every finite key of
   the stream the same); a stream with a bad key is named in one warning (see
-  :mod:`~mirror_imitation.experiment.badkeys`).
+  :mod:`~mirror_imitation.experiment.badkeys`);
+- ``postures_clamped`` (only with a ``--postures`` file): how many of its ``postures`` had angles
+  outside the joints' ranges and how many ``angles``; the twin took them clamped into the ranges
+  (:func:`~mirror_imitation.experiment.testsets.out_of_range`).
 """
 
 from __future__ import annotations
@@ -137,6 +140,8 @@ class RunResult:
     key_quality: dict[str, float] | None = None
     bad_keys: dict[str, dict[str, int]] | None = None
     """Per stream, how many keys were not finite or constant (:func:`~mirror_imitation.experiment.badkeys.bad_key_metrics`)."""
+    postures_clamped: dict[str, int] | None = None
+    """With a postures file, how many of its postures and angles were out of range (clamped)."""
     environment: dict[str, Any] | None = None
     """The run's software versions and model-file hashes (:func:`~mirror_imitation.experiment.provenance.run_provenance`)."""
 
@@ -185,6 +190,8 @@ class RunResult:
             out["key_quality"] = self.key_quality
         if self.bad_keys is not None:
             out["bad_keys"] = self.bad_keys
+        if self.postures_clamped is not None:
+            out["postures_clamped"] = self.postures_clamped
         if self.environment is not None:
             out["provenance"] = self.environment
         return out
@@ -271,6 +278,7 @@ def make_result(
         twin_fit=twin_fit,
         key_quality=main_key_quality(sets, imitations, memory, codec),
         bad_keys=run_bad_keys(record, imitations, memory),
+        postures_clamped=sets[sets.main].clamped,
     )
 
 

@@ -18,6 +18,7 @@ user's file). :attr:`TestSets.main` names it; nothing else decides that.
 from __future__ import annotations
 
 import json
+import logging
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -25,8 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mirror_imitation.core.joints import N_DOF, as_postures, mirror_posture
+from mirror_imitation import fileio
+from mirror_imitation.core.joints import N_DOF, PAPER_RANGES_DEG, as_postures, mirror_posture
 from mirror_imitation.posture.codec import PostureCodec
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -39,6 +43,9 @@ class TestSet:
     target: np.ndarray
     raw: np.ndarray | None = None
     latents: np.ndarray | None = None
+    clamped: dict[str, int] | None = None
+    """For the user's postures: how many ``postures`` had angles out of the joints' ranges, and how many
+    ``angles``, clamped into them (:func:`out_of_range`)."""
 
 
 @dataclass(frozen=True)
@@ -64,33 +71,83 @@ class TestSets:
         return sum(len(s.shown) for s in self.sets.values())
 
 
+MAX_POSTURES = 5000
+"""The most postures a ``--postures`` file may hold: as many as ``--n-test`` draws at most (half the
+babbling test split of the default dataset)."""
+MAX_POSTURES_FILE_BYTES = 10_000_000
+"""The largest ``--postures`` file read: :data:`MAX_POSTURES` postures take well under 2 MB of JSON."""
+
+
+def _angle(value: object) -> float | None:
+    """An angle of a postures file as a float, or ``None`` when it is no finite number (a bool, text, a
+    400-digit integer, NaN or infinity)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        angle = float(value)
+    except OverflowError:
+        return None
+    return angle if math.isfinite(angle) else None
+
+
 def load_postures_file(path: str | Path) -> np.ndarray:
-    """Read a JSON list of postures (each 10 angles in degrees, paper joint order); validated, not clamped."""
+    """Read a JSON list of postures (each 10 angles in degrees, paper joint order); validated, not clamped.
+
+    At most :data:`MAX_POSTURES` postures in a file of at most :data:`MAX_POSTURES_FILE_BYTES`
+    (its size is checked before it is read).
+    """
     p = Path(path)
     what = f"a JSON list of {N_DOF}-angle lists in degrees"
     if p.is_dir():
         raise ValueError(f"postures file {p} is a folder; give {what}")
     if not p.is_file():
         raise FileNotFoundError(f"postures file not found: {p} ({what})")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as err:
-        raise ValueError(f"postures file {p} is not text ({err}); it must be {what}") from err
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{p} is not valid JSON ({err}); it must be {what}") from err
+    data = fileio.read_json(
+        p, fix=f"a postures file must be {what}, at most {MAX_POSTURES} of them", max_bytes=MAX_POSTURES_FILE_BYTES
+    )
     if not isinstance(data, list) or not data or not all(isinstance(row, list) for row in data):
         raise ValueError(f"{p} must hold a non-empty JSON list of postures, each a list of {N_DOF} angles in degrees")
+    if len(data) > MAX_POSTURES:
+        raise ValueError(
+            f"{p} holds {len(data)} postures; a postures file may hold at most {MAX_POSTURES}: split it into several runs"
+        )
     for i, row in enumerate(data):
         if len(row) != N_DOF:
             raise ValueError(
                 f"{p}: posture {i} has {len(row)} angles; every posture needs {N_DOF} (right arm then left arm, degrees)"
             )
         for j, angle in enumerate(row):
-            if isinstance(angle, bool) or not isinstance(angle, (int, float)) or not math.isfinite(angle):
+            if _angle(angle) is None:
+                shown = json.dumps(angle)
+                shown = shown if len(shown) <= 40 else f"a number of {len(shown)} characters"
                 raise ValueError(
-                    f"{p}: posture {i}, angle {j} is {json.dumps(angle)}; every angle must be a finite number of degrees"
+                    f"{p}: posture {i}, angle {j} is {shown}; every angle must be a finite number of degrees"
                 )
-    return as_postures(data, clamp=False)
+    return as_postures([[_angle(a) for a in row] for row in data], clamp=False)
+
+
+def out_of_range(postures: np.ndarray) -> dict[str, int]:
+    """How many of (N, 10) ``postures`` (degrees) have angles outside :data:`PAPER_RANGES_DEG`, and how many angles."""
+    outside = (postures < PAPER_RANGES_DEG[:, 0]) | (postures > PAPER_RANGES_DEG[:, 1])
+    return {"postures": int(outside.any(axis=1).sum()), "angles": int(outside.sum())}
+
+
+def _users_postures(postures_file: str, mirror: bool) -> TestSet:
+    """The test set of a postures file, clamped into the joints' ranges; one warning counts what was clamped."""
+    given = load_postures_file(postures_file)
+    clamped = out_of_range(given)
+    if clamped["angles"]:
+        log.warning(
+            "%s: %d of %d postures have angles outside the joints' ranges (%d angles, e.g. posture %d); the twin "
+            "takes them clamped into the ranges, and the imitation is scored against the clamped postures",
+            postures_file,
+            clamped["postures"],
+            len(given),
+            clamped["angles"],
+            int(np.argmax((given != as_postures(given)).any(axis=1))),
+        )
+    shown = as_postures(given)
+    return TestSet("postures", shown, mirror_posture(shown) if mirror else shown, clamped=clamped)
 
 
 def heldout_indices(n_split: int, n: int, test_seed: int) -> dict[str, np.ndarray]:
@@ -142,8 +199,7 @@ def build_test_sets(
     showcase = codec.showcase_latents()
     sets = {"showcase": _from_targets("showcase", codec.decode(showcase), mirror, latents=showcase)}
     if postures_file:
-        shown = as_postures(load_postures_file(postures_file))
-        sets["postures"] = TestSet("postures", shown, mirror_posture(shown) if mirror else shown)
+        sets["postures"] = _users_postures(postures_file, mirror)
         return TestSets(sets, "postures")
     if split_postures is None:
         raise ValueError("held-out postures need the babbling test split (split_postures) or a postures file")
