@@ -22,7 +22,8 @@ from PIL import Image
 
 from mirror_imitation.apps.live import server
 from mirror_imitation.apps.live.commands import CommandError
-from mirror_imitation.apps.live.server import Dashboard, DashboardServer, bind, require_server
+from mirror_imitation.apps.live.listener import bind
+from mirror_imitation.apps.live.server import Dashboard, DashboardServer, require_server
 from mirror_imitation.apps.live.session import LiveConfig, LiveSession
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline, build
@@ -170,7 +171,7 @@ def test_event_streams_beyond_the_cap_get_503_and_a_closed_one_frees_its_slot(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     monkeypatch.setattr(server, "MAX_STREAMS", 3)
-    served = server.DashboardServer(server.bind("127.0.0.1", 0))
+    served = server.DashboardServer(bind("127.0.0.1", 0))
     served.start(_fake_dashboard())
     port = served.sock.getsockname()[1]
     opened = []

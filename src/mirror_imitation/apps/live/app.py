@@ -112,7 +112,7 @@ def run_live(
     sock = None
     try:
         if serve is not None:
-            from mirror_imitation.apps.live.server import bind
+            from mirror_imitation.apps.live.listener import bind
 
             sock = bind(serve.host, serve.port)
         out.mkdir(parents=True, exist_ok=True)

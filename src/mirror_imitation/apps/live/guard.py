@@ -5,11 +5,15 @@
   whose name was made to resolve to 127.0.0.1 must not read or drive the run).
 - :func:`check_command_request` lets a command in only with the page's
   per-session token and, from a browser, the page's own origin;
-  :func:`read_body` refuses a body that is too large before reading it all.
+  :func:`read_body` refuses a body that is too large before reading it all,
+  or that is not all sent within :data:`BODY_TIMEOUT_S`.
+- :data:`FRAME_HEADERS`: the page may not be framed by another site (the
+  page can drive the twin: no clickjacking).
 """
 
 from __future__ import annotations
 
+import asyncio
 import hmac
 from collections.abc import AsyncIterator, Mapping
 from typing import Any
@@ -65,6 +69,11 @@ class HostGuard:
         await self.app(scope, receive, send)
 
 
+FRAME_HEADERS = {"X-Frame-Options": "DENY", "Content-Security-Policy": "frame-ancestors 'none'"}
+"""The page's response headers that forbid any other page to frame it (old browsers and new)."""
+BODY_TIMEOUT_S = 10.0
+"""Seconds a command's body may take to arrive once its headers have."""
+
 TOKEN_HEADER = "x-dashboard-token"
 """The request header that carries the page's per-session token."""
 
@@ -86,12 +95,19 @@ def check_command_request(headers: Mapping[str, str], token: str) -> None:
 
 
 async def read_body(length: str | None, chunks: AsyncIterator[bytes], limit: int = MAX_BODY_BYTES) -> bytes:
-    """The request body, refused (413) as soon as it is longer than ``limit`` bytes."""
+    """The request body, refused (413) as soon as it is longer than ``limit`` bytes, or (408) if it is late."""
     if length is not None and (not length.isdigit() or int(length) > limit):
         raise CommandError(413, f"a command is at most {limit} bytes")
-    body = b""
-    async for chunk in chunks:
-        body += chunk
-        if len(body) > limit:
-            raise CommandError(413, f"a command is at most {limit} bytes")
-    return body
+
+    async def read() -> bytes:
+        body = b""
+        async for chunk in chunks:
+            body += chunk
+            if len(body) > limit:
+                raise CommandError(413, f"a command is at most {limit} bytes")
+        return body
+
+    try:
+        return await asyncio.wait_for(read(), BODY_TIMEOUT_S)
+    except TimeoutError:
+        raise CommandError(408, f"a command's body must arrive within {BODY_TIMEOUT_S:g} s; send it whole") from None

@@ -18,8 +18,10 @@ thumbnails of their frames).
 origin (:mod:`.guard`); every route answers only this machine's Host names.
 
 :class:`DashboardServer` runs uvicorn in a thread on a socket bound before
-the run starts (so a busy port is an error before anything is written), and
-stops it cleanly.
+the run starts (so a busy port is an error before anything is written), with
+the connection limits and timeouts of :mod:`.listener`, and stops it cleanly.
+The page may not be framed by another site (``X-Frame-Options`` and CSP
+``frame-ancestors``).
 """
 
 from __future__ import annotations
@@ -41,7 +43,15 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation.apps.live.commands import CommandError, parse_command
-from mirror_imitation.apps.live.guard import LOCAL_NAMES, HostGuard, allowed_hosts, check_command_request, read_body
+from mirror_imitation.apps.live.guard import (
+    FRAME_HEADERS,
+    LOCAL_NAMES,
+    HostGuard,
+    allowed_hosts,
+    check_command_request,
+    read_body,
+)
+from mirror_imitation.apps.live.listener import server_config
 from mirror_imitation.apps.live.session import LiveSession
 from mirror_imitation.apps.live.topics import (
     ERRORS,
@@ -70,8 +80,6 @@ TICK_S = 0.25
 
 MAX_STREAMS = 16
 """At most this many ``/events`` streams at once (a few tabs); one more is answered 503."""
-MAX_CONNECTIONS = 64
-"""At most this many connections and requests at once (uvicorn answers 503 beyond)."""
 
 IMAGES = {"mirror": MIRROR_FRAME, "twin": TWIN_FRAME, "imitator": IMITATOR_FRAME}
 
@@ -85,23 +93,6 @@ def require_server() -> None:
         raise ModuleNotFoundError(
             f"the dashboard needs {' and '.join(missing)}: install the live extra, pip install -e '.[live]'"
         )
-
-
-def bind(host: str, port: int) -> socket.socket:
-    """A listening TCP socket on ``host:port``; a one-line error if the port is busy or the host unknown."""
-    if not 0 <= port <= 65535:
-        raise ValueError(f"--port must be in 0..65535, got {port}")
-    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
-    try:
-        sock.bind((host, port))
-        sock.listen(64)
-    except OSError as err:
-        sock.close()
-        raise ValueError(
-            f"cannot serve the dashboard on {host}:{port} ({err.strerror or err}); the port is busy or the "
-            "address is not this machine's: choose another --port"
-        ) from None
-    return sock
 
 
 @dataclass
@@ -311,7 +302,7 @@ def make_app(dashboard: Dashboard, allowed: frozenset[str] | None = LOCAL_NAMES)
     page = page.replace("__CONTROLS__", _controls(dashboard))
 
     async def index(request: Request) -> HTMLResponse:
-        return HTMLResponse(page, headers={"Cache-Control": "no-store"})
+        return HTMLResponse(page, headers={"Cache-Control": "no-store", **FRAME_HEADERS})
 
     async def state(request: Request) -> JSONResponse:
         return JSONResponse(dashboard.message({}))
@@ -376,15 +367,7 @@ class DashboardServer:
         import uvicorn
 
         self.dashboard = dashboard
-        config = uvicorn.Config(
-            make_app(dashboard, self.allowed),
-            log_level="warning",
-            timeout_graceful_shutdown=2,
-            lifespan="off",
-            access_log=False,
-            limit_concurrency=MAX_CONNECTIONS,
-        )
-        self._server = uvicorn.Server(config)
+        self._server = uvicorn.Server(server_config(make_app(dashboard, self.allowed)))
         self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [self.sock]}, name="dashboard")
         self._thread.daemon = True
         self._thread.start()
