@@ -222,7 +222,8 @@ def check_number(
     if minimum is not None and value < minimum:
         raise ValueError(f"{section}.{name} must be >= {minimum:g}, got {value!r}")
     if maximum is not None and value > maximum:
-        raise ValueError(f"{section}.{name} must be <= {maximum:g}, got {value!r}")
+        lowest = f"{minimum:g}" if minimum is not None else "above 0" if positive else "0"
+        raise ValueError(f"{section}.{name} must be <= {maximum:g} (from {lowest} to {maximum:g}), got {value!r}")
     return float(value)
 
 

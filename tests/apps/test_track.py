@@ -19,6 +19,8 @@ TINY = ["--encoder", "pixels:16", "--t", "20", "--steps", "3", "--max-frames", "
         (["--steps", "1"], "--steps"),
         (["--steps", "10000"], "--steps"),
         (["--hold", "0"], "--hold"),
+        (["--hold", "1e300"], "track.hold_s (--hold) must be <= 60 (from above 0 to 60), got 1e+300"),
+        (["--joint-speed", "1e300"], "(--joint-speed) must be <= 1000 (from 0.1 to 1000)"),
         (["--postures", "p.json"], "drop --postures"),
     ],
 )

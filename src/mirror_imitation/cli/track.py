@@ -11,6 +11,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mirror_imitation.apps.live.settings import MAX_HOLD_S, MAX_JOINT_SPEED, MIN_JOINT_SPEED
 from mirror_imitation.cli.options import add_options, build_from
 from mirror_imitation.cli.run import add_run_arguments, config_from_args
 from mirror_imitation.experiment.tracking import MAX_STEPS, MIN_STEPS
@@ -33,11 +34,18 @@ class TrackOptions:
     )
     hold_s: float = field(
         default=2.0,
-        metadata=knob("--hold", help="live: seconds the twin holds each swept posture", positive=True),
+        metadata=knob(
+            "--hold", help="live: seconds the twin holds each swept posture", positive=True, maximum=MAX_HOLD_S
+        ),
     )
     joint_speed: float = field(
         default=45.0,
-        metadata=knob("--joint-speed", help="live: deg/s of the fastest joint of a movement", minimum=0.1),
+        metadata=knob(
+            "--joint-speed",
+            help="live: deg/s of the fastest joint of a movement",
+            minimum=MIN_JOINT_SPEED,
+            maximum=MAX_JOINT_SPEED,
+        ),
     )
     no_live: bool = field(
         default=False,

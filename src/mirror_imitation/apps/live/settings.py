@@ -21,6 +21,14 @@ if TYPE_CHECKING:
 
 MIN_JOINT_SPEED = 0.1
 """The slowest joint speed a live run may ask for (deg/s): a slower one never gets anywhere."""
+MAX_JOINT_SPEED = 1000.0
+"""The fastest joint speed (deg/s): faster than any servo; beyond it a movement is one jump."""
+MAX_HOLD_S = 60.0
+"""The longest hold of a twin posture (s); a longer one only delays the run (a sim-clock run never ends)."""
+MAX_FRAME_STEP_DEG = 180.0
+"""The widest joint range (deg): a larger frame step would offer phase 1 one frame and never fill the memory."""
+MAX_STILL_THRESHOLD = 255.0
+"""The largest mean difference of two 8-bit frames."""
 MAX_PERCEPTION_BATCH = 64
 """The most mirror frames perception may encode in one call (each waits in memory until then)."""
 
@@ -50,7 +58,11 @@ class LiveConfig:
     joint_speed: float = field(
         default=45.0,
         metadata=knob(
-            "--joint-speed", help="deg/s of the fastest joint of a movement", positive=True, minimum=MIN_JOINT_SPEED
+            "--joint-speed",
+            help="deg/s of the fastest joint of a movement",
+            positive=True,
+            minimum=MIN_JOINT_SPEED,
+            maximum=MAX_JOINT_SPEED,
         ),
     )
     clock: str = field(
@@ -62,7 +74,7 @@ class LiveConfig:
     )
     hold_s: float = field(
         default=2.0,
-        metadata=knob("--hold", help="seconds the twin holds each test posture", positive=True),
+        metadata=knob("--hold", help="seconds the twin holds each test posture", positive=True, maximum=MAX_HOLD_S),
     )
     memory: str | None = field(
         default=None,
@@ -86,6 +98,7 @@ class LiveConfig:
             "the last frame offered (0: every frame)",
             unset="the run's --step-deg, the spacing of the batch run's frames",
             minimum=0,
+            maximum=MAX_FRAME_STEP_DEG,
         ),
     )
     showcase: bool = field(
@@ -116,6 +129,7 @@ class LiveConfig:
             "--still-threshold",
             help="game: the person holds still while the mean frame difference is below this (0-255)",
             positive=True,
+            maximum=MAX_STILL_THRESHOLD,
         ),
     )
     still_frames: int = field(
