@@ -262,3 +262,23 @@ def plot_phase2_latents(stored: np.ndarray, targets: np.ndarray, answers: np.nda
     ax.set_title("Phase 2: target latent -> memory answer")
     ax.legend(loc="upper right", fontsize=8)
     save_figure_png(fig, path)
+
+
+def plot_selfmodel_curves(info: dict[str, Any], path: str | Path) -> None:
+    """The self-model's training curve: each arm's training and held-out loss by epoch (log scale)."""
+    fig = new_figure((6.0, 3.4))
+    ax = fig.add_subplot(1, 1, 1)
+    for side, (train, held) in enumerate(zip(info.get("train_loss", []), info.get("heldout_loss", []), strict=True)):
+        arm = ("right", "left")[side]
+        epochs = np.arange(1, len(train) + 1)
+        ax.plot(epochs, train, color=f"C{side}", label=f"{arm} arm, training frames")
+        if np.isfinite(np.asarray(held, dtype=float)).any():
+            ax.plot(epochs, held, color=f"C{side}", linestyle="--", label=f"{arm} arm, held-out movements")
+    ax.set_yscale("log")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("loss (joints over their ranges)")
+    train, held = info.get("train_nmae_percent"), info.get("heldout_nmae_percent")
+    errors = f"train {float(train or 'nan'):.2f}%, held out {float(held or 'nan'):.2f}% NMAE"
+    ax.set_title(f"The self-model's training ({errors})", fontsize=9)
+    ax.legend(fontsize=7)
+    save_figure_png(fig, path)

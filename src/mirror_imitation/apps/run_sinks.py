@@ -140,6 +140,10 @@ class Metrics(RunSink):
         fileio.write_json(self.out / METRICS_FILE, result.metrics())
 
 
+SELFMODEL_FIGURE = "selfmodel_training.png"
+"""The self-model's training curve in a run folder (with ``--encoder selfmodel:...``)."""
+
+
 class Figures(RunSink):
     """The paper's figures of a run in ``out``: the pairs (Fig. 1), the imitations (Fig. 2), phase 2's latents."""
 
@@ -154,6 +158,11 @@ class Figures(RunSink):
 
         out, config, sets = self.out, self.pipe.config, self.pipe.test_sets
         plot_pairs(record.values, record.kept, out / "fig1_pairs.png")
+        selfmodel = self.pipe.selfmodel_encoder
+        if selfmodel is not None and selfmodel.model is not None:
+            from mirror_imitation.figures import plot_selfmodel_curves
+
+            plot_selfmodel_curves(selfmodel.model.info, out / SELFMODEL_FIGURE)
         show = sets["showcase"]
         main = sets[sets.main]
         first = slice(0, 8)

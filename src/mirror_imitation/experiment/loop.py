@@ -17,6 +17,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
+from mirror_imitation.core.joints import as_postures
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.keycache import TwinRecording
@@ -70,16 +73,35 @@ def imitate(
     codec: PostureCodec,
     sets: TestSets,
     imitator: Body | None = None,
+    direct: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[str, Imitation]:
-    """The memory's answer to the twin's keys of every test set, by set key; ``imitator`` takes each posture."""
+    """The memory's answer to the twin's keys of every test set, by set key; ``imitator`` takes each posture.
+
+    ``direct`` (keys -> postures): answer with it instead (a self-model's own joints); a key that is not
+    finite still gets the memory's answer to it (the mean stored value).
+    """
     keep = recording.keep or {}
     out = {}
     for key in sets:
         out[key] = answer(recording.keys[key], memory, codec, keep.get(key), recording.alignment)
+        if direct is not None:
+            out[key] = direct_imitation(out[key], direct, codec)
         if imitator is not None:
             for posture in out[key].taken:
                 imitator.set_posture(posture)
     return out
+
+
+def direct_imitation(
+    memory_answer: Imitation, direct: Callable[[np.ndarray], np.ndarray], codec: PostureCodec
+) -> Imitation:
+    """``memory_answer`` with every image whose key is finite answered by ``direct(key)`` instead."""
+    keys = np.asarray(memory_answer.queries)
+    finite = np.isfinite(keys).all(axis=1)
+    taken = memory_answer.taken.copy()
+    if finite.any():
+        taken[finite] = as_postures(direct(keys[finite]))
+    return replace(memory_answer, answers=codec.encode(taken), taken=taken)
 
 
 def run_loop(
@@ -91,12 +113,15 @@ def run_loop(
     sinks: Sequence[RunSink] = (),
     imitator: Body | None = None,
     environment: dict[str, Any] | None = None,
+    direct: Callable[[], Callable[[np.ndarray], np.ndarray] | None] | None = None,
+    selfmodel: Callable[[], dict[str, Any] | None] | None = None,
 ) -> RunResult | None:
     """Phase 1, the memory phase 2 reads (calibrated if asked), the answers to the twin, the result.
 
     ``None`` when ``phase1`` gives none. Each sink is told every step, in the order of ``sinks``, and closed
     at the end whatever happens. ``environment``: the provenance the result carries (a run's; ``None`` in a
-    study cell).
+    study cell). ``direct`` gives, once the twin's keys are made, what answers them instead of the memory
+    (``--answer direct``), and ``selfmodel`` what fitting a self-model measured, for ``metrics.json``.
     """
     try:
         for sink in sinks:
@@ -116,12 +141,16 @@ def run_loop(
             for sink in sinks:
                 sink.phase2_progress(images)
 
-        imitations = imitate(twin(progress), reader, codec, sets, imitator)
+        recording = twin(progress)
+        imitations = imitate(recording, reader, codec, sets, imitator, direct() if direct else None)
         seconds = time.perf_counter() - t0
         fit = twin_fit(config.body.backend, config.body.twin_backend, [ts.shown for _, ts in sets.items()])
         result = make_result(sets, imitations, memory, codec, record, seconds, config.config_hash(), calibrated, fit)
         if environment is not None:
             result = replace(result, environment=environment)
+        report = selfmodel() if selfmodel else None
+        if report is not None:
+            result = replace(result, selfmodel=report)
         for sink in sinks:
             sink.done(result, memory, record, imitations)
         return result

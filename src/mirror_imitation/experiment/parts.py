@@ -22,7 +22,18 @@ from mirror_imitation.posture.models import make_codec
 
 
 def build_encoder(config: ExperimentConfig) -> ImageEncoder:
-    """The image encoder F of a config (per image half, right arm's first, when the memory is per arm)."""
+    """The image encoder F of a config (per image half, right arm's first, when the memory is per arm).
+
+    A self-model (``selfmodel:embed|joints``) comes unfitted, named by everything that decides it: the
+    pipeline fits it before phase 1 (:meth:`~mirror_imitation.experiment.pipeline.Pipeline.fit_selfmodel`).
+    """
+    if config.uses_selfmodel:
+        from mirror_imitation.experiment.config.identity import selfmodel_spec, spec_hash
+        from mirror_imitation.perception.selfmodel import SelfModelEncoder
+
+        kind = config.perception.encoder.partition(":")[2] or "embed"
+        name = f"selfmodel:{kind}@{spec_hash(selfmodel_spec(config))}"
+        return SelfModelEncoder(kind, config.selfmodel.embed, mirrored=config.phase1.mirror, name=name)
     encoder = make_encoder(config.perception.encoder, pooling=config.perception.pooling, batch_size=ENCODE_CHUNK)
     if config.memory.per_arm:
         return HalvesEncoder(encoder, mirrored=config.phase1.mirror)

@@ -10,6 +10,7 @@ none of them carries its own copy of the experiment.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -46,6 +47,9 @@ from mirror_imitation.sim.scene import look, parse_scene, twin_look
 if TYPE_CHECKING:
     from mirror_imitation.experiment.overlap import RenderWorkersOrCount
     from mirror_imitation.experiment.selfimages import SelfImages
+    from mirror_imitation.perception.selfmodel import SelfModelEncoder
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -62,6 +66,8 @@ class Pipeline:
     codec: PostureCodec
     test_sets: TestSets
     _fitted: dict[str, FittedFocus] = field(default_factory=dict, repr=False, compare=False)
+    selfmodel_report: dict[str, Any] | None = field(default=None, repr=False, compare=False)
+    """What fitting the self-model measured (its errors on its own frames, seconds, ms a frame), once fitted."""
 
     @property
     def focus(self) -> FocusSpec:
@@ -162,6 +168,46 @@ class Pipeline:
             self.config, learner, self.learner_focus(learner), policy, workers=render_workers, cache=cache
         )
 
+    @property
+    def selfmodel_encoder(self) -> SelfModelEncoder | None:
+        """The self-model this pipeline's keys come from (``None`` for any other encoder)."""
+        from mirror_imitation.perception.selfmodel import SelfModelEncoder
+
+        return self.encoder if isinstance(self.encoder, SelfModelEncoder) else None
+
+    def fit_selfmodel(self, learner: Body, render_workers: RenderWorkersOrCount = 0, cache: bool = True) -> None:
+        """Fit the self-model before its keys are made: its self-images (made or read from the key cache) and its
+        networks (trained, or read from the model cache). Nothing to do for another encoder or once fitted.
+
+        Both caches are used whatever the run's ``--cache`` (as a VAE of another shape is trained once and
+        kept); ``cache=False`` makes both anew and keeps neither."""
+        encoder = self.selfmodel_encoder
+        if encoder is None or encoder.fitted:
+            return
+        from mirror_imitation.perception.selfmodel import load_or_train, ms_per_frame
+
+        images = self.self_images(learner, render_workers, cache)
+        model = load_or_train(images, self.config.selfmodel, cache=cache, log_line=_log.debug)
+        encoder.fit(model)
+        info = model.info
+        self.selfmodel_report = {
+            "train_nmae_percent": info.get("train_nmae_percent"),
+            "heldout_nmae_percent": info.get("heldout_nmae_percent"),
+            "per_arm": info.get("per_arm"),
+            "frames": len(images),
+            "seconds_selfimages": round(images.seconds, 2),
+            "seconds_training": info.get("train_seconds"),
+            "ms_per_frame": round(ms_per_frame(model), 3),
+            "model": model.identity,
+        }
+
+    def direct_answer(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        """With ``--answer direct``, what turns the twin's keys into postures: the self-model's own joints."""
+        encoder = self.selfmodel_encoder
+        if encoder is None or self.config.selfmodel.answer != "direct":
+            return None
+        return encoder.postures_of_keys
+
     def babble(self, learner: Body) -> Iterator[np.ndarray]:
         """The postures ``learner`` takes as it babbles with the config's seed, step, path and goals."""
         return babble(learner, self.babbling_policy())
@@ -188,6 +234,7 @@ class Pipeline:
             record = record_frames(source, memory, sinks, keep_keys=self.config.memory.calibrate == "frames")
             frames.save()
             return record
+        self.fit_selfmodel(learner, render_workers)
         return run_phase1(
             learner,
             self.stream_encoder(self.learner_focus(learner)),
@@ -216,6 +263,7 @@ class Pipeline:
             return self.babble(learner)
 
         def observe(stream: Iterator[np.ndarray], n: int) -> Iterator[Frame]:
+            self.fit_selfmodel(learner, render_workers)  # only when frames are to be encoded (it keeps the posture)
             flip, backend = self.config.phase1.flip, self.config.body.backend
             return observe_in(
                 learner,
@@ -280,8 +328,10 @@ class Pipeline:
             return found
         backend = self.config.body.twin_backend
         body = twin or self.twin()
-        own = self.learner() if learner is None and self.focus.name == "align" else None
+        unfitted = self.selfmodel_encoder is not None and not self.selfmodel_encoder.fitted
+        own = self.learner() if learner is None and (self.focus.name == "align" or unfitted) else None
         try:
+            self.fit_selfmodel(learner or own, render_workers)  # type: ignore[arg-type]
             fitted = self.twin_focus(body, learner or own)
             encoder = self.stream_encoder(fitted)
             shown = twin_sets_kept(
@@ -321,7 +371,7 @@ class Pipeline:
         """
         t0 = time.perf_counter()
         recording = self.twin_recording(progress, render_workers, cache, twin, imitator)
-        out = imitate(recording, memory, self.codec, self.test_sets, imitator)
+        out = imitate(recording, memory, self.codec, self.test_sets, imitator, self.direct_answer())
         return out, time.perf_counter() - t0
 
     def run(
@@ -363,6 +413,8 @@ class Pipeline:
                 sinks,
                 imitator=body,
                 environment=environment,
+                direct=self.direct_answer,
+                selfmodel=lambda: self.selfmodel_report,
             )
         finally:
             if learner is None:

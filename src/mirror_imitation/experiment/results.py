@@ -144,6 +144,8 @@ class RunResult:
     """With a postures file, how many of its postures and angles were out of range (clamped)."""
     environment: dict[str, Any] | None = None
     """The run's software versions and model-file hashes (:func:`~mirror_imitation.experiment.provenance.run_provenance`)."""
+    selfmodel: dict[str, Any] | None = None
+    """With a self-model: its errors on its own training and held-out mirror frames, its seconds and ms a frame."""
 
     @property
     def headline(self) -> TestSetResult:
@@ -194,6 +196,8 @@ class RunResult:
             out["postures_clamped"] = self.postures_clamped
         if self.environment is not None:
             out["provenance"] = self.environment
+        if self.selfmodel is not None:
+            out["selfmodel"] = self.selfmodel
         return out
 
 

@@ -322,12 +322,14 @@ def load_or_train(
         found = load_model(folder)
         if found is not None:
             return found
-        fileio.check_cache_writable(folder, "the self-model")
     t0 = time.perf_counter()
     model = train_model(data, settings, log_line)
     log.info("trained the self-model in %.1f s (%s)", time.perf_counter() - t0, folder.name)
     if cache:
-        save_model(folder, model)
+        try:
+            save_model(folder, model)
+        except OSError as err:
+            log.warning("the self-model could not be kept in the cache (%s); the run goes on without keeping it", err)
     return model
 
 
