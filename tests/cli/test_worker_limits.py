@@ -17,13 +17,14 @@ LIMIT = WORKERS_PER_CORE * (os.cpu_count() or 1)
         (["run", "--encoder", "pixels:8", "--render-workers", str(LIMIT + 1)], "--render-workers"),
         (["bench", "--bodies", "pybullet", "--workers", f"0,{LIMIT + 1}"], "bench --workers"),
         (["bench", "--bodies", "pybullet", "--run-workers", "200000"], "bench --run-workers"),
+        (["study", "--grid", "t=3,5", "--set", "encoder=pixels:8", "--workers", "200"], "study --workers"),
     ],
 )
 def test_too_many_workers_is_one_error_line_naming_the_limit(
     argv: list[str], option: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
-    assert main([*argv, "--out", str(out if argv[0] == "run" else tmp_path / "bench.json")]) == 2
+    assert main([*argv, "--out", str(out if argv[0] != "bench" else tmp_path / "bench.json")]) == 2
     errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
     assert len(errors) == 1 and option in errors[0] and f"at most {LIMIT}" in errors[0], errors
     assert not out.exists() and not (tmp_path / "bench.json").exists()

@@ -67,3 +67,26 @@ def test_a_pin_overrides_its_own_preset_only_and_the_grid_and_conditions_overrid
     assert "pinned" not in StudySpec.from_mapping({"presets": ["paper"]}).to_dict()  # old study.json files unchanged
     with pytest.raises(ValueError, match=r"study cell \(preset paper, condition default"):
         StudySpec.from_mapping({"pinned": {"paper": {"t": -1}}}).cells()
+
+
+@pytest.mark.parametrize(
+    "text, pattern",
+    [
+        ("", r"s\.toml is empty: a study file needs presets = \[\.\.\.\]"),
+        ("seeds = '0-2'\n[grid]\nt = [5, 10]\n", r"s\.toml names no presets: a study file needs presets"),
+        ("a = " + "[" * 100_000, r"s\.toml is not a valid TOML study file \(nested too deeply"),
+    ],
+)
+def test_a_study_file_that_says_nothing_to_run_is_refused(text: str, pattern: str, tmp_path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=pattern):
+        StudySpec.from_file(path)
+
+
+def test_a_pinned_or_fixed_value_the_grid_overrides_is_checked_too() -> None:
+    for table in ({"pinned": {"paper": {"t": "two hundred"}}}, {"fixed": {"t": "two hundred"}}):
+        spec = StudySpec.from_mapping({"presets": ["paper"], "grid": {"t": [5, 10]}, **table})
+        where = r"\[pinned\.paper\]" if "pinned" in table else r"\[fixed\]"
+        with pytest.raises(ValueError, match=rf"study {where} \(preset paper\): .*t.*two hundred"):
+            spec.cells()

@@ -29,6 +29,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from typing import Any, Protocol
 
 from mirror_imitation.children import become_child, sigint_ignored
+from mirror_imitation.experiment.workercount import check_workers
 from mirror_imitation.fileio import CACHE_ENV
 from mirror_imitation.registry import Registry
 
@@ -56,6 +57,7 @@ class LocalBackend:
         count = workers if workers is not None else (os.cpu_count() or 1)
         if isinstance(count, bool) or not isinstance(count, int) or count < 1:
             raise ValueError(f"--workers must be a whole number >= 1, got {workers!r}")
+        check_workers(count, "study --workers")  # each is a process that builds its own simulators and encoders
         self.workers = count
         self.name = f"local ({count} worker{'s' if count > 1 else ''})"
         self._pool: ProcessPoolExecutor | None = None

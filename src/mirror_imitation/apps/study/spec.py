@@ -248,6 +248,14 @@ class StudySpec:
             data = tomllib.loads(p.read_text(encoding="utf-8"))
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
             raise ValueError(f"{p} is not a valid TOML study file ({err})") from err
+        except RecursionError as err:
+            raise ValueError(f"{p} is not a valid TOML study file (nested too deeply to read)") from err
+        if "presets" not in data and "preset" not in data:
+            raise ValueError(
+                f"{p} {'is empty' if not data else 'names no presets'}: a study file needs presets = [...] (the "
+                'presets it runs, e.g. presets = ["paper"]), and seeds, [grid] or [conditions] for what it varies; '
+                "see studies/ for examples"
+            )
         return cls.from_mapping(data, name=p.stem)
 
     def to_dict(self) -> dict[str, Any]:
@@ -274,8 +282,22 @@ class StudySpec:
             ),
         }
 
+    def _check_overrides(self) -> None:
+        """Check ``[fixed]`` and each ``[pinned.PRESET]`` on their own: a value the grid or a condition
+        overrides in every cell is checked too (``t = "two hundred"`` under a grid of ``t``)."""
+        for preset in self.presets:
+            for where, overrides in (("[fixed]", self.fixed), (f"[pinned.{preset}]", self.pinned.get(preset, {}))):
+                for knob, value in overrides.items():
+                    try:
+                        ExperimentConfig.from_preset(preset).override(
+                            {knob: tuple(value) if isinstance(value, list) else value}
+                        )
+                    except ValueError as err:
+                        raise ValueError(f"study {where} (preset {preset}): {err}") from err
+
     def cells(self) -> list[Cell]:
-        """Every cell, validated; an error names the first cell the config rejects."""
+        """Every cell, validated (and ``[fixed]`` and ``[pinned]`` on their own); an error names the first
+        cell the config rejects."""
         knobs = list(self.grid)
         cells: list[Cell] = []
         for preset, (cname, condition), values, seed in itertools.product(
@@ -292,6 +314,7 @@ class StudySpec:
                     f"study cell (preset {preset}, condition {cname}, {where}, seed {seed}): {err}"
                 ) from err
             cells.append(Cell(preset, cname, point, seed, config))
+        self._check_overrides()  # what the grid or a condition overrode in every cell
         return cells
 
 
