@@ -1,6 +1,7 @@
 """VAE training with torch, ONNX export equality, and the train-vae outputs."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -86,3 +87,19 @@ def test_bad_knobs() -> None:
         for bad in (float("nan"), float("inf")):
             with pytest.raises(ValueError, match=f"vae.{name} must be a finite number"):
                 VAEConfig(**{name: bad})
+
+
+def test_a_hidden_layer_too_wide_to_train_is_refused_with_its_cost() -> None:
+    with pytest.raises(ValueError, match=r"--hidden must be at most 4096 .* 28,000,000,014 weights, 448\.0 GB"):
+        VAEConfig(hidden=1_000_000_000)
+    assert VAEConfig(hidden=4096).hidden == 4096
+
+
+@pytest.mark.parametrize("lr", [100.0, 1e30])
+def test_a_training_that_diverges_stops_and_writes_nothing(tmp_path, data, lr: float) -> None:
+    out = tmp_path / "vae"
+    with pytest.raises(
+        ValueError, match=rf"diverged at epoch 1 .*--lr {re.escape(f'{lr:g}')}; nothing was written: give a smaller"
+    ):
+        train_vae(out, VAEConfig(epochs=3, lr=lr, dataset=SMALL), data=data)
+    assert not out.exists()

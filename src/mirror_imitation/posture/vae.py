@@ -14,6 +14,7 @@ run by :class:`mirror_imitation.posture.PostureCodec` with onnxruntime.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -24,7 +25,7 @@ import numpy as np
 
 from mirror_imitation import __version__, fileio
 from mirror_imitation.core.joints import MOVING_DOF, N_DOF, nmae_percent
-from mirror_imitation.knobs import check_knobs, knob
+from mirror_imitation.knobs import check_knobs, default_of, knob
 from mirror_imitation.posture.babbling import BabblingConfig, BabblingDataset
 from mirror_imitation.posture.codec import (
     DECODER_FILE,
@@ -38,6 +39,11 @@ from mirror_imitation.posture.codec import (
 )
 
 ANGLE_SCALE = 180.0
+MAX_HIDDEN = 4096
+"""The widest hidden layer ``train-vae`` trains (the defaults are 6 to 16 units): 4096 units take about
+a megabyte of weights; a billion took torch's allocation error."""
+BYTES_A_WEIGHT = 16
+"""What one weight costs while training: float32 value, gradient and Adam's two moments."""
 
 
 @dataclass(frozen=True)
@@ -79,6 +85,29 @@ class VAEConfig:
         check_latent_dim(self.latent_dim, self.per_arm)
         if self.hidden is None:
             object.__setattr__(self, "hidden", default_hidden(self.latent_dim, self.per_arm))
+        check_hidden(int(self.hidden), self.latent_dim, self.per_arm)
+
+
+def n_weights(hidden: int, latent_dim: int = 2, per_arm: bool = False) -> int:
+    """The number of weights of :func:`build_model` (one arm's network with ``per_arm``)."""
+    n_in, n_latent = (5, latent_dim // 2) if per_arm else (10, latent_dim)
+    encoder = (n_in + 1) * hidden + 2 * (hidden + 1) * n_latent
+    decoder = (n_latent + 1) * hidden + (hidden + 1) * n_in
+    return encoder + decoder
+
+
+def check_hidden(hidden: int, latent_dim: int = 2, per_arm: bool = False) -> None:
+    """Refuse a hidden width above :data:`MAX_HIDDEN`, saying what it would cost to train.
+
+    Raises:
+        ValueError: one line naming ``--hidden``, the limit and the memory the width needs.
+    """
+    if hidden > MAX_HIDDEN:
+        weights = n_weights(hidden, latent_dim, per_arm)
+        raise ValueError(
+            f"--hidden must be at most {MAX_HIDDEN} (the defaults are 6 to 16), got {hidden}: that width has "
+            f"{weights:,} weights, {weights * BYTES_A_WEIGHT / 1e9:,.1f} GB while training"
+        )
 
 
 def default_hidden(latent_dim: int, per_arm: bool) -> int:
@@ -180,11 +209,23 @@ def train_model(
                 optimiser.step()
                 total += float(loss.detach()) * len(x)
             losses.append(total / len(x_all))
+            finite = math.isfinite(losses[-1]) and all(bool(torch.isfinite(w).all()) for w in model.parameters())
+            if not finite:
+                raise ValueError(_diverged(losses[-1], epoch + 1, config.lr))
             if log:
                 log(f"epoch {epoch + 1}/{config.epochs}: loss {losses[-1]:.5f}")
         return model.eval(), losses
     finally:
         torch.set_num_threads(threads)
+
+
+def _diverged(loss: float, epoch: int, lr: float) -> str:
+    """The error of a training whose loss or weights stopped being finite."""
+    what = f"loss is {loss}" if not math.isfinite(loss) else "weights are not finite"
+    return (
+        f"the VAE's training diverged at epoch {epoch} (its {what}) with --lr {lr:g}; nothing was written: "
+        f"give a smaller --lr (the default is {default_of(VAEConfig, 'lr'):g})"
+    )
 
 
 def _dense(name: str, inp: str, out: str, layer: Any, nodes: list[Any], inits: list[Any], blocks: int = 1) -> None:
