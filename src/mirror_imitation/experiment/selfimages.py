@@ -144,6 +144,11 @@ def _rendered(
         yield images, None
 
 
+def _as_image(masks: np.ndarray) -> np.ndarray:
+    """Bool masks (N, H, W) as uint8 RGB images (255 where kept), to be cut and resized as the images are."""
+    return np.repeat(masks[..., None].astype(np.uint8) * np.uint8(255), 3, axis=-1)
+
+
 def focused_masks(focus: FittedFocus, found: np.ndarray) -> np.ndarray:
     """The focus's masks (N, H, W) in the focused images' frame: shifted (and cropped) as the images were."""
     if focus.identity:
@@ -151,8 +156,7 @@ def focused_masks(focus: FittedFocus, found: np.ndarray) -> np.ndarray:
     blank = np.zeros((*found.shape, 3), dtype=np.uint8)
     _, kept = shift_images(blank, found, *focus.shift)
     if dict(focus.spec.params).get("crop", 0):
-        as_image = np.repeat(kept[..., None].astype(np.uint8) * np.uint8(255), 3, axis=-1)
-        cropped, _ = crop_to_masks(as_image, kept, np.zeros(len(kept)))
+        cropped, _ = crop_to_masks(_as_image(kept), kept, np.zeros(len(kept)))
         kept = cropped[..., 0] >= 128
     return kept
 
@@ -169,8 +173,7 @@ def arm_halves(
     split = None if focus.identity else out.split
     right, left = halves.halves(out.images, split)
     kept = focused_masks(focus, out.masks)
-    as_image = np.repeat(kept[..., None].astype(np.uint8) * np.uint8(255), 3, axis=-1)
-    mask_right, mask_left = halves.halves(as_image, split)
+    mask_right, mask_left = halves.halves(_as_image(kept), split)
     small = [resize_images(h, (size, size), resample="box") for h in (right, left, mask_right, mask_left)]
     return small[0], small[1], np.stack([small[2][..., 0] >= 128, small[3][..., 0] >= 128]), out.keep
 
