@@ -98,6 +98,11 @@ def run_live(
             f"the focus {config.perception.focus!r} needs the renderer's masks, which live frames do not carry; "
             "use motion, align or saliency"
         )
+    if config.uses_selfmodel:
+        raise ValueError(
+            f"the live mode cannot fit a self-model yet ({config.perception.encoder}); use a frozen key such as "
+            "pixels:48 (--preset imitate), or a batch run (mirror-imitation run) for a self-model"
+        )
     out = check_new_out(out, "live")
     if serve is not None:
         from mirror_imitation.apps.live.server import require_server
