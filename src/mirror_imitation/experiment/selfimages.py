@@ -295,6 +295,7 @@ def selfimages(
         found = load_selfimages(config)
         if found is not None:
             return found
+    log.info("making %d self-images for the self-model (kept in the key cache)", config.selfmodel.frames)
     made = make_selfimages(config, body, focus, policy, workers=workers, progress=progress)
     if cache:
         write_selfimages(config, made)

@@ -131,19 +131,69 @@ def texture(rng: np.random.Generator, side: int, kind: str | None = None) -> np.
     return np.clip(np.asarray(out) * 255.0, 0, 255).astype(np.uint8)
 
 
-def _warp(image: np.ndarray, mask: np.ndarray, scale: float, dy: float, dx: float) -> tuple[np.ndarray, np.ndarray]:
-    """Scale about the centre by ``scale`` and move by (dy, dx) pixels; white (and False) where nothing maps."""
-    from scipy import ndimage
+BANK = 64
+"""Generated backgrounds drawn once per :class:`Augmenter` (each use rolled by a random offset)."""
 
-    side = image.shape[0]
+
+def _warp(
+    images: np.ndarray, masks: np.ndarray, scale: np.ndarray, dy: np.ndarray, dx: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each image (and mask) scaled about its centre by ``scale[i]`` and moved by (dy[i], dx[i]) pixels
+    (nearest pixel); white (and False) where nothing maps."""
+    n, side = masks.shape[:2]
     centre = (side - 1) / 2.0
-    matrix = np.array([1.0 / scale, 1.0 / scale])
-    offset = centre - (centre + np.array([dy, dx])) / scale
-    channels = [
-        ndimage.affine_transform(image[..., c], matrix, offset, order=1, mode="constant", cval=WHITE) for c in range(3)
-    ]
-    moved = ndimage.affine_transform(mask.astype(np.uint8), matrix, offset, order=0, mode="constant", cval=0)
-    return np.stack(channels, axis=-1), moved.astype(bool)
+    grid = np.arange(side, dtype=np.float64)
+    ys = np.rint((grid[None, :] - centre - dy[:, None]) / scale[:, None] + centre).astype(np.int64)
+    xs = np.rint((grid[None, :] - centre - dx[:, None]) / scale[:, None] + centre).astype(np.int64)
+    inside = ((ys >= 0) & (ys < side))[:, :, None] & ((xs >= 0) & (xs < side))[:, None, :]
+    rows = np.arange(n)[:, None, None]
+    moved = images[rows, np.clip(ys, 0, side - 1)[:, :, None], np.clip(xs, 0, side - 1)[:, None, :]]
+    kept = masks[rows, np.clip(ys, 0, side - 1)[:, :, None], np.clip(xs, 0, side - 1)[:, None, :]] & inside
+    moved[~inside] = WHITE
+    return moved, kept
+
+
+class Augmenter:
+    """Augments batches of R x R halves by ``spec``, every draw from ``rng`` (its backgrounds drawn once here)."""
+
+    def __init__(self, spec: AugmentSpec, rng: np.random.Generator, side: int) -> None:
+        self.spec, self.rng = spec, rng
+        self.bank = np.stack([texture(rng, side) for _ in range(BANK)]) if spec.bg else None
+
+    def __call__(self, images: np.ndarray, masks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """An augmented copy of uint8 images (N, R, R, 3) and bool masks (N, R, R)."""
+        spec, rng = self.spec, self.rng
+        out, kept = images.copy(), masks.astype(bool).copy()
+        if spec.off:
+            return out, kept
+        n, side = kept.shape[:2]
+        if spec.mask:
+            radius = rng.integers(-spec.mask, spec.mask + 1, size=n)
+            for r in np.unique(radius):
+                chosen = radius == r
+                kept[chosen] = morph_masks(kept[chosen], int(r))
+            out[~kept] = WHITE
+        if spec.shift or spec.scale:
+            scale = 1.0 + rng.uniform(-spec.scale, spec.scale, size=n)
+            dy, dx = rng.integers(-spec.shift, spec.shift + 1, size=(2, n)).astype(np.float64)
+            out, kept = _warp(out, kept, scale, dy, dx)
+            out[~kept] = WHITE
+        if self.bank is not None:
+            chosen = np.flatnonzero(rng.random(n) < spec.bg)
+            picks = rng.integers(len(self.bank), size=len(chosen))
+            shifts = rng.integers(side, size=(len(chosen), 2))
+            for i, k, (sy, sx) in zip(chosen, picks, shifts, strict=True):
+                background = np.roll(self.bank[k], (int(sy), int(sx)), axis=(0, 1))
+                out[i] = np.where(kept[i][..., None], out[i], background)
+        if spec.light or spec.color:
+            gain = 1.0 + rng.uniform(-spec.light, spec.light, size=(n, 1, 1, 1))
+            bias = rng.uniform(-spec.light, spec.light, size=(n, 1, 1, 1)) * 128.0
+            tint = 1.0 + rng.uniform(-spec.color, spec.color, size=(n, 1, 1, 3))
+            lit = (out.astype(np.float32) - 128.0) * (gain * tint).astype(np.float32) + (128.0 + bias).astype(
+                np.float32
+            )
+            out = np.clip(lit, 0, 255).astype(np.uint8)
+        return out, kept
 
 
 def augment(
@@ -152,29 +202,6 @@ def augment(
     """An augmented copy of uint8 images (N, R, R, 3) and their bool masks (N, R, R), drawn from ``rng``.
 
     The same ``rng`` state gives the same batch. With ``spec`` off the inputs come back unchanged (copied).
+    One batch's :class:`Augmenter` (training keeps one, so its backgrounds are drawn once).
     """
-    out, kept = images.copy(), masks.astype(bool).copy()
-    if spec.off:
-        return out, kept
-    n, side = len(out), out.shape[1]
-    for i in range(n):
-        image, mask = out[i], kept[i]
-        if spec.mask:
-            radius = int(rng.integers(-spec.mask, spec.mask + 1))
-            mask = morph_masks(mask[None], radius)[0]
-            image = np.where(mask[..., None], image, np.uint8(WHITE))
-        if spec.shift or spec.scale:
-            scale = 1.0 + rng.uniform(-spec.scale, spec.scale)
-            dy, dx = rng.integers(-spec.shift, spec.shift + 1, size=2)
-            image, mask = _warp(image, mask, scale, float(dy), float(dx))
-            image = np.where(mask[..., None], image, np.uint8(WHITE))
-        if spec.bg and rng.random() < spec.bg:
-            image = np.where(mask[..., None], image, texture(rng, side))
-        if spec.light or spec.color:
-            gain = 1.0 + rng.uniform(-spec.light, spec.light)
-            bias = rng.uniform(-spec.light, spec.light) * 128.0
-            tint = 1.0 + rng.uniform(-spec.color, spec.color, size=3)
-            lit = (image.astype(np.float32) - 128.0) * gain * tint + 128.0 + bias
-            image = np.clip(lit, 0, 255).astype(np.uint8)
-        out[i], kept[i] = image, mask
-    return out, kept
+    return Augmenter(spec, rng, int(images.shape[1]))(images, masks)

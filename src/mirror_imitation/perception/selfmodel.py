@@ -322,6 +322,14 @@ def load_or_train(
         found = load_model(folder)
         if found is not None:
             return found
+    from mirror_imitation.perception.selftrain import THREADS
+
+    log.info(
+        "training the self-model on %d self-images (%d epochs per arm, %d threads); it is kept in the cache",
+        len(data),
+        settings.epochs,
+        THREADS,
+    )
     t0 = time.perf_counter()
     model = train_model(data, settings, log_line)
     log.info("trained the self-model in %.1f s (%s)", time.perf_counter() - t0, folder.name)

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.perception.selfaugment import augment, parse_augment
+from mirror_imitation.perception.selfaugment import Augmenter, parse_augment
 from mirror_imitation.perception.selfnet import (
     ARM_MOVING,
     BN_EPS,
@@ -197,6 +197,7 @@ def train_arm(
         schedule = torch.optim.lr_scheduler.OneCycleLR(
             optimiser, max_lr=settings.lr, total_steps=settings.epochs * steps
         )
+        augmenter = Augmenter(spec, rng, resolution)
         train_curve, val_curve = [], []
         for epoch in range(settings.epochs):
             net.train()
@@ -204,7 +205,7 @@ def train_arm(
             total = 0.0
             for start in range(0, len(order), settings.batch_size):
                 batch = order[start : start + settings.batch_size]
-                x, _ = augment(images[batch], masks[batch], spec, rng)
+                x, _ = augmenter(images[batch], masks[batch])
                 _, predicted = net(_inputs(torch, x))
                 loss = _loss(torch, settings.loss, predicted, torch.from_numpy(target[batch]))
                 value = float(loss.detach())
