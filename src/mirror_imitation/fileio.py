@@ -66,6 +66,23 @@ def check_cache_writable(path: str | os.PathLike[str], what: str) -> None:
         )
 
 
+def check_cache_file(path: str | os.PathLike[str], what: str) -> None:
+    """:func:`check_cache_writable`, and refuse a folder (or anything but a file) where the file ``what`` of the
+    cache belongs: found before the work that makes it, not when it is written.
+
+    Raises:
+        PermissionError: as :func:`check_cache_writable`.
+        ValueError: one line naming the path and what to remove.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_file():
+        raise ValueError(
+            f"the cache holds a {'folder' if p.is_dir() else 'special file'} at {p}, where {what} belongs; "
+            f"remove it, or set {CACHE_ENV} to another folder"
+        )
+    check_cache_writable(p, what)
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.

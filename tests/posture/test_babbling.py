@@ -73,3 +73,12 @@ def test_a_damaged_cache_file_is_named_and_rebuilt(small: BabblingDataset, tmp_p
     assert again.train.tobytes() == small.train.tobytes()
     assert "damaged" in caplog.text and path.name in caplog.text
     assert BabblingDataset.load(path).train.tobytes() == small.train.tobytes()
+
+
+def test_a_folder_at_the_datasets_cache_path_is_refused_before_the_build(tmp_path, monkeypatch) -> None:
+    from mirror_imitation.posture import babbling
+
+    (tmp_path / f"babbling-{SMALL.key()}.npz").mkdir()
+    monkeypatch.setattr(babbling, "build_dataset", lambda *a, **k: pytest.fail("the dataset was built first"))
+    with pytest.raises(ValueError, match=rf"a folder at .*babbling-{SMALL.key()}\.npz, where the babbling dataset"):
+        load_or_build(SMALL, cache=tmp_path)

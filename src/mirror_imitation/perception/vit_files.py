@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mirror_imitation.fileio import atomic_path, cache_dir, check_cache_writable, write_bytes
+from mirror_imitation.fileio import atomic_path, cache_dir, check_cache_file, write_bytes
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +74,7 @@ def _cached_model(dest: Path, make: Callable[[Path], None]) -> Path:
         log.warning("the cached model %s is damaged; making it again", dest)
         dest.unlink()
     if not dest.is_file():
-        check_cache_writable(dest, f"the model {dest.name}")
+        check_cache_file(dest, f"the model {dest.name}")
         with atomic_path(dest, suffix=".onnx") as tmp:
             make(tmp)
     try:

@@ -192,7 +192,7 @@ def load_or_build(
             _log.warning("the cached babbling dataset %s was made with another config; building it again", path)
         except ValueError as err:
             _log.warning("the cached babbling dataset is damaged (%s); building it again", err)
-    fileio.check_cache_writable(path, "the babbling dataset")
+    fileio.check_cache_file(path, "the babbling dataset")
     if log:
         log(f"building the babbling dataset (cached at {path})")
     else:

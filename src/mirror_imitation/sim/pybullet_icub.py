@@ -76,9 +76,9 @@ def _colored_urdf(color: tuple[float, float, float]) -> Path:
     data = text.replace(_RED_RGBA_TEXT, rgba).replace("package://", src.parents[3].as_posix() + "/").encode("utf-8")
     if _holds(dest, data):
         return dest
+    fileio.check_cache_file(dest, "the recoloured iCub URDF")
     if dest.exists():
         log.warning("the cached recoloured URDF %s is damaged; writing it again", dest)
-    fileio.check_cache_writable(dest, "the recoloured iCub URDF")
     fileio.write_bytes(dest, data)
     return dest
 
