@@ -18,7 +18,7 @@ import pytest
 from mirror_imitation import fileio
 from mirror_imitation.apps.run import run_experiment
 from mirror_imitation.core.memory import AssociativeMemory
-from mirror_imitation.experiment import keycache
+from mirror_imitation.experiment import keycache, recordfiles
 from mirror_imitation.experiment.config import ExperimentConfig
 
 
@@ -119,6 +119,47 @@ def test_values_replaced_in_a_well_formed_recording_are_caught(cache: Path, capl
     with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
         assert keycache.load_stream(config) is None
     assert "does not match its checksum" in caplog.text
+
+
+def test_values_changed_with_their_sha256_recomputed_are_caught_by_the_keyed_digest(
+    cache: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    config = _config()
+    keycache.write_stream(config, _recording())
+    path = keycache.stream_path(config)
+    key = path.parent / recordfiles.KEY_FILE
+    assert key.stat().st_mode & 0o777 == 0o600 and len(key.read_bytes()) == recordfiles.KEY_BYTES
+    arrays = fileio.read_npz(path)
+    arrays["values"] = arrays["values"] * 1.1  # a plausible edit: NMAE 12.03 against 10.87 in the issue
+    content = {k: v for k, v in arrays.items() if k not in ("digest", "keyed")}
+    arrays["digest"] = np.array(recordfiles.content_digest(content))  # what anyone can recompute
+    np.savez_compressed(path, **arrays)
+    with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
+        assert keycache.load_stream(config) is None
+    assert "is not signed with this cache's key" in caplog.text
+    keycache.write_stream(config, _recording())
+    copied = cache / "other" / path.name  # the same file in another cache: another key
+    copied.parent.mkdir()
+    copied.write_bytes(path.read_bytes())
+    recordfiles._make_key(copied.parent)
+    with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
+        assert recordfiles.read_recording(copied, str(fileio.read_npz(path)["spec"])) is None
+    assert f"{copied} is not signed" in caplog.text
+
+
+def test_a_recording_of_an_older_version_is_recorded_again_with_one_warning(
+    cache: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    config = _config()
+    keycache.write_stream(config, _recording())
+    path = keycache.stream_path(config)
+    old = {k: v for k, v in fileio.read_npz(path).items() if k != "keyed"}  # an unkeyed digest, as before
+    np.savez_compressed(path, **old)
+    with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
+        assert keycache.load_stream(config) is None and keycache.load_stream(config) is None
+    assert caplog.text.count("carries no keyed checksum (an older version made it)") == 1
+    keycache.write_stream(config, _recording())
+    assert len(keycache.load_stream(config)) == 4
 
 
 def test_a_damaged_twin_recording_is_warned_about_once(cache: Path, caplog: pytest.LogCaptureFixture) -> None:
