@@ -63,3 +63,19 @@ def test_the_cache_is_suggested_only_for_a_file_in_it(tmp_path: Path, monkeypatc
     outside = OSError(errno.EACCES, "Permission denied", str(tmp_path / "results" / "metrics.json"))
     assert fileio.CACHE_ENV in _os_error_message(inside)
     assert fileio.CACHE_ENV not in _os_error_message(outside)
+
+
+@pytest.mark.parametrize("command", ["bench", "render"])
+def test_an_existing_out_file_is_not_overwritten_without_force(
+    command: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(bench, "run_bench", _no_bench)
+    out = tmp_path / ("b.json" if command == "bench" else "r.png")
+    out.write_text("a result of yesterday")
+    argv = ["bench", "--bodies", "mujoco-icub"] if command == "bench" else ["render", "--posture", "0,0,0,0,0,0,0,0,0,0"]
+    assert main([*argv, "--out", str(out)]) == 2
+    assert f"{out} exists; choose another --out or add --force to replace it" in _one_error(capsys)
+    assert out.read_text() == "a result of yesterday"
+    if command == "render":
+        assert main([*argv, "--body", "mujoco-icub", "--out", str(out), "--force"]) == 0
+        assert out.read_bytes().startswith(b"\x89PNG")

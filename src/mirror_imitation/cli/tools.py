@@ -61,6 +61,7 @@ class RenderOptions:
         metadata=knob("--body", help="body backend", option_default=True),
     )
     out: str = field(default="", metadata=knob("--out", help="output image file (.png, .jpg, ...)", required=True))
+    force: bool = field(default=False, metadata=knob("--force", help="replace --out if it exists", option_default=True))
 
 
 @dataclass(frozen=True)
@@ -124,6 +125,7 @@ class BenchFile:
     """Where ``bench`` writes its JSON."""
 
     out: str = field(default="bench.json", metadata=knob("--out", help="output JSON file", option_default=True))
+    force: bool = field(default=False, metadata=knob("--force", help="replace --out if it exists", option_default=True))
 
 
 def _cmd_render(args: argparse.Namespace) -> None:
@@ -143,6 +145,7 @@ def _cmd_render(args: argparse.Namespace) -> None:
     if out.suffix.lower() not in IMAGE_FORMATS:
         raise ValueError(f"--out {out}: name the image file with one of {', '.join(sorted(IMAGE_FORMATS))}")
     fileio.check_out_file(out, "--out")
+    _refuse_existing(out, options.force)
     posture = parse_posture(options.posture)
     robot = make_body(options.body, appearance, Camera(offset=options.camera_offset, mirror=options.mirror), scene)
     try:
@@ -158,6 +161,12 @@ def _cmd_render(args: argparse.Namespace) -> None:
         )
     save_image(out, image)
     print(f"wrote {out} (posture {', '.join(f'{a:g}' for a in taken)})")
+
+
+def _refuse_existing(out: Path, force: bool) -> None:
+    """Refuse an ``--out`` file that exists unless ``force`` (nothing a command wrote is overwritten silently)."""
+    if out.exists() and not force:
+        raise FileExistsError(f"{out} exists; choose another --out or add --force to replace it")
 
 
 def _check_writable(folder: Path) -> None:
@@ -177,8 +186,7 @@ def _cmd_dataset(args: argparse.Namespace) -> None:
     out = Path(options.out)
     if out.is_dir():
         raise ValueError(f"--out {out} is a folder; name a .npz file")
-    if out.exists() and not options.force:
-        raise FileExistsError(f"{out} exists; choose another --out or add --force to replace it")
+    _refuse_existing(out, options.force)
     _check_writable(out.parent)
     data = build_dataset(config, log=print)
     data.save(out)
@@ -230,7 +238,9 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     from mirror_imitation.apps.bench import run_bench, table, write_bench
     from mirror_imitation.apps.bench_config import BenchConfig
 
-    out = fileio.check_out_file(build_from(args, BenchFile, "bench").out, "--out")  # before the bench, not after
+    files: BenchFile = build_from(args, BenchFile, "bench")
+    out = fileio.check_out_file(files.out, "--out")  # before the bench, not after
+    _refuse_existing(out, files.force)
     config = build_from(args, BenchConfig, "bench")
     result = run_bench(config, log=None if args.quiet else lambda msg: print(msg, file=sys.stderr))
     write_bench(result, out)
