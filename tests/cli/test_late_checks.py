@@ -2,6 +2,7 @@
 error names the file asked for (never a temporary file beside it), with the cache named only when it matters."""
 
 import errno
+import re
 from pathlib import Path
 
 import pytest
@@ -72,10 +73,30 @@ def test_an_existing_out_file_is_not_overwritten_without_force(
     monkeypatch.setattr(bench, "run_bench", _no_bench)
     out = tmp_path / ("b.json" if command == "bench" else "r.png")
     out.write_text("a result of yesterday")
-    argv = ["bench", "--bodies", "mujoco-icub"] if command == "bench" else ["render", "--posture", "0,0,0,0,0,0,0,0,0,0"]
+    argv = (
+        ["bench", "--bodies", "mujoco-icub"] if command == "bench" else ["render", "--posture", "0,0,0,0,0,0,0,0,0,0"]
+    )
     assert main([*argv, "--out", str(out)]) == 2
     assert f"{out} exists; choose another --out or add --force to replace it" in _one_error(capsys)
     assert out.read_text() == "a result of yesterday"
     if command == "render":
         assert main([*argv, "--body", "mujoco-icub", "--out", str(out), "--force"]) == 0
         assert out.read_bytes().startswith(b"\x89PNG")
+
+
+@pytest.mark.parametrize(
+    "extra, says",
+    [
+        (["--images", str(10**12)], r"bench\.images \(--images\) must be <= 1000"),
+        (["--frames", str(10**12)], r"bench\.frames \(--frames\) must be <= 5000"),
+        (["--rules", "dot,nope"], "unknown association rule 'nope'; known: cosine, dot"),
+        (["--pooling", "nope"], "unknown pooling 'nope'"),
+        (["--encoders", "pixels:16,nope"], "unknown encoder 'nope'"),
+    ],
+)
+def test_every_bench_name_and_size_is_checked_before_any_stage(
+    extra: list[str], says: str, monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(bench, "measure_limits", _no_bench)
+    assert main(["bench", "--bodies", "mujoco-icub", *extra, "--out", str(tmp_path / "b.json")]) == 2
+    assert re.search(says, _one_error(capsys))

@@ -11,9 +11,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from mirror_imitation.core.rules import RULES
 from mirror_imitation.experiment.workercount import check_workers
 from mirror_imitation.knobs import check_knobs, knob
-from mirror_imitation.perception import ENCODERS
+from mirror_imitation.perception import ENCODERS, check_encoder_spec
 from mirror_imitation.perception.focus import parse_focus
 from mirror_imitation.sim import BODIES, make_body
 from mirror_imitation.sim.scene import check_scene_spec
@@ -64,8 +65,15 @@ def check_run_preset(value: object) -> str | None:
     return value
 
 
-def _positive(help: str, flag: str | None = None) -> dict[str, Any]:
-    return knob(flag, help=help, minimum=1)
+MAX_IMAGES = 1000
+"""The most images (and postures) a stage measurement takes: 8 by default; 1000 of 224 x 224 pixels are
+150 MB, and 10^12 asked for a 73 TiB allocation."""
+MAX_FRAMES = 5000
+"""The most phase-1 frames (and phase-2 postures) a measurement takes: as many as a run's ``--max-frames``."""
+
+
+def _positive(help: str, flag: str | None = None, maximum: int | None = None) -> dict[str, Any]:
+    return knob(flag, help=help, minimum=1, maximum=maximum)
 
 
 @dataclass(frozen=True)
@@ -99,9 +107,13 @@ class BenchConfig:
         metadata=knob("--workers", help="render worker counts of phases 1 and 2, comma-separated", parse=parse_ints),
     )
     pooling: str = field(default="cls", metadata=knob("--pooling", help="ViT pooling of the encoders"))
-    images: int = field(default=8, metadata=_positive("images (and postures) per stage measurement", "--images"))
-    frames: int = field(default=48, metadata=_positive("phase-1 frames per measurement", "--frames"))
-    twin_postures: int = field(default=24, metadata=_positive("phase-2 postures per measurement", "--twin-postures"))
+    images: int = field(
+        default=8, metadata=_positive("images (and postures) per stage measurement", "--images", MAX_IMAGES)
+    )
+    frames: int = field(default=48, metadata=_positive("phase-1 frames per measurement", "--frames", MAX_FRAMES))
+    twin_postures: int = field(
+        default=24, metadata=_positive("phase-2 postures per measurement", "--twin-postures", MAX_FRAMES)
+    )
     repeats: int = field(default=3, metadata=_positive("interleaved rounds; the median is kept", "--repeats"))
     rules: tuple[str, ...] = field(
         default=("dot", "cosine"),
@@ -146,6 +158,10 @@ class BenchConfig:
         check_workers(self.run_workers, "bench --run-workers")
         for body in self.bodies:
             BODIES.get(body)  # an unknown body is refused here, before the bench measures anything
+        for rule in self.rules:
+            RULES.get(rule)  # likewise a rule, an encoder or a pooling: the stages before theirs take minutes
+        for spec in self.encoders or default_encoders():
+            check_encoder_spec(spec, self.pooling)
         for focus in self.foci:
             parse_focus(focus)
         for scene in self.focus_iou:

@@ -25,10 +25,10 @@ KEY_DIM = 192  # pixels:8: 8 x 8 pixels x 3 colours
 
 
 def _rewrite(path: Path, change) -> None:
-    """Change a recording's arrays and write it back whole, with the digest of its new content (so what is
-    caught is the change itself, not the digest: an edit without it is damage, tests/experiment/test_recordfiles.py)."""
+    """Change a recording's arrays and write it back whole, with the (keyed) digest of its new content (so what
+    is caught is the change itself, not the digest: an edit without it is damage, tests/experiment/test_recordfiles.py)."""
     with np.load(path, allow_pickle=False) as z:
-        arrays = {k: np.array(z[k]) for k in z.files if k != "digest"}
+        arrays = {k: np.array(z[k]) for k in z.files if k not in ("digest", "keyed")}
     change(arrays)
     assert write_recording(path, **arrays)
 
