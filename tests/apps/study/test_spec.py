@@ -73,7 +73,7 @@ def test_a_pin_overrides_its_own_preset_only_and_the_grid_and_conditions_overrid
     "text, pattern",
     [
         ("", r"s\.toml is empty: a study file needs presets = \[\.\.\.\]"),
-        ("seeds = '0-2'\n[grid]\nt = [5, 10]\n", r"s\.toml names no presets: a study file needs presets"),
+        ('name = "x"\n[fixed]\nt = 5\n', r"s\.toml says nothing to run: a study file needs presets"),
         ("a = " + "[" * 100_000, r"s\.toml is not a valid TOML study file \(nested too deeply"),
     ],
 )

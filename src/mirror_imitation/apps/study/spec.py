@@ -250,13 +250,14 @@ class StudySpec:
             raise ValueError(f"{p} is not a valid TOML study file ({err})") from err
         except RecursionError as err:
             raise ValueError(f"{p} is not a valid TOML study file (nested too deeply to read)") from err
-        if "presets" not in data and "preset" not in data:
+        spec = cls.from_mapping(data, name=p.stem)
+        if not set(data) & {"presets", "preset", "grid", "conditions", "seeds"}:
             raise ValueError(
-                f"{p} {'is empty' if not data else 'names no presets'}: a study file needs presets = [...] (the "
-                'presets it runs, e.g. presets = ["paper"]), and seeds, [grid] or [conditions] for what it varies; '
-                "see studies/ for examples"
+                f"{p} {'is empty' if not data else 'says nothing to run'}: a study file needs presets = [...] "
+                "(the presets it runs, e.g. presets = [\"paper\"]) and what it varies: seeds, [grid] or "
+                "[conditions]; see studies/ for examples"
             )
-        return cls.from_mapping(data, name=p.stem)
+        return spec
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as JSON-ready data (written beside the study's results)."""
