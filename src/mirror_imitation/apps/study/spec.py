@@ -254,7 +254,7 @@ class StudySpec:
         if not set(data) & {"presets", "preset", "grid", "conditions", "seeds"}:
             raise ValueError(
                 f"{p} {'is empty' if not data else 'says nothing to run'}: a study file needs presets = [...] "
-                "(the presets it runs, e.g. presets = [\"paper\"]) and what it varies: seeds, [grid] or "
+                '(the presets it runs, e.g. presets = ["paper"]) and what it varies: seeds, [grid] or '
                 "[conditions]; see studies/ for examples"
             )
         return spec
