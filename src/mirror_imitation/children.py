@@ -23,6 +23,10 @@ they share is here:
   is ``("ready", None)`` and ``("error", text)`` says what failed. A child
   that died is a :class:`ChildGone` on the parent's side, never a bare
   ``EOFError`` or ``BrokenPipeError``.
+
+SIGTERM (``kill PID``) reaches the main process alone; the commands meet it
+as Ctrl-C, raising :class:`Terminated` (a ``KeyboardInterrupt``), so what
+stops on Ctrl-C stops on it too and the exit code can still tell them apart.
 """
 
 from __future__ import annotations
@@ -45,6 +49,10 @@ POLL_S = 1.0
 """How often the fallback watch checks that the parent is alive."""
 JOIN_S = 5.0
 """How long stopping a child waits for it to exit before it is terminated (and again after)."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill PID``), met as Ctrl-C is: the children are stopped, what can be resumed says how."""
 
 
 class ChildGone(RuntimeError):

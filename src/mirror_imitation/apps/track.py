@@ -149,6 +149,8 @@ def _live(
 
     report = run_live(config, replace(live, memory=str(memory)), out, announce=log.info)
     outcome = report.outcome
+    if outcome.status == "interrupted":  # Ctrl-C or SIGTERM: the command's interruption (exit 130 or 143)
+        raise report.interrupt or KeyboardInterrupt()
     if not outcome.complete or SET_KEY not in outcome.imitations:
         raise RuntimeError(f"the live session stopped ({outcome.status}) before the twin showed the whole sweep")
     imitation = outcome.imitations[SET_KEY]

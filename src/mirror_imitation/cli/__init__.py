@@ -20,6 +20,7 @@ import threading
 from collections.abc import Callable, Sequence
 
 from mirror_imitation import __version__, fileio
+from mirror_imitation.children import Terminated
 from mirror_imitation.cli import live, run, study, tools, track
 from mirror_imitation.cli.options import VALUE_OPTIONS, join_negative_values
 from mirror_imitation.cli.run import add_run_arguments, config_from_args
@@ -73,10 +74,6 @@ def _os_error_message(err: OSError) -> str:
     )
     hint = hints.get(err.errno or 0, other)
     return f"cannot use{where}: {err.strerror or err}; {hint}"
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM (``kill PID``), met as Ctrl-C is: the children are stopped, what can be resumed says how."""
 
 
 def _on_sigterm(signum: int, frame: object) -> None:

@@ -12,6 +12,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mirror_imitation.children import Terminated
 from mirror_imitation.cli.options import add_options, build_from
 from mirror_imitation.cli.run import add_run_arguments, config_from_args
 from mirror_imitation.knobs import knob
@@ -65,7 +66,7 @@ def cmd_live(args: argparse.Namespace) -> None:
     print(summary_line(report))
     if report.outcome.status == "interrupted":
         print(f"interrupted: what the run had is in {out}", file=sys.stderr)
-        raise SystemExit(130)
+        raise SystemExit(143 if isinstance(report.interrupt, Terminated) else 130)
     if report.outcome.status == "failed":
         failures = "; ".join(f"{f['agent']}: {f['error']}" for f in report.outcome.failures)
         print(

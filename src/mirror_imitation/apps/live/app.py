@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import fileio
+from mirror_imitation.children import Terminated
 from mirror_imitation.apps.live.outcome import LiveOutcome, score
 from mirror_imitation.apps.live.session import LiveSession, load_memory
 from mirror_imitation.apps.live.settings import LiveConfig, ServeOptions
@@ -57,6 +58,8 @@ class LiveReport:
     out: Path
     metrics: dict[str, Any]
     outcome: LiveOutcome
+    interrupt: KeyboardInterrupt | None = None
+    """What stopped an interrupted run (a ``Terminated`` for SIGTERM)."""
 
 
 def _with_memory_settings(config: ExperimentConfig, pipe: Pipeline, live: LiveConfig) -> tuple[Pipeline, Any]:
@@ -122,7 +125,7 @@ def run_live(
             fileio.write_json(out / LIVE_FILE, {**live.to_dict(), "source": (source or SourceSpec()).describe()})
             session = LiveSession(pipe, live, memory, display=serve is not None, source=frames)
             frames = None
-            with interrupts():
+            with interrupts(out):
                 return _run(session, out, sock, serve, tell, rerun)
     finally:
         if sock is not None:
@@ -171,7 +174,7 @@ def _run(
             if serve is not None and serve.stay and outcome.status != "interrupted":
                 tell(f"the run is over ({outcome.status}); the dashboard stays at {server.url} until Ctrl-C")
                 _wait_for_interrupt()
-        return LiveReport(out, metrics, outcome)
+        return LiveReport(out, metrics, outcome, session.interrupt)
     finally:
         stop.set()
         if server is not None:
@@ -203,17 +206,24 @@ def _wait_for_interrupt() -> None:
 
 
 @contextmanager
-def interrupts() -> Iterator[None]:
-    """Ctrl-C and SIGTERM raise KeyboardInterrupt in the main thread, even where the shell ignored SIGINT."""
+def interrupts(out: Path) -> Iterator[None]:
+    """Ctrl-C and SIGTERM raise KeyboardInterrupt (SIGTERM: ``Terminated``) in the main thread, even where the
+    shell ignored SIGINT; only the first: one more while the run stops and writes what it had is only told to
+    wait, so a repeated Ctrl-C loses none of the results."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    stopping: list[int] = []
 
     def stop(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
+        if stopping:
+            log.warning("stopping: the results are being written into %s; wait for the last line", out)
+            return
+        stopping.append(signum)
+        raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
     previous = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     try:
         yield

@@ -142,6 +142,8 @@ class LiveSession:
                 self.association.thumbnails = load_thumbnails(beside, len(self.memory))
         self.runner: Runner = self._runner()
         self.status = "running"
+        self.interrupt: KeyboardInterrupt | None = None
+        """What stopped the run if it was interrupted (a ``Terminated`` for SIGTERM)."""
 
     def _fitted_focus(self, frame: str) -> FittedFocus | None:
         """The focus of a simulated camera, fitted from a warm-up as the batch run fits it: the mirror's from the
@@ -241,8 +243,9 @@ class LiveSession:
         status = "done"
         try:
             self.runner.run()
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as err:
             status = "interrupted"
+            self.interrupt = err
         finally:
             if isinstance(self.runner, WallClockRunner):
                 self.runner.shutdown()
