@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.children import Terminated
 from mirror_imitation.apps.live.outcome import LiveOutcome, score
 from mirror_imitation.apps.live.session import LiveSession, load_memory
 from mirror_imitation.apps.live.settings import LiveConfig, ServeOptions
@@ -35,6 +34,7 @@ from mirror_imitation.apps.live.sources import SourceSpec
 from mirror_imitation.apps.live.topics import PHASE
 from mirror_imitation.apps.live.why import THUMBNAILS_FILE, save_thumbnails
 from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
+from mirror_imitation.children import Terminated
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline, build
