@@ -27,12 +27,20 @@ import numpy as np
 
 from mirror_imitation import fileio
 from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, PHASE2_FILE
-from mirror_imitation.core.joints import N_DOF
+from mirror_imitation.core.joints import JOINT_NAMES, N_DOF, PAPER_RANGES_DEG
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.testsets import MAX_POSTURES
+from mirror_imitation.posture.codec import MAX_LATENT_DIM
 
 LIVE_FILE = "live.json"
 _DAMAGED = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile)
+MAX_SETS = 16
+"""The most test sets a run's ``phase2.npz`` may name (a run has two)."""
+MAX_NAME = 64
+"""The longest name of a test set, in 8-byte units (a run's are a few letters)."""
+RANGE_SLACK_DEG = 1e-3
+"""How far outside a joint's range a saved posture may be (rounding), in degrees."""
 
 
 @dataclass(frozen=True)
@@ -104,12 +112,13 @@ def _config(folder: Path, metrics: dict[str, Any]) -> ExperimentConfig:
     return config
 
 
-def _phase1(folder: Path) -> dict[str, np.ndarray]:
+def _phase1(folder: Path, config: ExperimentConfig) -> dict[str, np.ndarray]:
     path = _need(folder, PHASE1_FILE, "the phase-1 frames")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            names = set(z.files)
-            arrays = {k: np.array(z[k]) for k in ("postures", "values", "kept", "goals") if k in names}
+        most = config.phase1.max_frames
+        widths = {"postures": N_DOF, "goals": N_DOF, "values": MAX_LATENT_DIM, "kept": 1}
+        fileio.check_rows(path, most, "a run's phase 1 sees (its max_frames)", widths)
+        arrays = fileio.read_npz(path, ("postures", "values", "kept", "goals"))
     except _DAMAGED as err:
         raise ValueError(f"{path} is damaged ({err}); it cannot be exported") from None
     if "goals" not in arrays:
@@ -127,14 +136,38 @@ def _phase1(folder: Path) -> dict[str, np.ndarray]:
         and len(arrays["values"]) == n
         and n > 1
     )
-    if not shapes_ok or not all(np.isfinite(arrays[k]).all() for k in ("postures", "values", "goals")):
+    if not shapes_ok:
         raise ValueError(f"{path} is damaged: its frames' postures, values, kept flags and goals do not agree")
+    _check_numbers(path, {k: arrays[k] for k in ("postures", "goals")}, {"values": arrays["values"]})
     return arrays
 
 
-def _phase2(folder: Path) -> tuple[tuple[ShownSet, ...], str]:
+def _check_numbers(path: Path, postures: dict[str, np.ndarray], others: dict[str, np.ndarray]) -> None:
+    """Refuse, naming ``path`` and the array, numbers that are not finite or postures out of the joints' ranges
+    (an export would write them as ``inf`` into ``observation.state``)."""
+    for name, a in {**postures, **others}.items():
+        if a.dtype.kind not in "fiu" or not np.isfinite(a).all():
+            raise ValueError(f"{path} is damaged: its {name} hold numbers that are not finite")
+    lo, hi = PAPER_RANGES_DEG[:, 0] - RANGE_SLACK_DEG, PAPER_RANGES_DEG[:, 1] + RANGE_SLACK_DEG
+    for name, a in postures.items():
+        out = (a < lo) | (a > hi)
+        if out.any():
+            row, joint = (int(i[0]) for i in np.nonzero(out))
+            raise ValueError(
+                f"{path} is damaged: its {name} hold {a[row, joint]:.4g} deg for {JOINT_NAMES[joint]} (row {row}), "
+                f"outside its range {PAPER_RANGES_DEG[joint, 0]:g}..{PAPER_RANGES_DEG[joint, 1]:g}"
+            )
+
+
+def _phase2(folder: Path, config: ExperimentConfig) -> tuple[tuple[ShownSet, ...], str]:
     path = _need(folder, PHASE2_FILE, "what the twin showed and the imitator took")
     try:
+        most = max(config.phase2.n_test, MAX_POSTURES)
+        fileio.check_rows(path, MAX_SETS, "a run's test sets are", {"sets": MAX_NAME, "main": MAX_NAME})
+        sets = fileio.read_npz(path, ["sets"]).get("sets", np.zeros(0, str))
+        parts = ("shown", "target", "taken", "answers", "raw")
+        widths = {f"{key}.{part}": N_DOF for key in map(str, sets) for part in parts}
+        fileio.check_rows(path, most, "a test set holds", widths)
         with np.load(path, allow_pickle=False) as z:
             keys = [str(k) for k in z["sets"]]
             main = str(z["main"])
@@ -153,6 +186,8 @@ def _phase2(folder: Path) -> tuple[tuple[ShownSet, ...], str]:
         same = s.shown.shape == s.target.shape == s.taken.shape == (n, N_DOF) and len(s.answers) == n
         if not same or n == 0 or (s.raw is not None and s.raw.shape != (n, N_DOF)):
             raise ValueError(f"{path} is damaged: the arrays of test set {s.key!r} do not agree")
+        postures = {f"{s.key}.{part}": getattr(s, part) for part in ("shown", "target", "taken")}
+        _check_numbers(path, postures, {f"{s.key}.answers": s.answers})
     if main not in keys:
         raise ValueError(f"{path} is damaged: its main test set {main!r} is not one of {keys}")
     return sets, main
@@ -169,8 +204,8 @@ def read_run(run_dir: str | Path) -> RunRecord:
     if not isinstance(metrics, dict):
         raise ValueError(f"{folder / METRICS_FILE} is damaged: it is not a JSON object")
     config = _config(folder, metrics)
-    frames = _phase1(folder)
-    sets, main = _phase2(folder)
+    frames = _phase1(folder, config)
+    sets, main = _phase2(folder, config)
     try:
         memory = AssociativeMemory.load(_need(folder, MEMORY_FILE, "the stored pairs"))
     except _DAMAGED as err:

@@ -12,6 +12,8 @@ keeps for this (saved as ``thumbnails.npz`` beside ``memory.npz``).
 
 from __future__ import annotations
 
+import logging
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +21,8 @@ import numpy as np
 from mirror_imitation import fileio
 from mirror_imitation.core.joints import JOINT_NAMES, MOVING_DOF
 from mirror_imitation.core.memory import AssociativeMemory
+
+log = logging.getLogger(__name__)
 
 THUMBNAIL_PX = 56
 """The side of a kept frame's thumbnail, in pixels."""
@@ -41,16 +45,21 @@ def save_thumbnails(path: str | Path, thumbnails: list[np.ndarray]) -> None:
 
 
 def load_thumbnails(path: str | Path, pairs: int) -> list[np.ndarray]:
-    """The thumbnails beside a saved memory, if the file holds one per pair (else none: they are optional)."""
+    """The thumbnails beside a saved memory, if the file holds one per pair (else none: they are optional).
+
+    The header is read first: a damaged or crafted file (a shape of petabytes, a truncated zip) is one
+    warning and no thumbnails, never an allocation or a traceback.
+    """
     p = Path(path)
     if not p.is_file():
         return []
     try:
-        with np.load(p, allow_pickle=False) as data:
-            stack = np.array(data["thumbnails"])
-    except (OSError, ValueError, KeyError):
-        return []
-    if stack.dtype != np.uint8 or stack.ndim != 4 or stack.shape[0] != pairs or stack.shape[3] != 3:
+        shape, dtype = fileio.npz_shapes(p).get("thumbnails", ((), np.dtype(np.float64)))
+        if dtype != np.uint8 or len(shape) != 4 or shape[0] != pairs or shape[1:] != (THUMBNAIL_PX, THUMBNAIL_PX, 3):
+            raise ValueError(f"it holds no {pairs} thumbnails of {THUMBNAIL_PX} x {THUMBNAIL_PX} px (shape {shape})")
+        stack = fileio.read_npz(p, ["thumbnails"])["thumbnails"]
+    except (OSError, ValueError, zipfile.BadZipFile) as err:
+        log.warning("%s is not the thumbnails of this memory (%s); the dashboard shows no thumbnails", p, err)
         return []
     return list(stack)
 
