@@ -71,6 +71,9 @@ def check_cache_writable(path: str | os.PathLike[str], what: str) -> None:
 def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
+    An OSError of the writer about the temporary file (or about no file: a full disk) is raised again
+    naming ``path``, the file the user knows.
+
     Args:
         path: the final destination.
         suffix: suffix of the temporary file (some writers, e.g. ``np.savez``,
@@ -87,7 +90,12 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        yield tmp_path
+        try:
+            yield tmp_path
+        except OSError as err:  # a full disk, say: named by the file asked for, not the temporary one (or none)
+            if err.errno is None or (err.filename and Path(err.filename) != tmp_path):
+                raise
+            raise type(err)(err.errno, err.strerror, str(dest)) from None
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes files private; results are ordinary files

@@ -1,7 +1,10 @@
 """An export refuses what it cannot write faithfully: one ``error:`` line, and nothing left behind."""
 
+import errno
+import fcntl
 import io
 import json
+import os
 import shutil
 import zipfile
 from pathlib import Path
@@ -150,3 +153,44 @@ def test_a_live_folder_says_what_it_lacks(tmp_path, capsys) -> None:
     live = LiveConfig(clock="sim", joint_speed=90.0, hold_s=0.5, showcase=False)
     run_live(config, live, tmp_path / "live", announce=lambda text: None)
     _refused(capsys, tmp_path / "live", tmp_path / "out", "is a live run", "babbling goal", "phase2.npz")
+
+
+def test_a_killed_exports_temporary_folders_are_removed_by_the_next(backdrop_run, tmp_path, capsys) -> None:
+    """``kill -9`` mid-export left ``.OUT.tmp.*`` for good; a folder still being written (locked) is kept."""
+    run, _ = backdrop_run
+    out = tmp_path / "E"
+    killed = tmp_path / ".E.tmp.k1ll3d"
+    (killed / "mirror").mkdir(parents=True)
+    (killed / "mirror" / "part.parquet").write_bytes(b"half")
+    busy = tmp_path / ".E.tmp.bu5y"
+    busy.mkdir()
+    other = tmp_path / ".F.tmp.n0tm1ne"
+    other.mkdir()
+    with open(busy / ".export.lock", "a+") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        assert main(["export", str(run), "--lerobot", str(out)]) == 0
+    assert "LeRobot v3.0 datasets in" in capsys.readouterr().out
+    assert not killed.exists() and busy.is_dir() and other.is_dir()
+    assert not (out / ".export.lock").exists()
+
+
+def test_a_full_disk_names_the_file_of_the_export_not_its_temporary_folder(
+    backdrop_run, tmp_path, capsys, monkeypatch
+) -> None:
+    """Before: ``cannot use .E.tmp.2ocqwjmd/...`` (or no file at all)."""
+    from mirror_imitation.apps import export
+
+    def full(root: Path, **kwargs: object) -> None:
+        (root / "meta").mkdir(parents=True)
+        raise OSError(errno.ENOSPC, "No space left on device", str(root / "meta" / "info.json"))
+
+    monkeypatch.setattr(export, "write_dataset", full)
+    out = tmp_path / "E"
+    line = _refused(capsys, backdrop_run[0], out, f"{out / 'mirror' / 'meta' / 'info.json'}", "free some disk space")
+    assert ".tmp." not in line and not out.exists()
+
+
+def test_a_path_that_is_not_utf8_is_refused_before_any_work(backdrop_run, tmp_path, capsys) -> None:
+    """Before: a surrogate error from the dataset writer, seconds later."""
+    out = Path(os.fsdecode(bytes(tmp_path) + b"/E\xff"))
+    _refused(capsys, backdrop_run[0], out, "is not a UTF-8 path", "--lerobot")

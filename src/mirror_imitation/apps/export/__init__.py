@@ -13,11 +13,17 @@ Everything is checked before anything is written: ``OUT`` must be absent or
 an empty folder, the run whole and unchanged (:mod:`~mirror_imitation.apps.export.runread`),
 its scene renderable (an image-file backdrop deleted since is named), PyAV
 installed. The datasets are written into a temporary folder beside ``OUT``
-and renamed onto it when whole; a failure leaves nothing behind.
+and renamed onto it when whole; a failure leaves nothing behind, and the
+temporary folders of an export to the same ``OUT`` that was killed
+(``kill -9``: no cleanup ran) are removed by the next one (an export still
+writing holds a lock on its folder, which is left alone).
 """
 
 from __future__ import annotations
 
+import fcntl
+import glob
+import logging
 import os
 import shutil
 import tempfile
@@ -36,6 +42,10 @@ from mirror_imitation.sim.camera import Camera
 DEFAULT_FPS = 10
 """Frames per second of the datasets: phase 1 has no clock of its own (one frame per step of ``step_deg``)."""
 MANIFEST_FILE = "export.json"
+TMP_LOCK = ".export.lock"
+"""The lock file an export holds in its temporary folder while it writes (removed before the rename)."""
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -57,6 +67,13 @@ def check_out(out: str | Path) -> Path:
     path = Path(out)
     if str(out).strip() == "":
         raise ValueError("--lerobot is empty; name a new folder for the datasets")
+    try:
+        str(path.resolve()).encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValueError(
+            f"--lerobot {str(path)!r} is not a UTF-8 path (a dataset's files name their folder in UTF-8); "
+            "choose a name of UTF-8 characters"
+        ) from None
     if path.exists() and not path.is_dir():
         raise FileExistsError(f"{path} is a file; --lerobot names a new folder for the datasets")
     if path.is_dir() and any(path.iterdir()):
@@ -78,17 +95,59 @@ def export_lerobot(run_dir: str | Path, out: str | Path, *, fps: int = DEFAULT_F
     record = read_run(run_dir)
     check_scene_files(record.config)
     checked = check_frames(record)
-    tmp = Path(tempfile.mkdtemp(dir=dest.resolve().parent, prefix=f".{dest.name}.tmp."))
+    _remove_killed(dest)
+    tmp = Path(tempfile.mkdtemp(dir=dest.resolve().parent, prefix=_tmp_prefix(dest)))
     try:
-        counts = _write(record, tmp, fps)
-        manifest = _manifest(record, fps, counts, checked)
-        fileio.write_json(tmp / MANIFEST_FILE, manifest)
-        os.chmod(tmp, 0o777 & ~_umask())
-        os.replace(tmp, dest)
+        with open(tmp / TMP_LOCK, "a+") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            counts = _write(record, tmp, fps)
+            manifest = _manifest(record, fps, counts, checked)
+            fileio.write_json(tmp / MANIFEST_FILE, manifest)
+            os.chmod(tmp, 0o777 & ~_umask())
+            (tmp / TMP_LOCK).unlink()
+            os.replace(tmp, dest)
+    except OSError as err:  # a full disk, say: named by the file of OUT, not of the temporary folder
+        raise _named_in(err, tmp, dest) from None
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return ExportReport(dest, counts, checked)
+
+
+def _named_in(err: OSError, tmp: Path, dest: Path) -> OSError:
+    """``err`` about a file in ``tmp`` (or about none) as the same error about its place in ``dest``."""
+    if err.errno is None:
+        return err
+    name = Path(err.filename) if err.filename else None
+    if name is not None and not name.resolve().is_relative_to(tmp.resolve()):
+        return err
+    inside = dest if name is None else dest / name.resolve().relative_to(tmp.resolve())
+    return type(err)(err.errno, err.strerror, str(inside))
+
+
+def _tmp_prefix(dest: Path) -> str:
+    return f".{dest.name}.tmp."
+
+
+def _remove_killed(dest: Path) -> int:
+    """Remove the temporary folders beside ``dest`` that a killed export to it left; how many.
+
+    A folder whose lock can be taken has no writer any more; one whose lock is held is being written.
+    """
+    removed = 0
+    for tmp in dest.resolve().parent.glob(glob.escape(_tmp_prefix(dest)) + "*"):
+        if tmp.is_symlink() or not tmp.is_dir():
+            continue
+        try:
+            with open(tmp / TMP_LOCK, "a+") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue  # another export writes it now (or it is not ours to open)
+        shutil.rmtree(tmp, ignore_errors=True)
+        removed += not tmp.exists()
+    if removed:
+        log.info("removed %d temporary folder(s) of a killed export beside %s", removed, dest)
+    return removed
 
 
 def _umask() -> int:
