@@ -9,15 +9,12 @@ from __future__ import annotations
 import errno
 import json
 import logging
-import math
 import os
 import re
 import sys
 import tempfile
 import time
-import zipfile
-import zlib
-from collections.abc import Callable, Collection, Iterator, Mapping
+from collections.abc import Callable, Collection, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -67,12 +64,51 @@ def check_cache_writable(path: str | os.PathLike[str], what: str) -> None:
         )
 
 
+def missing_folders(folder: str | os.PathLike[str]) -> list[Path]:
+    """``folder`` and those of its parents that do not exist yet, deepest first (what ``mkdir -p`` would make)."""
+    missing, p = [], Path(folder)
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing
+
+
+def remove_empty(folders: Iterable[Path], ignore: Collection[str] = ()) -> None:
+    """Remove each of ``folders`` (deepest first) that holds nothing but the names in ``ignore``; stop at the
+    first that holds more."""
+    for folder in folders:
+        try:
+            entries = list(folder.iterdir())
+            if any(e.name not in ignore for e in entries):
+                return
+            for entry in entries:
+                entry.unlink()
+            folder.rmdir()
+        except OSError:
+            return
+
+
+@contextmanager
+def new_folder(folder: str | os.PathLike[str], ignore: Collection[str] = ()) -> Iterator[Path]:
+    """Create ``folder`` (and its missing parents); if the block fails, remove those it made that it left empty
+    (but for the names in ``ignore``, such as a lock file): a command that fails leaves no empty folder."""
+    made = missing_folders(folder)
+    path = Path(folder)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        yield path
+    except BaseException:
+        remove_empty(made, ignore)
+        raise
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     An OSError of the writer about the temporary file (or about no file: a full disk) is raised again
-    naming ``path``, the file the user knows.
+    naming ``path``, the file the user knows; the folders made for ``path`` are removed again if the
+    writing fails and leaves them empty.
 
     Args:
         path: the final destination.
@@ -82,10 +118,12 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
     dest = Path(path)
     if dest.is_dir():
         raise IsADirectoryError(errno.EISDIR, "a folder is in the place of this file", str(dest))
+    made = missing_folders(dest.parent)
     try:
         dest.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.tmp.", suffix=suffix)
     except OSError as err:  # named by the file asked for, not by the temporary file beside it
+        remove_empty(made)
         raise type(err)(err.errno, err.strerror, str(dest)) from None
     os.close(fd)
     tmp_path = Path(tmp)
@@ -103,6 +141,10 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
             os.replace(tmp_path, dest)
         except OSError as err:
             raise type(err)(err.errno, err.strerror, str(dest)) from None
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        remove_empty(made)
+        raise
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
@@ -274,92 +316,6 @@ def remove_stale_temps(folder: str | os.PathLike[str], max_age_s: float = STALE_
     return removed
 
 
-def _npy_header(member: Any, version: tuple[int, int]) -> tuple[tuple[int, ...], np.dtype[Any]]:
-    fmt = np.lib.format
-    if version == (1, 0):
-        shape, _, dtype = fmt.read_array_header_1_0(member)
-    elif version == (2, 0):
-        shape, _, dtype = fmt.read_array_header_2_0(member)
-    else:
-        shape, _, dtype = fmt._read_array_header(member, version)  # 3.0: the only other version numpy writes
-    return shape, dtype
-
-
-def npz_shapes(path: str | os.PathLike[str]) -> dict[str, tuple[tuple[int, ...], np.dtype[Any]]]:
-    """Each array of an ``.npz`` file by name: the shape and type its header declares, read without loading it.
-
-    Raises:
-        ValueError: naming the file, if a member is truncated, is no array, or declares a shape its bytes do
-            not hold (a crafted header asking for terabytes).
-        OSError, zipfile.BadZipFile: the file cannot be read, or is no zip (truncated, not an ``.npz``).
-    """
-    p = Path(path)
-    found: dict[str, tuple[tuple[int, ...], np.dtype[Any]]] = {}
-    try:
-        with zipfile.ZipFile(p) as zf:
-            for info in zf.infolist():
-                with zf.open(info) as member:
-                    try:
-                        shape, dtype = _npy_header(member, np.lib.format.read_magic(member))
-                    except (ValueError, TypeError, SyntaxError, EOFError, zlib.error) as err:
-                        raise ValueError(f"{p} is damaged ({info.filename} is no array: {err})") from err
-                    need = member.tell() + math.prod(shape) * dtype.itemsize
-                if dtype.hasobject or need != info.file_size:
-                    raise ValueError(
-                        f"{p} is damaged ({info.filename} declares shape {shape} of {dtype}, "
-                        f"{need} bytes, but holds {info.file_size})"
-                    )
-                found[info.filename.removesuffix(".npy")] = (shape, dtype)
-    except (EOFError, zlib.error) as err:
-        raise ValueError(f"{p} is damaged ({err}: truncated)") from err
-    return found
-
-
-def check_rows(
-    path: str | os.PathLike[str], most: int, what: str, widths: Mapping[str, int]
-) -> dict[str, tuple[tuple[int, ...], np.dtype[Any]]]:
-    """:func:`npz_shapes` of ``path``, refused before anything is read if a member named in ``widths`` declares
-    more than ``most`` rows (``what`` says why that is the most) or rows of more than ``widths[name]`` numbers
-    (of at most 8 bytes): a small file (a zip of zeros) may declare gigabytes whose headers agree.
-
-    Raises:
-        ValueError: naming the file and the member.
-    """
-    shapes = npz_shapes(path)
-    for name, width in widths.items():
-        if name not in shapes:
-            continue
-        shape, dtype = shapes[name]
-        rows, row = (shape[0], math.prod(shape[1:])) if shape else (1, 1)
-        if rows > most or row * dtype.itemsize > width * 8:
-            raise ValueError(
-                f"{path} is damaged ({name} declares shape {shape} of {dtype}; {what} at most {most:,} rows "
-                f"of {width} numbers)"
-            )
-    return shapes
-
-
-def read_npz(path: str | os.PathLike[str], names: Collection[str] | None = None) -> dict[str, np.ndarray]:
-    """The arrays of an ``.npz`` file (only ``names`` if given, those it holds), after :func:`npz_shapes` checked
-    every member's header against its size, so nothing is allocated for a crafted one.
-
-    Check the declared shapes (:func:`npz_shapes`) against what the file should hold before reading a large
-    member: a file whose headers are consistent may still declare gigabytes (a zip of zeros is small).
-
-    Raises:
-        ValueError: naming the file, if it is damaged (see :func:`npz_shapes`).
-        OSError, zipfile.BadZipFile: the file cannot be read, or is no zip.
-    """
-    p = Path(path)
-    members = npz_shapes(p)
-    wanted = [k for k in members if names is None or k in names]
-    try:
-        with np.load(p, allow_pickle=False) as data:
-            return {k: np.array(data[k]) for k in wanted}
-    except (EOFError, zlib.error) as err:
-        raise ValueError(f"{p} is damaged ({err}: truncated)") from err
-
-
 def save_figure(path: str | os.PathLike[str], save: Callable[[Path], None]) -> None:
     """Call ``save(tmp_path)`` (e.g. ``fig.savefig``) and rename the result onto ``path``."""
     with atomic_path(path, suffix=Path(path).suffix) as tmp:
@@ -375,3 +331,6 @@ def json_default(obj: Any) -> Any:
     if isinstance(obj, Path):
         return str(obj)
     raise TypeError(f"cannot write {type(obj).__name__} as JSON")
+
+
+from mirror_imitation.npzread import read_npz  # noqa: E402, F401  (moved to npzread; kept here for its old callers)

@@ -20,6 +20,7 @@ from mirror_imitation.apps.run import run_experiment
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment import keycache
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.npzread import read_npz
 
 
 def _config(**extra: object) -> ExperimentConfig:
@@ -113,7 +114,7 @@ def test_values_replaced_in_a_well_formed_recording_are_caught(cache: Path, capl
     config = _config()
     keycache.write_stream(config, _recording())
     path = keycache.stream_path(config)
-    arrays = fileio.read_npz(path)
+    arrays = read_npz(path)
     arrays["values"] = np.zeros_like(arrays["values"])
     np.savez_compressed(path, **arrays)  # valid zip CRCs, the same spec
     with caplog.at_level(logging.WARNING, logger="mirror_imitation"):

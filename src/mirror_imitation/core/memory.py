@@ -40,7 +40,8 @@ import numpy.typing as npt
 import mirror_imitation
 from mirror_imitation.core.novelty import cosine_novelty
 from mirror_imitation.core.rules import RULES
-from mirror_imitation.fileio import read_npz, write_npz
+from mirror_imitation.fileio import write_npz
+from mirror_imitation.npzread import read_npz
 
 FORMAT = "mirror_imitation.AssociativeMemory"
 FORMAT_VERSION = 1

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from mirror_imitation import fileio
+from mirror_imitation.npzread import read_npz
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +66,7 @@ def read_recording(path: Path, spec_text: str) -> dict[str, np.ndarray] | None:
     if not path.is_file():
         return None
     try:
-        data = fileio.read_npz(path)
+        data = read_npz(path)
     except (OSError, ValueError, EOFError, MemoryError, zipfile.BadZipFile) as err:
         rejected(path, f"is damaged ({err})")
         return None

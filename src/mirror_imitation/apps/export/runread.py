@@ -31,6 +31,7 @@ from mirror_imitation.core.joints import JOINT_NAMES, N_DOF, PAPER_RANGES_DEG
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.testsets import MAX_POSTURES
+from mirror_imitation.npzread import check_rows, read_npz
 from mirror_imitation.posture.codec import MAX_LATENT_DIM
 
 LIVE_FILE = "live.json"
@@ -117,8 +118,8 @@ def _phase1(folder: Path, config: ExperimentConfig) -> dict[str, np.ndarray]:
     try:
         most = config.phase1.max_frames
         widths = {"postures": N_DOF, "goals": N_DOF, "values": MAX_LATENT_DIM, "kept": 1}
-        fileio.check_rows(path, most, "a run's phase 1 sees (its max_frames)", widths)
-        arrays = fileio.read_npz(path, ("postures", "values", "kept", "goals"))
+        check_rows(path, most, "a run's phase 1 sees (its max_frames)", widths)
+        arrays = read_npz(path, ("postures", "values", "kept", "goals"))
     except _DAMAGED as err:
         raise ValueError(f"{path} is damaged ({err}); it cannot be exported") from None
     if "goals" not in arrays:
@@ -163,11 +164,11 @@ def _phase2(folder: Path, config: ExperimentConfig) -> tuple[tuple[ShownSet, ...
     path = _need(folder, PHASE2_FILE, "what the twin showed and the imitator took")
     try:
         most = max(config.phase2.n_test, MAX_POSTURES)
-        fileio.check_rows(path, MAX_SETS, "a run's test sets are", {"sets": MAX_NAME, "main": MAX_NAME})
-        sets = fileio.read_npz(path, ["sets"]).get("sets", np.zeros(0, str))
+        check_rows(path, MAX_SETS, "a run's test sets are", {"sets": MAX_NAME, "main": MAX_NAME})
+        sets = read_npz(path, ["sets"]).get("sets", np.zeros(0, str))
         parts = ("shown", "target", "taken", "answers", "raw")
         widths = {f"{key}.{part}": N_DOF for key in map(str, sets) for part in parts}
-        fileio.check_rows(path, most, "a test set holds", widths)
+        check_rows(path, most, "a test set holds", widths)
         with np.load(path, allow_pickle=False) as z:
             keys = [str(k) for k in z["sets"]]
             main = str(z["main"])

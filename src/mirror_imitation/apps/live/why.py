@@ -21,6 +21,7 @@ import numpy as np
 from mirror_imitation import fileio
 from mirror_imitation.core.joints import JOINT_NAMES, MOVING_DOF
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.npzread import npz_shapes, read_npz
 
 log = logging.getLogger(__name__)
 
@@ -54,10 +55,10 @@ def load_thumbnails(path: str | Path, pairs: int) -> list[np.ndarray]:
     if not p.is_file():
         return []
     try:
-        shape, dtype = fileio.npz_shapes(p).get("thumbnails", ((), np.dtype(np.float64)))
+        shape, dtype = npz_shapes(p).get("thumbnails", ((), np.dtype(np.float64)))
         if dtype != np.uint8 or len(shape) != 4 or shape[0] != pairs or shape[1:] != (THUMBNAIL_PX, THUMBNAIL_PX, 3):
             raise ValueError(f"it holds no {pairs} thumbnails of {THUMBNAIL_PX} x {THUMBNAIL_PX} px (shape {shape})")
-        stack = fileio.read_npz(p, ["thumbnails"])["thumbnails"]
+        stack = read_npz(p, ["thumbnails"])["thumbnails"]
     except (OSError, ValueError, zipfile.BadZipFile) as err:
         log.warning("%s is not the thumbnails of this memory (%s); the dashboard shows no thumbnails", p, err)
         return []
