@@ -81,7 +81,7 @@ class Pipeline:
             images = masks = None
             if spec.warmup:
                 chooser = self.goal_chooser(learner_warmup_rng(self.config), first=False)
-                postures = chooser.postures(learner.posture, spec.warmup)
+                postures = chooser.postures(learner.posture, spec.candidates)
                 images, masks = render_warmup(learner, postures, spec.needs_masks)
             self._fitted["learner"] = fit_focus(spec, images, masks)
         return self._fitted["learner"]
@@ -93,7 +93,7 @@ class Pipeline:
         spec = self.focus
         images = masks = reference = None
         if spec.warmup:
-            postures = twin_warmup_postures(self.config, self.codec, spec.warmup)
+            postures = twin_warmup_postures(self.config, self.codec, spec.candidates)
             images, masks = render_warmup(twin, postures, spec.needs_masks)
         if spec.name == "align":
             if learner is None:

@@ -17,6 +17,8 @@ from mirror_imitation.perception.images import as_image_batch, resize_images
 
 WHITE = 255
 """The neutral field kept pixels are pasted on: the clean scene's white background."""
+LATER_DEFAULTS: dict[str, float] = {"pool": 0}
+"""Focus parameters added after foci were first named, at the default that leaves them out of a name."""
 MIN_MOVING = 1e-3
 """A warm-up whose masks keep less than this fraction of the pixels on average saw nothing move."""
 
@@ -34,15 +36,26 @@ class FocusSpec:
 
     @property
     def canonical(self) -> str:
-        """The spec as one string with every parameter, sorted: ``motion:open=3,threshold=25,warmup=20``."""
-        if not self.params:
+        """The spec as one string with every parameter, sorted: ``motion:open=3,threshold=25,warmup=20``.
+
+        A parameter added after foci were first named (:data:`LATER_DEFAULTS`) is left out at its
+        default, so the names (and the hashes) of every earlier spec stay as they were.
+        """
+        shown = [(k, v) for k, v in self.params if LATER_DEFAULTS.get(k) != v]
+        if not shown:
             return self.name
-        return self.name + ":" + ",".join(f"{k}={v:g}" for k, v in self.params)
+        return self.name + ":" + ",".join(f"{k}={v:g}" for k, v in shown)
 
     @property
     def warmup(self) -> int:
         """The warm-up frames this focus is fitted from (0: none needed)."""
         return int(dict(self.params).get("warmup", 0))
+
+    @property
+    def candidates(self) -> int:
+        """The frames a warm-up is rendered as: ``pool`` candidates when larger than ``warmup``, of which
+        the fit keeps the ``warmup`` farthest apart (see :func:`farthest_frames`); else ``warmup``."""
+        return max(self.warmup, int(dict(self.params).get("pool", 0)))
 
     @property
     def needs_masks(self) -> bool:
@@ -76,6 +89,27 @@ def opened(masks: np.ndarray, size: int) -> np.ndarray:
     box = (1, size, size)
     eroded = ndimage.minimum_filter(np.asarray(masks, dtype=np.uint8), size=box, mode="constant", cval=0)
     return ndimage.maximum_filter(eroded, size=box, mode="constant", cval=0).astype(bool)  # type: ignore[no-any-return]
+
+
+def farthest_frames(images: np.ndarray, k: int, size: int = 32) -> np.ndarray:
+    """The indices of ``k`` frames of ``images`` spread farthest apart (greedy farthest-point order).
+
+    The first frame, then each time the frame farthest (Euclidean, on ``size`` x ``size`` thumbnails)
+    from those already chosen. A warm-up median over frames chosen so does not take a posture the
+    stream happens to repeat (a twin's arms at rest, say) for the background, so two streams of the
+    same body keep the same parts of it. All frames (in order) when ``k`` >= their number.
+    """
+    n = len(images)
+    if k >= n:
+        return np.arange(n)
+    small = resize_images(as_image_batch(images), (size, size)).reshape(n, -1).astype(np.float32)
+    chosen = [0]
+    dist = np.linalg.norm(small - small[0], axis=1)
+    for _ in range(k - 1):
+        j = int(np.argmax(dist))
+        chosen.append(j)
+        dist = np.minimum(dist, np.linalg.norm(small - small[j], axis=1))
+    return np.asarray(chosen)
 
 
 def body_column(occupancy: np.ndarray) -> float:

@@ -47,6 +47,7 @@ from mirror_imitation.perception.fitted import (
     FocusSpec,
     Unfocused,
     body_column,
+    farthest_frames,
     opened,
 )
 from mirror_imitation.perception.images import as_image_batch
@@ -105,13 +106,15 @@ OPEN = Param(3, 1, 15, int, "side of the square that opens the mask; 1: no openi
 CROP = Param(0, 0, 1, int, "1: cut each frame to its mask's box, resized back")
 MAX_SHIFT = Param(40, 0, 112, int, "the largest translation align undoes, in pixels")
 MIN_PEAK = Param(0.3, 0.0, 1.0, float, "the weakest normalised correlation of the still bodies align trusts")
+POOL = Param(0, 0, MAX_WARMUP * 10, int, "candidate frames the warm-up's are chosen from, farthest apart; 0: none")
 SALIENCY = Param(0.5, 0.01, 0.99, float, "the saliency above which a pixel is kept")
 
 PARAMS: dict[str, dict[str, Param]] = {
     "none": {},
-    "motion": {"warmup": WARMUP, "threshold": THRESHOLD, "open": OPEN, "crop": CROP},
+    "motion": {"warmup": WARMUP, "threshold": THRESHOLD, "open": OPEN, "crop": CROP, "pool": POOL},
     "align": {
         "warmup": WARMUP,
+        "pool": POOL,
         "threshold": THRESHOLD,
         "open": OPEN,
         "crop": CROP,
@@ -119,7 +122,7 @@ PARAMS: dict[str, dict[str, Param]] = {
         "min_peak": MIN_PEAK,
     },
     "saliency": {"threshold": SALIENCY, "open": OPEN, "crop": CROP},
-    "oracle": {"open": Param(1, 1, 15, int, OPEN.doc), "crop": CROP, "warmup": WARMUP},
+    "oracle": {"open": Param(1, 1, 15, int, OPEN.doc), "crop": CROP, "warmup": WARMUP, "pool": POOL},
 }
 """Each built-in focus's parameters (``name:key=value,...``)."""
 
@@ -243,6 +246,8 @@ def fit_motion(
     if images is None or len(images) < 2:
         raise ValueError(f"focus {spec.name!r} needs a warm-up of at least 2 frames")
     batch = as_image_batch(images)
+    if spec.candidates > spec.warmup and len(batch) > spec.warmup:  # a pool: keep the warm-up's farthest frames
+        batch = batch[farthest_frames(batch, spec.warmup)]
     background = np.median(batch, axis=0).astype(np.float32)
     occupancy = _moving_masks(batch, background, spec).mean(axis=0)
     if occupancy.mean() < MIN_MOVING:
@@ -273,6 +278,8 @@ def fit_oracle(
     """``oracle``: the body's column from the warm-up's masks (the middle without them)."""
     if masks is None or len(masks) == 0:
         return OracleFocus(spec)
+    if images is not None and spec.candidates > spec.warmup and len(masks) > spec.warmup:
+        masks = np.asarray(masks)[farthest_frames(images, spec.warmup)]
     occupancy = opened(np.asarray(masks, dtype=bool), int(spec.get("open"))).mean(axis=0)
     return OracleFocus(spec, occupancy=occupancy, column=body_column(occupancy))
 

@@ -50,7 +50,7 @@ class RunningFocus:
             raise ValueError(f"a running focus refits every N >= 1 frames, got {every!r}")
         self.every = every
         self.reference = reference
-        self.buffer: deque[np.ndarray] = deque(maxlen=max(self.spec.warmup, 1))
+        self.buffer: deque[np.ndarray] = deque(maxlen=max(self.spec.candidates, 1))
         self.seen = 0
         self.fitted: FittedFocus = fit_focus("none") if self.spec.warmup else fit_focus(self.spec)
 

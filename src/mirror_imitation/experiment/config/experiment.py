@@ -60,10 +60,10 @@ class ExperimentConfig:
                 "an association per arm (per_arm) needs a posture model with one block per arm: "
                 "add vae_per_arm (--vae-per-arm), use posture_model identity, or a per-arm vae_dir"
             )
-        warmup = parse_focus(self.perception.focus).warmup
+        warmup = parse_focus(self.perception.focus).candidates
         if warmup > self.phase1.max_frames:
             raise ValueError(
-                f"the focus's warm-up of {warmup} frames is longer than the phase-1 stream (max_frames "
+                f"the focus's warm-up of {warmup} frames (warmup= or pool=) is longer than the phase-1 stream (max_frames "
                 f"{self.phase1.max_frames}); give the focus a shorter warmup= or raise max_frames"
             )
         train = self.posture.dataset_n - self.posture.dataset_n // 6
