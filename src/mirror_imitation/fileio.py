@@ -9,12 +9,12 @@ from __future__ import annotations
 import errno
 import json
 import logging
-import math
 import os
+import re
+import sys
 import tempfile
 import time
-import zipfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -64,9 +64,68 @@ def check_cache_writable(path: str | os.PathLike[str], what: str) -> None:
         )
 
 
+def check_cache_file(path: str | os.PathLike[str], what: str) -> None:
+    """:func:`check_cache_writable`, and refuse a folder (or anything but a file) where the file ``what`` of the
+    cache belongs: found before the work that makes it, not when it is written.
+
+    Raises:
+        PermissionError: as :func:`check_cache_writable`.
+        ValueError: one line naming the path and what to remove.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_file():
+        raise ValueError(
+            f"the cache holds a {'folder' if p.is_dir() else 'special file'} at {p}, where {what} belongs; "
+            f"remove it, or set {CACHE_ENV} to another folder"
+        )
+    check_cache_writable(p, what)
+
+
+def missing_folders(folder: str | os.PathLike[str]) -> list[Path]:
+    """``folder`` and those of its parents that do not exist yet, deepest first (what ``mkdir -p`` would make)."""
+    missing, p = [], Path(folder)
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing
+
+
+def remove_empty(folders: Iterable[Path], ignore: Collection[str] = ()) -> None:
+    """Remove each of ``folders`` (deepest first) that holds nothing but the names in ``ignore``; stop at the
+    first that holds more."""
+    for folder in folders:
+        try:
+            entries = list(folder.iterdir())
+            if any(e.name not in ignore for e in entries):
+                return
+            for entry in entries:
+                entry.unlink()
+            folder.rmdir()
+        except OSError:
+            return
+
+
+@contextmanager
+def new_folder(folder: str | os.PathLike[str], ignore: Collection[str] = ()) -> Iterator[Path]:
+    """Create ``folder`` (and its missing parents); if the block fails, remove those it made that it left empty
+    (but for the names in ``ignore``, such as a lock file): a command that fails leaves no empty folder."""
+    made = missing_folders(folder)
+    path = Path(folder)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        yield path
+    except BaseException:
+        remove_empty(made, ignore)
+        raise
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
+
+    An OSError of the writer about the temporary file (or about no file: a full disk) is raised again
+    naming ``path``, the file the user knows; the folders made for ``path`` are removed again if the
+    writing fails and leaves them empty.
 
     Args:
         path: the final destination.
@@ -76,15 +135,22 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
     dest = Path(path)
     if dest.is_dir():
         raise IsADirectoryError(errno.EISDIR, "a folder is in the place of this file", str(dest))
+    made = missing_folders(dest.parent)
     try:
         dest.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.tmp.", suffix=suffix)
     except OSError as err:  # named by the file asked for, not by the temporary file beside it
+        remove_empty(made)
         raise type(err)(err.errno, err.strerror, str(dest)) from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        yield tmp_path
+        try:
+            yield tmp_path
+        except OSError as err:  # a full disk, say: named by the file asked for, not the temporary one (or none)
+            if err.errno is None or (err.filename and Path(err.filename) != tmp_path):
+                raise
+            raise type(err)(err.errno, err.strerror, str(dest)) from None
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes files private; results are ordinary files
@@ -92,6 +158,10 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path
             os.replace(tmp_path, dest)
         except OSError as err:
             raise type(err)(err.errno, err.strerror, str(dest)) from None
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        remove_empty(made)
+        raise
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
@@ -146,15 +216,37 @@ def write_json(path: str | os.PathLike[str], obj: Any) -> None:
     write_bytes(path, text.encode("utf-8"))
 
 
-def read_json(path: str | os.PathLike[str]) -> Any:
-    """Read a JSON file, naming the file in the error if it is not valid JSON."""
+def read_json(
+    path: str | os.PathLike[str], *, fix: str = "fix or delete the file", max_bytes: int | None = None
+) -> Any:
+    """Read a JSON file; every way it can be unreadable is one ValueError naming the file, ending in ``fix``.
+
+    A file larger than ``max_bytes`` is refused before it is read; one that
+    is not UTF-8 (a Latin-1 file), not JSON, nested too deeply to parse or
+    holding an integer of more digits than Python converts (4300) says so.
+    """
     p = Path(path)
+    if max_bytes is not None and (size := p.stat().st_size) > max_bytes:
+        raise ValueError(f"{p} is {size / 1e6:,.1f} MB, larger than such a file may be ({max_bytes / 1e6:g} MB); {fix}")
     try:
-        return json.loads(p.read_text(encoding="utf-8"))
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        byte = err.object[err.start : err.start + 1].hex()
+        raise ValueError(
+            f"{p} is not UTF-8 text (byte 0x{byte} at offset {err.start}: a Latin-1 file?); save it as UTF-8"
+        ) from err
+    try:
+        return json.loads(text)
     except json.JSONDecodeError as err:
-        raise ValueError(f"{p} is not valid JSON ({err}); fix or delete the file") from err
+        raise ValueError(f"{p} is not valid JSON ({err}); {fix}") from err
     except RecursionError as err:
-        raise ValueError(f"{p} is not valid JSON (nested too deeply to read); fix or delete the file") from err
+        raise ValueError(f"{p} is not valid JSON (nested too deeply to read); {fix}") from err
+    except ValueError as err:  # an integer of more than sys.get_int_max_str_digits() digits
+        found = re.search(r"has (\d+) digits", str(err))
+        digits = f"of {found[1]} digits" if found else "too long"
+        raise ValueError(
+            f"{p} holds an integer {digits}, more than can be read ({sys.get_int_max_str_digits()}); {fix}"
+        ) from err
 
 
 class ImageTooLarge(ValueError):
@@ -241,43 +333,6 @@ def remove_stale_temps(folder: str | os.PathLike[str], max_age_s: float = STALE_
     return removed
 
 
-def _npy_header(member: Any, version: tuple[int, int]) -> tuple[tuple[int, ...], np.dtype[Any]]:
-    fmt = np.lib.format
-    if version == (1, 0):
-        shape, _, dtype = fmt.read_array_header_1_0(member)
-    elif version == (2, 0):
-        shape, _, dtype = fmt.read_array_header_2_0(member)
-    else:
-        shape, _, dtype = fmt._read_array_header(member, version)  # 3.0: the only other version numpy writes
-    return shape, dtype
-
-
-def read_npz(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
-    """Every array of an ``.npz`` file, each member's header checked against its size before anything is allocated.
-
-    Raises:
-        ValueError: naming the file, if a member is no array or declares a shape its bytes do not hold
-            (a crafted header asking for terabytes is damage, not a memory error).
-        OSError, zipfile.BadZipFile: the file cannot be read.
-    """
-    p = Path(path)
-    with zipfile.ZipFile(p) as zf:
-        for info in zf.infolist():
-            with zf.open(info) as member:
-                try:
-                    shape, dtype = _npy_header(member, np.lib.format.read_magic(member))
-                except (ValueError, TypeError, SyntaxError) as err:
-                    raise ValueError(f"{p} is damaged ({info.filename} is no array: {err})") from err
-                need = member.tell() + math.prod(shape) * dtype.itemsize
-            if dtype.hasobject or need != info.file_size:
-                raise ValueError(
-                    f"{p} is damaged ({info.filename} declares shape {shape} of {dtype}, "
-                    f"{need} bytes, but holds {info.file_size})"
-                )
-    with np.load(p, allow_pickle=False) as data:
-        return {k: np.array(data[k]) for k in data.files}
-
-
 def save_figure(path: str | os.PathLike[str], save: Callable[[Path], None]) -> None:
     """Call ``save(tmp_path)`` (e.g. ``fig.savefig``) and rename the result onto ``path``."""
     with atomic_path(path, suffix=Path(path).suffix) as tmp:
@@ -293,3 +348,6 @@ def json_default(obj: Any) -> Any:
     if isinstance(obj, Path):
         return str(obj)
     raise TypeError(f"cannot write {type(obj).__name__} as JSON")
+
+
+from mirror_imitation.npzread import read_npz  # noqa: E402, F401  (moved to npzread; kept here for its old callers)
