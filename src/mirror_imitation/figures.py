@@ -272,13 +272,13 @@ def plot_selfmodel_curves(info: dict[str, Any], path: str | Path) -> None:
         arm = ("right", "left")[side]
         epochs = np.arange(1, len(train) + 1)
         ax.plot(epochs, train, color=f"C{side}", label=f"{arm} arm, training frames")
-        if np.isfinite(np.asarray(held, dtype=float)).any():
+        if np.isfinite(np.array([np.nan if v is None else v for v in held], dtype=float)).any():
             ax.plot(epochs, held, color=f"C{side}", linestyle="--", label=f"{arm} arm, held-out movements")
     ax.set_yscale("log")
     ax.set_xlabel("epoch")
     ax.set_ylabel("loss (joints over their ranges)")
     train, held = info.get("train_nmae_percent"), info.get("heldout_nmae_percent")
-    errors = f"train {float(train or 'nan'):.2f}%, held out {float(held or 'nan'):.2f}% NMAE"
+    errors = f"train {float(train or 'nan'):.2f}%, held out {float(held or 'nan'):.2f}% NMAE".replace("nan%", "-")
     ax.set_title(f"The self-model's training ({errors})", fontsize=9)
     ax.legend(fontsize=7)
     save_figure_png(fig, path)

@@ -144,3 +144,11 @@ def test_scaled_joints_span_minus_one_to_one() -> None:
 def test_the_model_runs_fast_with_onnxruntime() -> None:
     model = sm.untrained(NetSettings(), 64)
     assert sm.ms_per_frame(model, frames=16, repeats=1) < 50  # loose: the measured figure is in docs/selfmodel.md
+
+
+def test_no_held_out_movements_leaves_the_held_out_error_empty(cache: Path) -> None:
+    from dataclasses import replace
+
+    model = sm.load_or_train(_data(), replace(TINY, holdout=0.0), cache=False)
+    assert model.info["heldout_nmae_percent"] is None and model.info["heldout_loss"][0] == [None, None]
+    assert model.info["train_nmae_percent"] is not None

@@ -292,17 +292,17 @@ def train_model(data: SelfData, settings: NetSettings, log_line: Callable[[str],
         for a, name in zip(arms, ("right", "left"), strict=True)
     )
 
-    def mean(values: list[float]) -> float:
-        return round(float(np.mean(values)), 4)
+    def mean(values: list[float]) -> float | None:
+        return _finite(float(np.mean(values)))
 
     info = {
         "train_nmae_percent": mean([a.train_nmae for a in arms]),
         "heldout_nmae_percent": mean([a.val_nmae for a in arms]),
         "per_arm": [
-            {"train_nmae_percent": round(a.train_nmae, 4), "heldout_nmae_percent": round(a.val_nmae, 4)} for a in arms
+            {"train_nmae_percent": _finite(a.train_nmae), "heldout_nmae_percent": _finite(a.val_nmae)} for a in arms
         ],
         "train_loss": [[round(v, 6) for v in a.train_loss] for a in arms],
-        "heldout_loss": [[round(v, 6) for v in a.val_loss] for a in arms],
+        "heldout_loss": [[_finite(v, 6) for v in a.val_loss] for a in arms],
         "train_seconds": round(sum(a.seconds for a in arms), 2),
         "frames": len(data),
         "data_checksum": data.checksum,
@@ -311,6 +311,11 @@ def train_model(data: SelfData, settings: NetSettings, log_line: Callable[[str],
         "package_version": __version__,
     }
     return SelfModel(graphs, data.resolution, settings.embed, info)  # type: ignore[arg-type]
+
+
+def _finite(value: float, digits: int = 4) -> float | None:
+    """``value`` rounded, or ``None`` when it is not finite (no held-out frames): JSON has no NaN."""
+    return round(value, digits) if np.isfinite(value) else None
 
 
 def load_or_train(
