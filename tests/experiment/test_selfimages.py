@@ -48,6 +48,15 @@ def test_self_images_round_trip_through_the_cache_and_a_tampered_file_is_made_ag
             remade = pipe.self_images(learner)
         assert remade.checksum == made.checksum and remade.seconds > 0
         assert sum("recording it again" in r.message for r in caplog.records) == 1
+        with np.load(path) as npz:  # tampered: one image edited inside a well-formed file
+            arrays = {k: npz[k] for k in npz.files}
+        arrays["right"][0] = 0
+        np.savez(path, **arrays)
+        caplog.clear()
+        with caplog.at_level(logging.WARNING):
+            fixed = pipe.self_images(learner)
+        assert fixed.checksum == made.checksum and fixed.seconds > 0
+        assert sum("recording it again" in r.message for r in caplog.records) == 1
     finally:
         learner.close()
 
