@@ -11,7 +11,7 @@ import argparse
 import statistics
 import time
 
-from mirror_imitation.apps.bench import random_postures
+from mirror_imitation.apps.bench.runner import random_postures
 from mirror_imitation.sim import make_body
 from mirror_imitation.sim.camera import Camera
 from mirror_imitation.sim.scene import look, parse_scene

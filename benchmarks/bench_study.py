@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.apps.study.cells import CellContext, replay_cell
 from mirror_imitation.apps.study.replays import record_stream, record_twin
 from mirror_imitation.experiment.config import ExperimentConfig

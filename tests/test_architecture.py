@@ -105,10 +105,10 @@ def test_the_checker_sees_a_cycle_and_an_upward_import(tmp_path: Path) -> None:
     """The walk must find what it is there to find: a lazy import inside a function and a registry target."""
     src = tmp_path / "m.py"
     src.write_text(
-        "def f():\n    from mirror_imitation.apps.run import run_experiment\nX = 'mirror_imitation.cli:main'\n"
+        "def f():\n    from mirror_imitation.apps.run.batch import run_experiment\nX = 'mirror_imitation.cli:main'\n"
     )
-    assert {"mirror_imitation.apps.run", "mirror_imitation.cli"} <= _imports(src, "mirror_imitation.core.m")
-    assert _layer("mirror_imitation.apps.run") > _layer("mirror_imitation.core.m")
+    assert {"mirror_imitation.apps.run.batch", "mirror_imitation.cli"} <= _imports(src, "mirror_imitation.core.m")
+    assert _layer("mirror_imitation.apps.run.batch") > _layer("mirror_imitation.core.m")
     perception = ROOT / "perception"
     (tmp_path / "vit.py").write_text("from mirror_imitation.perception import as_image_batch\n")
     assert "mirror_imitation.perception" in _imports(tmp_path / "vit.py", "mirror_imitation.perception.vit")

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from mirror_imitation.apps.runfolder import locked
+from mirror_imitation.apps.run.folder import locked
 from mirror_imitation.cli import join_negative_values, main
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline

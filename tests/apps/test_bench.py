@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from mirror_imitation.apps.bench_config import BenchConfig, parse_list
-from mirror_imitation.apps.bench_limits import best_limits, rescale_to, vit_gmac
-from mirror_imitation.apps.bench_stages import overlap_bound
-from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.apps.bench.config import BenchConfig, parse_list
+from mirror_imitation.apps.bench.limits import best_limits, rescale_to, vit_gmac
+from mirror_imitation.apps.bench.stages import overlap_bound
+from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.cli import main
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.overlap import RenderWorkerError

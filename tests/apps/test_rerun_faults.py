@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from mirror_imitation.apps import rerun_log
+from mirror_imitation.apps.run import rerun_log
 from mirror_imitation.cli import main
 
 SMALL = ["--encoder", "pixels:16", "--t", "5", "--n-test", "2", "--max-frames", "30", "--no-progress"]

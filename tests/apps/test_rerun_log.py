@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from mirror_imitation.apps import rerun_log
-from mirror_imitation.apps.rerun_log import check_rerun_log
+from mirror_imitation.apps.run import rerun_log
+from mirror_imitation.apps.run.rerun_log import check_rerun_log
 from mirror_imitation.core.joints import JOINT_NAMES
 
 
@@ -43,7 +43,7 @@ def _rows(path: Path, static: bool = False) -> Counter:
 @pytest.mark.e2e
 def test_a_small_run_writes_a_recording_the_rerun_sdk_reads_back(tmp_path) -> None:
     pytest.importorskip("rerun", reason="the viz extra is missing: pip install -e '.[viz]'")
-    from mirror_imitation.apps.run import run_experiment
+    from mirror_imitation.apps.run.batch import run_experiment
     from mirror_imitation.experiment.config import ExperimentConfig
 
     config = ExperimentConfig.from_preset("paper", encoder="pixels:16", t=5, n_test=2, dataset_n=240)

@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-from mirror_imitation.apps.run import RunInterrupted, run_experiment
+from mirror_imitation.apps.run.batch import RunInterrupted, run_experiment
 from mirror_imitation.core.joints import JOINT_NAMES, RANGE_SPAN_DEG
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig

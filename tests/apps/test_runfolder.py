@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from mirror_imitation.apps.runfolder import LOCK_FILE, check_new_out, locked, new_run_dir, resume_command
+from mirror_imitation.apps.run.folder import LOCK_FILE, check_new_out, locked, new_run_dir, resume_command
 
 
 def test_each_app_says_how_its_folder_is_finished(tmp_path: Path) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from mirror_imitation import fileio
-from mirror_imitation.apps import bench
+from mirror_imitation.apps.bench import runner
 from mirror_imitation.cli import _os_error_message, main
 
 
@@ -24,7 +24,7 @@ def _one_error(capsys: pytest.CaptureFixture[str]) -> str:
 def test_an_unknown_bench_body_fails_before_the_compute_limit_is_measured(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    monkeypatch.setattr(bench, "measure_limits", _no_bench)
+    monkeypatch.setattr(runner, "measure_limits", _no_bench)
     assert main(["bench", "--bodies", "nope", "--out", str(tmp_path / "b.json")]) == 2
     assert "unknown body backend 'nope'" in _one_error(capsys)
 
@@ -33,7 +33,7 @@ def test_an_unknown_bench_body_fails_before_the_compute_limit_is_measured(
 def test_an_unwritable_bench_out_fails_before_the_bench(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    monkeypatch.setattr(bench, "run_bench", _no_bench)
+    monkeypatch.setattr(runner, "run_bench", _no_bench)
     assert main(["bench", "--bodies", "pybullet-icub", "--out", "/proc/x.json"]) == 2
     line = _one_error(capsys)
     assert "/proc/x.json" in line and ".tmp." not in line and fileio.CACHE_ENV not in line

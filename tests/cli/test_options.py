@@ -113,7 +113,7 @@ def test_the_config_options_are_generated_from_the_knobs() -> None:
 
 def _knob_settings() -> dict[str, dict[str, Any]]:
     """Each command's settings: option -> the knob's Setting, found through the parser's actions."""
-    from mirror_imitation.apps.bench_config import BenchConfig
+    from mirror_imitation.apps.bench.config import BenchConfig
     from mirror_imitation.apps.live.settings import LiveConfig, ServeOptions
     from mirror_imitation.cli.live import LiveOptions
     from mirror_imitation.cli.run import RunOptions

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.badkeys import (
     KeyTally,

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.apps.run.batch import run_experiment
 
 pytestmark = pytest.mark.e2e
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.experiment import keycache, phase1, pipeline
 from mirror_imitation.experiment.config import ExperimentConfig
 

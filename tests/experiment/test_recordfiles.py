@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment import keycache
 from mirror_imitation.experiment.config import ExperimentConfig

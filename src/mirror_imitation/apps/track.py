@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.runfolder import MEMORY_FILE, check_new_out, locked
+from mirror_imitation.apps.run.folder import MEMORY_FILE, check_new_out, locked
 from mirror_imitation.core.joints import as_postures
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.tracking import Sweep, sweep, table, tracking
@@ -108,7 +108,7 @@ def run_tracking(
 
 def _batch(config: ExperimentConfig, out: Path, swept: Sweep, cache: bool, progress: bool) -> dict[str, Any]:
     """Run ``run`` into ``out`` and answer the sweep again with its memory (the run keeps no postures)."""
-    from mirror_imitation.apps.run import _load_phase1, run_experiment
+    from mirror_imitation.apps.run.batch import _load_phase1, run_experiment
     from mirror_imitation.experiment.pipeline import build
 
     result = run_experiment(config, out, progress=progress, cache=cache)

@@ -89,7 +89,7 @@ def _stopped_code(terminated: bool) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mirror-imitation`` console script."""
-    from mirror_imitation.apps.run import RunInterrupted
+    from mirror_imitation.apps.run.batch import RunInterrupted
     from mirror_imitation.experiment.overlap import RenderWorkerError
 
     args = build_parser().parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))

@@ -50,7 +50,7 @@ def cmd_live(args: argparse.Namespace) -> None:
     from mirror_imitation.apps.live.app import run_live, summary_line
     from mirror_imitation.apps.live.settings import LiveConfig, ServeOptions
     from mirror_imitation.apps.live.sources import parse_source
-    from mirror_imitation.apps.runfolder import new_run_dir
+    from mirror_imitation.apps.run.folder import new_run_dir
 
     if args.resume is not None:
         raise ValueError("live runs cannot be resumed; start phase 2 from a saved memory with --memory DIR/memory.npz")

@@ -112,8 +112,8 @@ def _given_run_options(args: argparse.Namespace) -> list[str]:
 
 def cmd_run(args: argparse.Namespace) -> None:
     """Run one experiment (or finish an interrupted one) and print its result lines."""
-    from mirror_imitation.apps.run import detail_line, resume_config, run_experiment, summary_line
-    from mirror_imitation.apps.runfolder import new_run_dir
+    from mirror_imitation.apps.run.batch import detail_line, resume_config, run_experiment, summary_line
+    from mirror_imitation.apps.run.folder import new_run_dir
 
     if args.resume is not None:
         others = _given_run_options(args)

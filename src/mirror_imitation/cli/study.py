@@ -12,7 +12,7 @@ from mirror_imitation.experiment.config import FIELDS
 
 def cmd_study(args: argparse.Namespace) -> None:
     """Run (or finish) a parameter study and print its timing and final line."""
-    from mirror_imitation.apps.runfolder import resume_command
+    from mirror_imitation.apps.run.folder import resume_command
     from mirror_imitation.apps.study.backends import make_backend
     from mirror_imitation.apps.study.runner import STUDY_FILE, final_line, load_saved, new_study_dir, run_study
     from mirror_imitation.apps.study.spec import StudySpec, inline_spec

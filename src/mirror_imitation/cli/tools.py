@@ -2,7 +2,7 @@
 
 Every option is a knob: of a command's own settings here (:class:`RenderOptions`,
 :class:`DatasetOptions`, :class:`TrainVaeFiles`, :class:`EncodeOptions`, :class:`BenchFile`),
-of :class:`~mirror_imitation.posture.vae.VAEConfig` and of :class:`~mirror_imitation.apps.bench_config.BenchConfig`.
+of :class:`~mirror_imitation.posture.vae.VAEConfig` and of :class:`~mirror_imitation.apps.bench.config.BenchConfig`.
 A default another setting already has is taken from it (:func:`~mirror_imitation.knobs.default_of`).
 """
 
@@ -227,8 +227,8 @@ def _cmd_encode(args: argparse.Namespace) -> None:
 
 
 def _cmd_bench(args: argparse.Namespace) -> None:
-    from mirror_imitation.apps.bench import run_bench, table, write_bench
-    from mirror_imitation.apps.bench_config import BenchConfig
+    from mirror_imitation.apps.bench.config import BenchConfig
+    from mirror_imitation.apps.bench.runner import run_bench, table, write_bench
 
     out = fileio.check_out_file(build_from(args, BenchFile, "bench").out, "--out")  # before the bench, not after
     config = build_from(args, BenchConfig, "bench")
@@ -275,7 +275,7 @@ class ExportOptions:
 
 def add_commands(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
     """Add the tool commands to the subcommands ``sub``."""
-    from mirror_imitation.apps.bench_config import BenchConfig
+    from mirror_imitation.apps.bench.config import BenchConfig
     from mirror_imitation.posture.vae import VAEConfig
 
     p = sub.add_parser("render", parents=parents, help="render the iCub in a posture to an image file")

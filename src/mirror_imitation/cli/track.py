@@ -50,7 +50,7 @@ class TrackOptions:
 
 def cmd_track(args: argparse.Namespace) -> None:
     """Measure the tracking of every moving joint in the batch path and live; print the table."""
-    from mirror_imitation.apps.runfolder import check_new_out, new_run_dir
+    from mirror_imitation.apps.run.folder import check_new_out, new_run_dir
     from mirror_imitation.apps.track import TRACKING_FILE, check_config, run_tracking
 
     options: TrackOptions = build_from(args, TrackOptions, "track")

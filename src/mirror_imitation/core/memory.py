@@ -23,27 +23,24 @@ Only finite pairs are stored: adding (or offering) a key or value with a NaN
 or infinite number is a ValueError, so no answer is ever made of one (the
 experiment checks its keys before it offers them; see
 ``mirror_imitation.experiment.badkeys``).
+
+A memory is saved to and loaded from one ``.npz`` file (:mod:`~mirror_imitation.core.memoryfile`).
 """
 
 from __future__ import annotations
 
-import json
 import math
-import zipfile
 from os import PathLike
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 import mirror_imitation
+from mirror_imitation.core.memoryfile import FORMAT, FORMAT_VERSION, read_memory, write_memory
 from mirror_imitation.core.novelty import cosine_novelty
 from mirror_imitation.core.rules import RULES
-from mirror_imitation.fileio import read_npz, write_npz
 
-FORMAT = "mirror_imitation.AssociativeMemory"
-FORMAT_VERSION = 1
 _REAL = (int, float, np.integer, np.floating)
 _FINITE_ONLY = {
     "key": "the memory stores finite keys only (a NaN key carries no pose: check the encoder and its focus)",
@@ -334,8 +331,22 @@ class AssociativeMemory:
 
     def save(self, path: str | PathLike[str]) -> None:
         """Write keys, values and metadata (a JSON string, no pickle) to a ``.npz`` file atomically."""
-        meta = np.array([json.dumps(self.metadata())])
-        write_npz(path, keys=np.ascontiguousarray(self.keys), values=np.ascontiguousarray(self.values), meta=meta)
+        write_memory(path, self.metadata(), self.keys, self.values)
+
+    @classmethod
+    def from_metadata(cls, meta: dict[str, Any]) -> AssociativeMemory:
+        """An empty memory of the settings :meth:`metadata` gives (its pairs are not in it)."""
+        return cls(
+            meta["key_dim"],
+            meta["value_dim"],
+            rule=meta["rule"],
+            d=meta["d"],
+            eps=meta["eps"],
+            capacity=meta["capacity"],
+            encoder=meta["encoder"],
+            value_blocks=None if meta.get("value_blocks") is None else tuple(meta["value_blocks"]),
+            d_phase1=meta.get("d_phase1"),
+        )
 
     @classmethod
     def load(
@@ -345,63 +356,10 @@ class AssociativeMemory:
         expected_key_dim: int | None = None,
         expected_encoder: str | None = None,
     ) -> AssociativeMemory:
-        """Read a memory written by :meth:`save`, optionally checking its key dimension and encoder."""
-        p = Path(path)
-        if not p.is_file():
-            raise FileNotFoundError(f"memory file not found: {p}")
-        try:
-            data = read_npz(p)  # a member's header is checked against its size before anything is allocated
-            meta = json.loads(str(data["meta"][0]))
-            keys, values = data["keys"], data["values"]
-            if not isinstance(meta, dict):
-                raise ValueError(f"its metadata is a JSON {type(meta).__name__}, not an object")
-            if meta.get("format") != FORMAT:
-                raise ValueError(f"format is {meta.get('format')!r}, not {FORMAT!r}")
-            memory = cls(
-                meta["key_dim"],
-                meta["value_dim"],
-                rule=meta["rule"],
-                d=meta["d"],
-                eps=meta["eps"],
-                capacity=meta["capacity"],
-                encoder=meta["encoder"],
-                value_blocks=None if meta.get("value_blocks") is None else tuple(meta["value_blocks"]),
-                d_phase1=meta.get("d_phase1"),
-            )
-        except (
-            OSError,
-            ValueError,
-            KeyError,
-            IndexError,
-            TypeError,
-            RecursionError,
-            MemoryError,
-            zipfile.BadZipFile,
-        ) as err:
-            raise ValueError(
-                f"{p} is not a valid memory file ({err}); re-create it with AssociativeMemory.save"
-            ) from err
-        if expected_key_dim is not None and memory.key_dim != expected_key_dim:
-            raise ValueError(
-                f"{p} holds keys of dimension {memory.key_dim} (encoder {memory.encoder!r}), but the "
-                f"current encoder gives dimension {expected_key_dim}; use the memory's encoder or re-run phase 1"
-            )
-        if expected_encoder is not None and memory.encoder != expected_encoder:
-            raise ValueError(
-                f"{p} was made with encoder {memory.encoder!r}, not {expected_encoder!r}; "
-                "use the memory's encoder or re-run phase 1"
-            )
-        n = meta.get("len")
-        if keys.shape != (n, memory.key_dim) or values.shape != (n, memory.value_dim) or n > memory.capacity:
-            raise ValueError(
-                f"{p} is not a valid memory file (keys {keys.shape}, values {values.shape}, len {n}, "
-                f"capacity {memory.capacity} disagree)"
-            )
-        for i, (key, value) in enumerate(zip(keys, values, strict=True)):
-            try:
-                memory.add(key, value)
-            except ValueError as err:
-                raise ValueError(
-                    f"{p} is not a valid memory file (pair {i}: {err}); re-create it with AssociativeMemory.save"
-                ) from err
-        return memory
+        """Read a memory written by :meth:`save`, optionally checking its key dimension and encoder.
+
+        Every check of the file is :func:`~mirror_imitation.core.memoryfile.read_memory`'s.
+        """
+        return read_memory(
+            path, cls.from_metadata, expected_key_dim=expected_key_dim, expected_encoder=expected_encoder
+        )

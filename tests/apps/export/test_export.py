@@ -11,10 +11,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from mirror_imitation.apps.export import export_lerobot
-from mirror_imitation.apps.export.frames import learner_body, mirror_frames, opened, twin_body
+from mirror_imitation.apps.export.rerender import learner_body, mirror_frames, opened, twin_body
 from mirror_imitation.apps.export.runread import read_run
 from mirror_imitation.apps.export.video import decoded_frames
-from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.core.joints import JOINT_NAMES
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.parts import build_encoder

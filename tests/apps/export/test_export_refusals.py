@@ -10,7 +10,7 @@ from PIL import Image
 
 from mirror_imitation.apps.live.app import run_live
 from mirror_imitation.apps.live.session import LiveConfig
-from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.cli import main
 from mirror_imitation.experiment.config import ExperimentConfig
 

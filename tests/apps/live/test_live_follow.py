@@ -15,7 +15,7 @@ from mirror_imitation.apps.live.clock import Agent
 from mirror_imitation.apps.live.server import Dashboard
 from mirror_imitation.apps.live.session import LiveConfig, LiveSession, load_memory
 from mirror_imitation.apps.live.topics import LEARNER, TWIN
-from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.core.joints import JOINT_NAMES, REST_POSTURE
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import build

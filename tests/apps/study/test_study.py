@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mirror_imitation.apps.run import run_experiment
+from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.apps.study import runner
 from mirror_imitation.apps.study.backends import LocalBackend, make_backend
 from mirror_imitation.apps.study.cells import CellContext, replay_cell

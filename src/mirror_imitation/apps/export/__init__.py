@@ -2,7 +2,7 @@
 
 The run folder stays small (postures, goals, answers: a few kB); the export
 renders every frame again from them and the run's config
-(:mod:`~mirror_imitation.apps.export.frames`), after checking that a
+(:mod:`~mirror_imitation.apps.export.rerender`), after checking that a
 re-rendered frame still gives the key and the answer the run computed. It
 writes two datasets, ``OUT/mirror`` (phase 1) and ``OUT/twin`` (phase 2)
 (:mod:`~mirror_imitation.apps.export.datasets`), in the layout of
@@ -27,8 +27,8 @@ from typing import Any
 
 from mirror_imitation import __version__, fileio
 from mirror_imitation.apps.export.datasets import ROBOT_TYPE, mirror_dataset, twin_dataset
-from mirror_imitation.apps.export.frames import check_frames, check_scene_files, learner_body, opened, twin_body
 from mirror_imitation.apps.export.lerobot import CODEBASE_VERSION, write_dataset
+from mirror_imitation.apps.export.rerender import check_frames, check_scene_files, learner_body, opened, twin_body
 from mirror_imitation.apps.export.runread import RunRecord, read_run
 from mirror_imitation.apps.export.video import check_av
 from mirror_imitation.sim.camera import Camera

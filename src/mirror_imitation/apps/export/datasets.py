@@ -34,8 +34,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mirror_imitation.apps.export.frames import mirror_frames, render
 from mirror_imitation.apps.export.lerobot import Episode, Feature
+from mirror_imitation.apps.export.rerender import mirror_frames, render
 from mirror_imitation.apps.export.runread import RunRecord
 from mirror_imitation.core.joints import JOINT_NAMES, nmae_per_posture
 from mirror_imitation.experiment.errors import HANDS, hand_errors_mm, joint_errors_deg

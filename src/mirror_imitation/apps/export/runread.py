@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, PHASE2_FILE
+from mirror_imitation.apps.run.folder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, PHASE2_FILE
 from mirror_imitation.core.joints import N_DOF
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig

@@ -33,7 +33,7 @@ from mirror_imitation.apps.live.settings import LiveConfig, ServeOptions
 from mirror_imitation.apps.live.sources import SourceSpec
 from mirror_imitation.apps.live.topics import PHASE
 from mirror_imitation.apps.live.why import THUMBNAILS_FILE, save_thumbnails
-from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
+from mirror_imitation.apps.run.folder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline, build
@@ -88,7 +88,7 @@ def run_live(
     """
     tell = announce or (lambda text: print(text, file=sys.stderr))
     if rerun is not None:
-        from mirror_imitation.apps.rerun_log import check_rerun_log
+        from mirror_imitation.apps.run.rerun_log import check_rerun_log
 
         rerun = check_rerun_log(rerun)
     if live.game and (source is None or source.kind == "twin"):
@@ -181,7 +181,7 @@ def _run(
 
 def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> None:
     """Write the Rerun recording of a finished live run (its bodies render the frames again)."""
-    from mirror_imitation.apps.rerun_log import Trace, shown_of, write_rerun_log
+    from mirror_imitation.apps.run.rerun_log import Trace, shown_of, write_rerun_log
 
     write_rerun_log(
         path,

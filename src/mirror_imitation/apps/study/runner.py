@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.runfolder import check_new_out, locked
+from mirror_imitation.apps.run.folder import check_new_out, locked
 from mirror_imitation.apps.study.backends import Backend
 from mirror_imitation.apps.study.cells import NeedsFrames, run_cells
 from mirror_imitation.apps.study.plots import plot_against, plot_heatmap

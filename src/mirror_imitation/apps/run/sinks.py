@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.runfolder import MEMORY_FILE, METRICS_FILE, PHASE1_FILE, PHASE2_FILE
+from mirror_imitation.apps.run.folder import MEMORY_FILE, METRICS_FILE, PHASE1_FILE, PHASE2_FILE
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config.identity import phase1_json
 from mirror_imitation.experiment.goals import frame_goals
@@ -198,7 +198,7 @@ class RerunLog(RunSink):
         self, result: RunResult, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation]
     ) -> None:
         """Write the log."""
-        from mirror_imitation.apps.rerun_log import shown_of, write_rerun_log
+        from mirror_imitation.apps.run.rerun_log import shown_of, write_rerun_log
 
         shown = shown_of(self.pipe.test_sets, imitations, memory)
         if write_rerun_log(self.path, learner=self.learner, twin=self.twin, record=record, shown=shown) is not None:

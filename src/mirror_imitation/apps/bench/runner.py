@@ -5,7 +5,7 @@ a background load hits every option alike (options are timed interleaved,
 round after round, and the median of the rounds is kept):
 
 - the compute limit of this machine as the encoders' runtime reaches it (see
-  :mod:`~mirror_imitation.apps.bench_limits`), sampled at the start, middle
+  :mod:`~mirror_imitation.apps.bench.limits`), sampled at the start, middle
   and end; the best sample is the limit every ratio is stated against (the
   rate drifts on a shared machine), and every sample is kept;
 - ``render``: milliseconds a frame for each body backend;
@@ -17,12 +17,12 @@ round after round, and the median of the rounds is kept):
 - ``phase1``: phase 1 end to end for each body, encoder and number of render
   workers (a pool started beforehand, as ``run`` starts one): frames a
   second, ``ratio_to_limit`` and ``bound_ratio``, the best ratio the measured
-  render and encode times allow (:func:`~.bench_stages.overlap_bound`);
+  render and encode times allow (:func:`~.stages.overlap_bound`);
 - ``phase2``: the twin's images rendered and encoded, likewise;
 - ``run``: one whole ``run`` of a preset (no key cache): its phase 1, phase 2
   and wall clock, each with ``ratio_to_limit``;
 - ``focus``: each focus's fit and milliseconds a frame, and (``focus_iou``
-  scenes) its mask IoU against the renderer's (see :mod:`mirror_imitation.apps.focusbench`).
+  scenes) its mask IoU against the renderer's (see :mod:`mirror_imitation.apps.bench.foci`).
 
 By default every installed body backend and every encoder (each registered
 one that takes no argument, and each a preset names) is measured, so one
@@ -42,10 +42,10 @@ from pathlib import Path
 from typing import Any
 
 from mirror_imitation import __version__, fileio
-from mirror_imitation.apps import bench_stages as stages
-from mirror_imitation.apps.bench_config import BenchConfig
-from mirror_imitation.apps.bench_limits import best_limits, measure_limits, rescale_to
-from mirror_imitation.apps.focusbench import bench_foci, focus_lines, iou_table
+from mirror_imitation.apps.bench import stages
+from mirror_imitation.apps.bench.config import BenchConfig
+from mirror_imitation.apps.bench.foci import bench_foci, focus_lines, iou_table
+from mirror_imitation.apps.bench.limits import best_limits, measure_limits, rescale_to
 from mirror_imitation.perception import ImageEncoder, make_encoder
 from mirror_imitation.perception.vit_onnx import OnnxEncoder
 from mirror_imitation.posture.codec import PostureCodec

@@ -2,7 +2,7 @@
 
 Every function takes the options to compare and returns JSON-ready rows. A
 row of a stage that encodes carries ``limit_ms`` (ms an image the compute
-limit allows, see :mod:`~mirror_imitation.apps.bench_limits`) and
+limit allows, see :mod:`~mirror_imitation.apps.bench.limits`) and
 ``ratio_to_limit`` (the median round's time over the limit's time for the
 same images; ``best_ratio_to_limit`` for the best round, like for like with
 the limit, which is a best too). The encoders are built once and shared by
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from mirror_imitation.apps.bench_limits import limit_ms, median_ms, ratio
+from mirror_imitation.apps.bench.limits import limit_ms, median_ms, ratio
 from mirror_imitation.core.joints import PAPER_RANGES_DEG
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser
@@ -273,7 +273,7 @@ def bench_run(
 ) -> dict[str, Any]:
     """One whole ``run`` of ``preset`` (without the key cache, into a temporary folder): its phases and wall
     clock, each with the ratio to the limit for the images it encoded."""
-    from mirror_imitation.apps.run import run_experiment
+    from mirror_imitation.apps.run.batch import run_experiment
     from mirror_imitation.experiment.config import ExperimentConfig
 
     config = ExperimentConfig.from_preset(preset, **overrides)

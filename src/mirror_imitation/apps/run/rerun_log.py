@@ -14,7 +14,7 @@ against the target); for a live run also, on the ``clock`` timeline
 posture gives the same pixels in any process) and stored as JPEG. The
 learner, the imitator and the twin are also 3-D bodies, the iCub's URDF
 moved by their joints at every step, and a blueprint lays the viewer out
-(:mod:`~mirror_imitation.apps.rerun_bodies`).
+(:mod:`~mirror_imitation.apps.run.rerun_bodies`).
 
 rerun-sdk is an optional extra (``viz``); :func:`check_rerun_log` says how to
 install it, and refuses a path that cannot be written or already exists, before a
@@ -159,7 +159,7 @@ def write_rerun_log(
 
     ``learner`` renders the mirror and the imitator, ``twin`` the twin (None: a video source, no twin image).
     """
-    from mirror_imitation.apps.rerun_bodies import Bodies, blueprint
+    from mirror_imitation.apps.run.rerun_bodies import Bodies, blueprint
 
     dest = check_rerun_log(path)
     try:

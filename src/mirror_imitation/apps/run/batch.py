@@ -28,8 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.run_sinks import Figures, Metrics, ProgressBars, RerunLog, RunFolder
-from mirror_imitation.apps.runfolder import (
+from mirror_imitation.apps.run.folder import (
     CONFIG_FILE,
     MEMORY_FILE,
     METRICS_FILE,
@@ -38,6 +37,7 @@ from mirror_imitation.apps.runfolder import (
     locked,
     resume_command,
 )
+from mirror_imitation.apps.run.sinks import Figures, Metrics, ProgressBars, RerunLog, RunFolder
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.badkeys import counts_from_json
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -135,13 +135,13 @@ def run_experiment(
             again; the results are the same bit for bit. A cache that cannot be written is
             left out, with one warning, before any work.
         rerun: also write a Rerun recording of the run to this ``.rrd`` file
-            (:mod:`~mirror_imitation.apps.rerun_log`; checked before anything is written).
+            (:mod:`~mirror_imitation.apps.run.rerun_log`; checked before anything is written).
 
     Raises:
         RunInterrupted: Ctrl-C; the folder can be resumed.
     """
     if rerun is not None:
-        from mirror_imitation.apps.rerun_log import check_rerun_log
+        from mirror_imitation.apps.run.rerun_log import check_rerun_log
 
         rerun = check_rerun_log(rerun)
     out = Path(out) if resume else check_new_out(out, "run")
