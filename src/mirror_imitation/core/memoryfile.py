@@ -21,7 +21,8 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from mirror_imitation.fileio import read_npz, write_npz
+from mirror_imitation.fileio import write_npz
+from mirror_imitation.npzread import read_npz
 
 FORMAT = "mirror_imitation.AssociativeMemory"
 FORMAT_VERSION = 1

@@ -10,6 +10,7 @@ none of them carries its own copy of the experiment.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -45,6 +46,10 @@ from mirror_imitation.sim.scene import look, parse_scene, twin_look
 
 if TYPE_CHECKING:
     from mirror_imitation.experiment.overlap import RenderWorkersOrCount
+    from mirror_imitation.experiment.selfimages import SelfImages
+    from mirror_imitation.perception.selfmodel import SelfModelEncoder
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -61,6 +66,8 @@ class Pipeline:
     codec: PostureCodec
     test_sets: TestSets
     _fitted: dict[str, FittedFocus] = field(default_factory=dict, repr=False, compare=False)
+    selfmodel_report: dict[str, Any] | None = field(default=None, repr=False, compare=False)
+    """What fitting the self-model measured (its errors on its own frames, seconds, ms a frame), once fitted."""
 
     @property
     def focus(self) -> FocusSpec:
@@ -81,7 +88,7 @@ class Pipeline:
             images = masks = None
             if spec.warmup:
                 chooser = self.goal_chooser(learner_warmup_rng(self.config), first=False)
-                postures = chooser.postures(learner.posture, spec.warmup)
+                postures = chooser.postures(learner.posture, spec.candidates)
                 images, masks = render_warmup(learner, postures, spec.needs_masks)
             self._fitted["learner"] = fit_focus(spec, images, masks)
         return self._fitted["learner"]
@@ -93,7 +100,7 @@ class Pipeline:
         spec = self.focus
         images = masks = reference = None
         if spec.warmup:
-            postures = twin_warmup_postures(self.config, self.codec, spec.warmup)
+            postures = twin_warmup_postures(self.config, self.codec, spec.candidates)
             images, masks = render_warmup(twin, postures, spec.needs_masks)
         if spec.name == "align":
             if learner is None:
@@ -126,16 +133,18 @@ class Pipeline:
         """An empty memory for the config (see :func:`make_memory`), keyed by this encoder."""
         return make_memory(self.config, self.encoder.dim, self.codec, self.key_name)
 
-    def goal_chooser(self, rng: np.random.Generator, first: bool = True) -> GoalChooser:
-        """The config's babbling goals drawn from ``rng`` (``first``: the showcase postures first, with ``present_test``)."""
+    def goal_chooser(self, rng: np.random.Generator, first: bool = True, kind: str | None = None) -> GoalChooser:
+        """The config's babbling goals drawn from ``rng`` (``first``: the showcase postures first, with
+        ``present_test``; ``kind``: goals of another kind than phase 1's)."""
         p1 = self.config.phase1
         shown = self.test_sets["showcase"].latents if first and p1.present_test else None
+        kind = kind or p1.goals
         return GoalChooser(
             self.codec,
             rng,
-            kind=p1.goals,
+            kind=kind,
             latent_range=p1.latent_range,
-            repertoire=babbling_repertoire(self.config),
+            repertoire=babbling_repertoire(self.config, kind),
             cover=p1.cover_candidates,
             first=shown,
         )
@@ -145,6 +154,59 @@ class Pipeline:
         p1 = self.config.phase1
         chooser = self.goal_chooser(np.random.default_rng(p1.seed) if rng is None else rng)
         return BabblingPolicy(chooser, p1.step_deg, p1.path)
+
+    def self_images(self, learner: Body, render_workers: RenderWorkersOrCount = 0, cache: bool = True) -> SelfImages:
+        """The self-images the learner babbles for its self-model (see :mod:`~mirror_imitation.experiment.selfimages`),
+        behind the focus fitted to its stream; from the key cache when they are there."""
+        from mirror_imitation.experiment.selfimages import self_policy, selfimages
+
+        def chooser(rng: np.random.Generator, kind: str) -> GoalChooser:
+            return self.goal_chooser(rng, first=False, kind=kind)
+
+        policy = self_policy(self.config, chooser)
+        return selfimages(
+            self.config, learner, self.learner_focus(learner), policy, workers=render_workers, cache=cache
+        )
+
+    @property
+    def selfmodel_encoder(self) -> SelfModelEncoder | None:
+        """The self-model this pipeline's keys come from (``None`` for any other encoder)."""
+        from mirror_imitation.perception.selfmodel import SelfModelEncoder
+
+        return self.encoder if isinstance(self.encoder, SelfModelEncoder) else None
+
+    def fit_selfmodel(self, learner: Body, render_workers: RenderWorkersOrCount = 0, cache: bool = True) -> None:
+        """Fit the self-model before its keys are made: its self-images (made or read from the key cache) and its
+        networks (trained, or read from the model cache). Nothing to do for another encoder or once fitted.
+
+        Both caches are used whatever the run's ``--cache`` (as a VAE of another shape is trained once and
+        kept); ``cache=False`` makes both anew and keeps neither."""
+        encoder = self.selfmodel_encoder
+        if encoder is None or encoder.fitted:
+            return
+        from mirror_imitation.perception.selfmodel import load_or_train, ms_per_frame
+
+        images = self.self_images(learner, render_workers, cache)
+        model = load_or_train(images, self.config.selfmodel, cache=cache, log_line=_log.debug)
+        encoder.fit(model)
+        info = model.info
+        self.selfmodel_report = {
+            "train_nmae_percent": info.get("train_nmae_percent"),
+            "heldout_nmae_percent": info.get("heldout_nmae_percent"),
+            "per_arm": info.get("per_arm"),
+            "frames": len(images),
+            "seconds_selfimages": round(images.seconds, 2),
+            "seconds_training": info.get("train_seconds"),
+            "ms_per_frame": round(ms_per_frame(model), 3),
+            "model": model.identity,
+        }
+
+    def direct_answer(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        """With ``--answer direct``, what turns the twin's keys into postures: the self-model's own joints."""
+        encoder = self.selfmodel_encoder
+        if encoder is None or self.config.selfmodel.answer != "direct":
+            return None
+        return encoder.postures_of_keys
 
     def babble(self, learner: Body) -> Iterator[np.ndarray]:
         """The postures ``learner`` takes as it babbles with the config's seed, step, path and goals."""
@@ -172,6 +234,7 @@ class Pipeline:
             record = record_frames(source, memory, sinks, keep_keys=self.config.memory.calibrate == "frames")
             frames.save()
             return record
+        self.fit_selfmodel(learner, render_workers)
         return run_phase1(
             learner,
             self.stream_encoder(self.learner_focus(learner)),
@@ -200,6 +263,7 @@ class Pipeline:
             return self.babble(learner)
 
         def observe(stream: Iterator[np.ndarray], n: int) -> Iterator[Frame]:
+            self.fit_selfmodel(learner, render_workers)  # only when frames are to be encoded (it keeps the posture)
             flip, backend = self.config.phase1.flip, self.config.body.backend
             return observe_in(
                 learner,
@@ -264,8 +328,10 @@ class Pipeline:
             return found
         backend = self.config.body.twin_backend
         body = twin or self.twin()
-        own = self.learner() if learner is None and self.focus.name == "align" else None
+        unfitted = self.selfmodel_encoder is not None and not self.selfmodel_encoder.fitted
+        own = self.learner() if learner is None and (self.focus.name == "align" or unfitted) else None
         try:
+            self.fit_selfmodel(learner or own, render_workers)  # type: ignore[arg-type]
             fitted = self.twin_focus(body, learner or own)
             encoder = self.stream_encoder(fitted)
             shown = twin_sets_kept(
@@ -305,7 +371,7 @@ class Pipeline:
         """
         t0 = time.perf_counter()
         recording = self.twin_recording(progress, render_workers, cache, twin, imitator)
-        out = imitate(recording, memory, self.codec, self.test_sets, imitator)
+        out = imitate(recording, memory, self.codec, self.test_sets, imitator, self.direct_answer())
         return out, time.perf_counter() - t0
 
     def run(
@@ -347,6 +413,8 @@ class Pipeline:
                 sinks,
                 imitator=body,
                 environment=environment,
+                direct=self.direct_answer,
+                selfmodel=lambda: self.selfmodel_report,
             )
         finally:
             if learner is None:

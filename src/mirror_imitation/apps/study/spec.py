@@ -248,7 +248,16 @@ class StudySpec:
             data = tomllib.loads(p.read_text(encoding="utf-8"))
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
             raise ValueError(f"{p} is not a valid TOML study file ({err})") from err
-        return cls.from_mapping(data, name=p.stem)
+        except RecursionError as err:
+            raise ValueError(f"{p} is not a valid TOML study file (nested too deeply to read)") from err
+        spec = cls.from_mapping(data, name=p.stem)
+        if not set(data) & {"presets", "preset", "grid", "conditions", "seeds"}:
+            raise ValueError(
+                f"{p} {'is empty' if not data else 'says nothing to run'}: a study file needs presets = [...] "
+                '(the presets it runs, e.g. presets = ["paper"]) and what it varies: seeds, [grid] or '
+                "[conditions]; see studies/ for examples"
+            )
+        return spec
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as JSON-ready data (written beside the study's results)."""
@@ -274,8 +283,22 @@ class StudySpec:
             ),
         }
 
+    def _check_overrides(self) -> None:
+        """Check ``[fixed]`` and each ``[pinned.PRESET]`` on their own: a value the grid or a condition
+        overrides in every cell is checked too (``t = "two hundred"`` under a grid of ``t``)."""
+        for preset in self.presets:
+            for where, overrides in (("[fixed]", self.fixed), (f"[pinned.{preset}]", self.pinned.get(preset, {}))):
+                for knob, value in overrides.items():
+                    try:
+                        ExperimentConfig.from_preset(preset).override(
+                            {knob: tuple(value) if isinstance(value, list) else value}
+                        )
+                    except ValueError as err:
+                        raise ValueError(f"study {where} (preset {preset}): {err}") from err
+
     def cells(self) -> list[Cell]:
-        """Every cell, validated; an error names the first cell the config rejects."""
+        """Every cell, validated (and ``[fixed]`` and ``[pinned]`` on their own); an error names the first
+        cell the config rejects."""
         knobs = list(self.grid)
         cells: list[Cell] = []
         for preset, (cname, condition), values, seed in itertools.product(
@@ -292,6 +315,7 @@ class StudySpec:
                     f"study cell (preset {preset}, condition {cname}, {where}, seed {seed}): {err}"
                 ) from err
             cells.append(Cell(preset, cname, point, seed, config))
+        self._check_overrides()  # what the grid or a condition overrode in every cell
         return cells
 
 
