@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from mirror_imitation.apps.study.spec import StudySpec
 from mirror_imitation.cli import build_parser, join_negative_values
 from mirror_imitation.cli.options import add_config_options, config_overrides
 from mirror_imitation.core.rules import RULES
@@ -60,13 +61,48 @@ def test_every_command_shown_parses(page: Path) -> None:
     assert not bad, f"{page.name} shows commands that do not parse (see the usage errors above): {bad}"
 
 
+def _files_named(text: str) -> set[str]:
+    """The study files, scripts and records a page names: by their path, or a study file by its bare name."""
+    shown = set(re.findall(r"\b((?:studies|benchmarks)/[\w./-]+\.(?:toml|py|json))\b", text))
+    return shown | {f"studies/{name}" for name in re.findall(r"`([\w-]+\.toml)`", text)}
+
+
+def _unparsable_studies(text: str, root: Path) -> list[str]:
+    """Each existing ``studies/*.toml`` the text names that the study loader refuses, with its error."""
+    bad = []
+    for name in sorted(n for n in _files_named(text) if n.startswith("studies/") and n.endswith(".toml")):
+        if (root / name).is_file():
+            try:
+                StudySpec.from_file(root / name).cells()  # parsed, and every cell's config built
+            except ValueError as err:
+                bad.append(f"{name}: {err}")
+    return bad
+
+
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
 def test_every_study_file_and_script_shown_exists(page: Path) -> None:
-    text = page.read_text(encoding="utf-8")
-    shown = set(re.findall(r"\b((?:studies|benchmarks)/[\w./-]+\.(?:toml|py|json))\b", text))
-    shown |= {f"studies/{name}" for name in re.findall(r"`([\w-]+\.toml)`", text)}
-    missing = sorted(path for path in shown if not (ROOT / path).is_file())
+    missing = sorted(path for path in _files_named(page.read_text(encoding="utf-8")) if not (ROOT / path).is_file())
     assert not missing, f"{page.name} names files that do not exist: {missing}"
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_study_file_shown_parses(page: Path) -> None:
+    bad = _unparsable_studies(page.read_text(encoding="utf-8"), ROOT)
+    assert not bad, f"{page.name} names study files the study loader refuses: {bad}"
+
+
+def test_a_study_file_that_does_not_parse_is_named(tmp_path: Path) -> None:
+    (tmp_path / "studies").mkdir()
+    (tmp_path / "studies" / "ok.toml").write_text('name = "ok"\npresets = ["paper"]\n')
+    (tmp_path / "studies" / "typo.toml").write_text('name = "typo"\npresets = ["paper"]\n[grid]\ntt = [1]\n')
+    (tmp_path / "studies" / "cell.toml").write_text(
+        'name = "cell"\npresets = ["paper"]\n[pinned.paper]\nt = "two hundred"\n'
+    )
+    (tmp_path / "studies" / "broken.toml").write_text("name = \n")
+    text = "Run `ok.toml`, `studies/typo.toml`, `cell.toml` and `mirror-imitation study studies/broken.toml`."
+    bad = _unparsable_studies(text, tmp_path)
+    assert [line.split(":")[0] for line in bad] == ["studies/broken.toml", "studies/cell.toml", "studies/typo.toml"]
+    assert "unknown knob 'tt'" in bad[2]
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())

@@ -2,31 +2,21 @@
 
 Each preset is a set of flat knob names (the aliases of
 :data:`mirror_imitation.experiment.config.FIELDS`) and values; explicit
-options override them. ``paper`` is the paper's; ``best`` and ``best-vit``
-are the best settings found on the validation postures; ``best-vit-int8`` is
-``best-vit`` with the int8 ViT (its NMAE cost against fp32, +0.16 points over
-3 seeds, is in ``benchmarks/results/int8_accuracy.json``); ``best-vit-block6``
-is ``best-vit`` with the ViT cut after block 6; ``imitate`` imitates the
-twin's actual posture (the twin takes raw held-out postures): the joint
-angles themselves as values, one association per arm, babbling in 20-degree
-steps towards postures of the robot's own motor repertoire, each the farthest
-of 8 candidates from the goals so far (chosen on the validation split by
-``studies/tune-imitate.toml``; there the tuned d = 0.02 beat the robot's own
-choice of d, ``calibrate = "frames"``), and it sees through the ``motion`` focus (what
-moves when the robot moves is the robot: chosen on the validation split by
-``studies/focus-tune.toml``; before it, ``imitate`` fell to a constant answer
-before any photo; ``--focus none`` gives the earlier preset and its numbers) with the
-view undone by the still body (``align``: chosen on the validation split by
-``studies/align-shift.toml``, where it turned a 5 cm view shift from 14.8% into 9.5%
-and left the clean scene as it was; ``--focus motion`` gives the preset before it), and it
-stores t = 400 pairs (chosen on the validation split by ``studies/imitate-t-align.toml``:
-7.48% clean and 8.60% under a 5 cm shift, against 8.21% and 9.47% at t = 200, for about
-twice phase 1's frames, 499 against 243; ``--t 200`` gives the preset before it), and its
-key is the focused image at 48 x 48 per arm (``pixels:48``, chosen at t = 400 on the
-validation split by ``studies/imitate-tune-400.toml``: 6.84% clean and 7.41% before brick,
-against 7.48% and 8.35% with ``pixels:32``; ``--encoder pixels:32`` gives the preset before);
-``imitate-vit`` is the earlier ``imitate`` (no focus) with the DINOv2 grid:4
-features.
+options override them. ``paper`` is the paper's setting; ``best`` and
+``best-vit`` are the best found with raw pixels and with the DINOv2 ViT;
+``best-vit-int8`` and ``best-vit-block6`` are ``best-vit`` with the int8 ViT
+and with the ViT cut after block 6; ``imitate`` imitates the twin's actual
+posture (joint angles as values, one association per arm, babbling that
+covers the robot's repertoire, the ``align`` focus, 400 pairs, a 48 x 48 key);
+``imitate-vit`` is ``imitate`` as it was before the focus (no focus, t = 200)
+with the DINOv2 grid:4 features. What each sets, the study that chose it
+(searches on the validation split only) and its test numbers: docs/results.md
+("The presets").
+
+A preset's values are in the config hash of every run made from it
+(``tests/data/identity.json`` records each preset's): a changed value renames
+its runs and recordings, and a study that measured the old preset pins it
+under ``[pinned.PRESET]``.
 """
 
 from __future__ import annotations
