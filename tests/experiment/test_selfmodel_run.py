@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mirror_imitation.apps.run import run_experiment
-from mirror_imitation.apps.run_sinks import SELFMODEL_FIGURE
+from mirror_imitation.apps.run.batch import run_experiment
+from mirror_imitation.apps.run.sinks import SELFMODEL_FIGURE
 from mirror_imitation.cli import main
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import build
