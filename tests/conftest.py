@@ -50,6 +50,45 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
                 break
 
 
+class SmallRuns:
+    """Small real runs, each made once per worker and shared by every test that only reads its folder or metrics.
+
+    ``runs(config)`` runs ``config`` into a folder of its own the first time and returns ``(folder, metrics)``
+    (a fresh copy of the metrics each call); a test that edits a folder copies it first. A run repeated with the
+    same config gives the same files bit for bit but the times, so sharing one proves what a run of its own did.
+    The tests that share a run are kept on one worker by an ``xdist_group`` named after it
+    (:func:`small_run_group`).
+    """
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self._made: dict[str, tuple[Path, dict[str, object]]] = {}
+
+    def __call__(self, config) -> tuple[Path, dict[str, object]]:  # type: ignore[no-untyped-def]
+        """The folder and metrics of ``config``'s run (an ExperimentConfig), made now if this worker has none."""
+        import copy
+
+        from mirror_imitation.apps.run.batch import run_experiment
+
+        key = config.config_hash()
+        if key not in self._made:
+            out = self.root / key
+            self._made[key] = (out, run_experiment(config, out, progress=False).metrics())
+        out, metrics = self._made[key]
+        return out, copy.deepcopy(metrics)
+
+
+def small_run_group(name: str) -> pytest.MarkDecorator:
+    """The ``xdist_group`` of the tests that share the small run ``name`` (a golden case), so it is made once."""
+    return pytest.mark.xdist_group(f"small-run-{name}")
+
+
+@pytest.fixture(scope="session")
+def small_runs(tmp_path_factory: pytest.TempPathFactory) -> SmallRuns:
+    """The small runs of this worker (see :class:`SmallRuns`)."""
+    return SmallRuns(tmp_path_factory.mktemp("small-runs"))
+
+
 @pytest.fixture(scope="session")
 def codec() -> PostureCodec:
     """The packaged posture VAE (H and G), loaded once per worker."""

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import small_run_group  # type: ignore[import-not-found]
 from mirror_imitation.apps.bench.config import BenchConfig, parse_list
 from mirror_imitation.apps.bench.limits import best_limits, rescale_to, vit_gmac
 from mirror_imitation.apps.bench.stages import overlap_bound
@@ -42,8 +43,31 @@ def test_bench_config_refuses_nonsense() -> None:
         parse_list(" , ")
 
 
+SMALL_RUN = {"t": 5, "dataset_n": 240, "max_frames": 300, "step_deg": 6.0}
+"""The whole run's settings that no ``bench`` option reaches (``--run-n-test`` sets its ``n_test``): the golden
+cases' small run, so the run stage is a run, not the preset's 100 pairs."""
+
+
+@pytest.fixture
+def small_bench(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``bench`` as the CLI calls it, with the two settings it has no option for made small: the whole run's
+    (:data:`SMALL_RUN`, under what ``--run-n-test`` sets) and the compute limit's matrices (256, not 768)."""
+    from dataclasses import replace
+
+    from mirror_imitation.apps.bench import runner
+
+    real = runner.run_bench
+
+    def small(config: BenchConfig, log=None):  # type: ignore[no-untyped-def]
+        return real(replace(config, run_overrides={**SMALL_RUN, **config.run_overrides}, gemm_size=256), log)
+
+    monkeypatch.setattr(runner, "run_bench", small)
+
+
 @pytest.mark.e2e
-def test_bench_writes_every_stage_for_every_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_bench_writes_every_stage_for_every_option(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], small_bench: None
+) -> None:
     out = tmp_path / "bench.json"
     argv = ["bench", "--out", str(out), "--encoders", "pixels:16,dinov2-vits14", "--batch-sizes", "1,2"]
     argv += ["--workers", "0,1", "--frames", "4", "--images", "2", "--repeats", "1", "--t", "10", "-q"]
@@ -90,7 +114,8 @@ def test_bench_writes_every_stage_for_every_option(tmp_path: Path, capsys: pytes
     assert bound == pytest.approx(overlap_bound(render, encode8, 1, int(data["machine"]["cpus"] or 1)))
     assert bound <= phase2["dinov2-vits14", 0]["bound_ratio"]  # a worker can only help the bound
     run = data["run"]
-    assert run["preset"] == "best" and run["twin_postures"] == 2 + 8
+    assert run["preset"] == "best" and run["twin_postures"] == 2 + 8 and run["overrides"] == {**SMALL_RUN, "n_test": 2}
+    assert run["frames"] >= SMALL_RUN["t"] and data["limits"]["gemm_size"] == 256
     assert run["wall_s"] >= run["phase1_s"] + run["phase2_s"]  # the whole run holds both phases
     assert run["ratio_to_limit"] is None  # best encodes pixels: no multiply-adds counted
     assert len(data["machine"]["load_before"]) == 3 and len(data["machine"]["load_after"]) == 3
@@ -103,9 +128,10 @@ def test_bench_refuses_a_folder_as_output(tmp_path: Path, capsys: pytest.Capture
 
 
 @pytest.mark.e2e
-def test_a_run_with_a_render_worker_gives_the_metrics_of_one_without(tmp_path: Path, golden) -> None:  # type: ignore[no-untyped-def]
+@small_run_group("paper")
+def test_a_run_with_a_render_worker_gives_the_metrics_of_one_without(tmp_path: Path, golden, small_runs) -> None:  # type: ignore[no-untyped-def]
     config = golden.config("paper")
-    here = run_experiment(config, tmp_path / "here", progress=False).metrics()
+    here = small_runs(config)[1]
     metrics = run_experiment(config, tmp_path / "run", progress=False, render_workers=1).metrics()
     differ = [f"{k} {metrics[k]!r} vs {here[k]!r}" for k in here if metrics[k] != here[k] and k not in golden.TIMES]
     assert not differ, "with a render worker: " + ", ".join(differ)

@@ -15,6 +15,8 @@ from mirror_imitation.experiment.pipeline import Pipeline
 pytestmark = pytest.mark.e2e
 
 SMALL = dict(t=5, n_test=3, dataset_n=240, max_frames=300, step_deg=6.0)
+"""The golden ``paper`` case's settings: :func:`first_run` is that case's run (shared with the golden test when
+both run on one worker)."""
 TIMING = ("seconds_phase1", "seconds_phase2")
 
 
@@ -23,10 +25,9 @@ def _strip(metrics: dict) -> dict:
 
 
 @pytest.fixture(scope="module")
-def first_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("runs") / "a"
+def first_run(small_runs):
     config = ExperimentConfig.from_preset("paper", **SMALL)
-    return config, out, run_experiment(config, out, progress=False).metrics()
+    return config, *small_runs(config)
 
 
 def test_small_run_writes_every_output(first_run) -> None:

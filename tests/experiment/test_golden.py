@@ -1,8 +1,11 @@
 """The numbers must not change: small runs of each preset give the metrics recorded in ``tests/data/golden_metrics.json``.
 
 What holds where (docs/testing.md):
-- on one machine a run is repeatable bit for bit: each case runs twice and both runs must agree
-  exactly, every float to the last bit;
+- on one machine a run is repeatable bit for bit: a case runs twice and both runs must agree
+  exactly, every float to the last bit. That is checked once for each code path
+  (:data:`TWICE`), not for every preset: the other cases differ from one of those only in values
+  (a colour, an offset, an encoder of the same kind), and ``paper``'s repeat is
+  ``tests/apps/test_run.py``'s (and the render-worker test's), so running them twice proves nothing more;
 - across machines the recorded file holds: integers, flags and names exactly, floats within
   1e-5 relative (numpy's and onnxruntime's kernels depend on the instruction set, which the file
   records under ``recorded_on``). A count that differs says which threshold decision flipped.
@@ -20,6 +23,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import small_run_group  # type: ignore[import-not-found]
 from mirror_imitation.apps.run.batch import run_experiment
 
 pytestmark = pytest.mark.e2e
@@ -27,17 +31,33 @@ pytestmark = pytest.mark.e2e
 CASES = sorted(
     json.loads((Path(__file__).resolve().parent.parent / "data" / "golden_metrics.json").read_text())["cases"]
 )
+TWICE = ("best", "best-present-test", "paper-nomirror-validation")
+"""The cases run twice, one a code path: pixels with the cosine rule (the ViT and the dot rule are ``paper``'s,
+repeated in tests/apps/test_run.py), the test postures shown in phase 1, and no mirror on the validation split."""
+SHARED = ("paper", "best")
+"""The cases whose run other tests read too (tests/apps/test_run.py, the render-worker and study replay tests)."""
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_preset_metrics_repeat_bit_for_bit_and_match_the_recorded_ones(case: str, tmp_path: Path, golden) -> None:  # type: ignore[no-untyped-def]
+def _case(case: str):  # type: ignore[no-untyped-def]
+    return pytest.param(case, marks=small_run_group(case)) if case in SHARED else case
+
+
+@pytest.mark.parametrize("case", [_case(case) for case in CASES])
+def test_preset_metrics_repeat_bit_for_bit_and_match_the_recorded_ones(  # type: ignore[no-untyped-def]
+    case: str, tmp_path: Path, golden, small_runs
+) -> None:
     config = golden.config(case)
-    first = run_experiment(config, tmp_path / "first", progress=False).metrics()
-    again = run_experiment(config, tmp_path / "again", progress=False).metrics()
-    differ = [f"{k} {first[k]!r} vs {again[k]!r}" for k in first if first[k] != again[k] and k not in golden.TIMES]
-    assert not differ, f"{case}: two runs on this machine differ: " + ", ".join(differ)
+    first = small_runs(config)[1]
     problems = golden.mismatches(case, first)
     assert not problems, "\n".join(problems)
+    if case in TWICE:
+        again = run_experiment(config, tmp_path / "again", progress=False).metrics()
+        differ = [f"{k} {first[k]!r} vs {again[k]!r}" for k in first if first[k] != again[k] and k not in golden.TIMES]
+        assert not differ, f"{case}: two runs on this machine differ: " + ", ".join(differ)
+
+
+def test_every_case_run_twice_is_a_recorded_one() -> None:
+    assert set(TWICE) <= set(CASES) and set(SHARED) <= set(CASES)
 
 
 def test_the_comparison_is_exact_for_counts_and_tolerant_only_in_the_last_bits(golden) -> None:  # type: ignore[no-untyped-def]

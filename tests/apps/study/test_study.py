@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import small_run_group  # type: ignore[import-not-found]
 from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.apps.study import runner
 from mirror_imitation.apps.study.backends import LocalBackend, make_backend
@@ -46,7 +47,7 @@ def _toy(name: str = "toy", **extra) -> StudySpec:
 @pytest.mark.parametrize(
     "preset, extra",
     [
-        ("best", {}),
+        pytest.param("best", {}, marks=small_run_group("best")),  # the golden case's run, shared with its test
         ("paper", {"present_test": True, "t": 9}),
         ("best-vit", {"color": "blue"}),
         ("best", {"scene": "shaky", "twin_scene": "room:background=brick,noise=0.02,occlusion=0.05"}),
@@ -55,9 +56,9 @@ def _toy(name: str = "toy", **extra) -> StudySpec:
         ("best", {"focus": "align:warmup=6,crop=1", "twin_scene": "background=brick", "camera_offset": (0, 0.05, 0)}),
     ],
 )
-def test_a_replayed_cell_is_its_run_bit_for_bit(preset: str, extra: dict, tmp_path: Path) -> None:
+def test_a_replayed_cell_is_its_run_bit_for_bit(preset: str, extra: dict, small_runs) -> None:  # type: ignore[no-untyped-def]
     config = ExperimentConfig.from_preset(preset, **{"t": 5, **SMALL, **extra})
-    ran = run_experiment(config, tmp_path / "run", progress=False).metrics()
+    ran = small_runs(config)[1]
     stream, twin = record_stream(config, 16), record_twin(config)
     replayed = None
     while replayed is None:  # the recording grows until the memory fills, as a study does
