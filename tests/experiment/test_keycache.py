@@ -41,6 +41,29 @@ def in_cache(cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return cache
 
 
+@pytest.fixture(scope="module")
+def recorded(cache: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict[str, bytes]]:
+    """The metrics of :func:`_config`'s run with the key cache, and the bytes of the recordings it made (once for
+    the module: a test that harms a recording starts from these, as if it had just made them)."""
+    with pytest.MonkeyPatch.context() as m:
+        m.setenv("MIRROR_IMITATION_CACHE", str(cache))
+        for path in keycache.recordings_dir().glob("*.npz"):
+            path.unlink()
+        metrics = _metrics(_config(), tmp_path_factory.mktemp("recorded") / "run", cache=True)
+        made = {path.name: path.read_bytes() for path in keycache.recordings_dir().glob("*.npz")}
+    assert len(made) == 2, sorted(made)  # the stream and the twin
+    return metrics, made
+
+
+@pytest.fixture
+def recordings(in_cache: Path, recorded: tuple[dict, dict[str, bytes]]) -> dict:
+    """The module's cache holding :func:`recorded`'s recordings; the metrics of the run that made them."""
+    metrics, made = recorded
+    for name, data in made.items():
+        (keycache.recordings_dir() / name).write_bytes(data)
+    return metrics
+
+
 def _no_rendering(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*args: object, **kwargs: object) -> None:
         raise AssertionError("a cached run rendered or encoded")
@@ -87,10 +110,10 @@ def test_a_run_that_needs_more_frames_extends_the_recording(in_cache: Path, tmp_
 
 @pytest.mark.parametrize("harm", ["truncated", "foreign", "other-stream"])
 def test_a_damaged_or_foreign_recording_is_named_and_made_again(
-    harm: str, in_cache: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+    harm: str, recordings: dict, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
     config = _config()
-    plain = _metrics(config, tmp_path / "plain", cache=True)
+    plain = recordings
     path = keycache.stream_path(config)
     if harm == "truncated":
         path.write_bytes(path.read_bytes()[:300])
@@ -106,10 +129,10 @@ def test_a_damaged_or_foreign_recording_is_named_and_made_again(
 
 
 def test_a_twin_recording_without_a_test_set_is_made_again(
-    in_cache: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+    recordings: dict, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
     config = _config()
-    plain = _metrics(config, tmp_path / "plain", cache=True)
+    plain = recordings
     keys = keycache.load_twin(config).keys
     keycache.write_twin(config, keycache.TwinRecording({"showcase": keys["showcase"]}))
     with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
