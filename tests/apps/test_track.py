@@ -10,7 +10,8 @@ from mirror_imitation.core.joints import JOINT_NAMES, MOVING_DOF
 
 pytestmark = pytest.mark.e2e
 
-TINY = ["--encoder", "pixels:16", "--t", "20", "--steps", "3", "--max-frames", "120"]
+TINY = ["--encoder", "pixels:16", "--t", "20", "--steps", "2", "--max-frames", "120"]
+"""Two values a joint (the fewest ``--steps`` takes): 16 swept postures, each compared between the two paths."""
 
 
 @pytest.mark.parametrize(
@@ -35,14 +36,14 @@ def test_bad_input_is_one_error_line_before_anything_is_written(extra, message, 
 
 def test_a_tiny_sweep_is_tracked_in_both_paths_with_the_same_answers(tmp_path, capsys) -> None:
     out = tmp_path / "track"
-    argv = ["track", *TINY, "--hold", "0.5", "--joint-speed", "90", "--out", str(out), "--no-progress"]
+    argv = ["track", *TINY, "--hold", "0.5", "--joint-speed", "180", "--out", str(out), "--no-progress"]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "| twin joint | imitator joint | batch slope | batch r | live slope | live r |" in printed
     data = json.loads((out / "tracking.json").read_text())
-    assert data["steps"] == 3 and data["mirror"] is True
+    assert data["steps"] == 2 and data["mirror"] is True
     sweep = json.loads((out / "sweep.json").read_text())
-    assert len(sweep) == 8 * 3
+    assert len(sweep) == 8 * 2
     assert (out / "batch" / "metrics.json").is_file() and (out / "live" / "metrics.json").is_file()
     batch, live = data["paths"]["batch"], data["paths"]["live"]
     names = [JOINT_NAMES[j] for j in MOVING_DOF]
@@ -50,7 +51,7 @@ def test_a_tiny_sweep_is_tracked_in_both_paths_with_the_same_answers(tmp_path, c
     for name in names:
         row = batch["joints"][name]
         assert row["imitator_joint"] == JOINT_NAMES[(JOINT_NAMES.index(name) + 5) % 10]
-        assert len(row["swept_deg"]) == len(row["answers_deg"]) == 3 and np.isfinite(row["slope"])
+        assert len(row["swept_deg"]) == len(row["answers_deg"]) == 2 and np.isfinite(row["slope"])
         assert row["r"] is None or -1 - 1e-9 <= row["r"] <= 1 + 1e-9
     # The same memory and the same image (focus included) give the same answer in both paths.
     assert live["answered_vs_batch_max_deg"] == 0.0

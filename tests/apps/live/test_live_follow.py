@@ -60,7 +60,7 @@ def test_the_imitator_follows_an_elbow_dragged_on_the_page(tmp_path) -> None:
     config = ExperimentConfig.from_preset(
         "imitate", t=200, encoder="pixels:32", n_test=2
     )  # t as when the following was measured
-    run_experiment(config, tmp_path / "batch", progress=False)
+    run_experiment(config, tmp_path / "batch", progress=False, cache=True)  # the key cache: the same memory, made once
     pipe = build(config)
     memory = tmp_path / "batch" / "memory.npz"
     live = LiveConfig(
