@@ -89,6 +89,19 @@ def small_runs(tmp_path_factory: pytest.TempPathFactory) -> SmallRuns:
     return SmallRuns(tmp_path_factory.mktemp("small-runs"))
 
 
+@pytest.fixture
+def small_ik_batches(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``build_dataset`` on batches of 200 wrist targets instead of the config's 20,000, for a test of a command
+    that builds a dataset of a few dozen postures: the inverse kinematics runs on whole batches (at least two an
+    arm) whatever ``n`` is. The default dataset's batch, so its content and key, is unchanged."""
+    from dataclasses import replace
+
+    from mirror_imitation.posture import babbling
+
+    build = babbling.build_dataset
+    monkeypatch.setattr(babbling, "build_dataset", lambda config, log=None: build(replace(config, batch=200), log))
+
+
 @pytest.fixture(scope="session")
 def codec() -> PostureCodec:
     """The packaged posture VAE (H and G), loaded once per worker."""

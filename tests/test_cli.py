@@ -60,7 +60,7 @@ def test_postures_file_with_nine_angles(tmp_path, capsys) -> None:
     assert not (tmp_path / "o").exists()
 
 
-def test_dataset_command_reports_targets(tmp_path, capsys) -> None:
+def test_dataset_command_reports_targets(tmp_path, capsys, small_ik_batches) -> None:
     out = tmp_path / "d.npz"
     assert main(["dataset", "--out", str(out), "--n", "40", "--seed", "1"]) == 0
     text = capsys.readouterr().out

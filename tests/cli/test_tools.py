@@ -69,16 +69,8 @@ def test_render_warns_when_the_robot_is_not_in_view(
 
 
 def test_dataset_writes_its_splits_and_replaces_a_file_only_with_force(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], small_ik_batches: None
 ) -> None:
-    from dataclasses import replace
-
-    from mirror_imitation.posture import babbling
-
-    build = babbling.build_dataset
-    # The inverse kinematics runs on batches of 20,000 wrist targets whatever --n is (two batches an arm at
-    # least): 200 are enough for 48 postures, and --n, --n-test and --seed are what this test is about.
-    monkeypatch.setattr(babbling, "build_dataset", lambda config, log=None: build(replace(config, batch=200), log))
     out = tmp_path / "d.npz"
     assert main(["dataset", "--out", str(out), "--n", "48", "--seed", "2"]) == 0
     data = BabblingDataset.load(out)

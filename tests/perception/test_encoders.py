@@ -40,6 +40,12 @@ def images() -> np.ndarray:
     return make_images()
 
 
+@pytest.fixture(scope="module")
+def dinov2() -> ImageEncoder:
+    """DINOv2-S/14 with CLS pooling, which the other ViTs are told apart from (its session made once)."""
+    return make_encoder("dinov2-vits14")
+
+
 def check_features(encoder: ImageEncoder, images: np.ndarray) -> np.ndarray:
     """Shape, dtype, finiteness, determinism, batch independence and distinctness."""
     assert isinstance(encoder, ImageEncoder)
@@ -191,8 +197,8 @@ def test_onnx_backend_errors(tmp_path: Path, tiny_vits: dict[str, Path]) -> None
         make_encoder(f"onnx:{tiny_vits['tokens']}", output="logits")
 
 
-def test_dinov2_cls_and_grid(images: np.ndarray) -> None:
-    encoder = make_encoder("dinov2-vits14")
+def test_dinov2_cls_and_grid(images: np.ndarray, dinov2: ImageEncoder) -> None:
+    encoder = dinov2
     assert encoder.dim == 384 and encoder.name == "dinov2-vits14[cls]"
     cls = check_features(encoder, images)
     grid = make_encoder("dinov2-vits14", pooling="grid:2")
@@ -204,21 +210,21 @@ def test_dinov2_cls_and_grid(images: np.ndarray) -> None:
     np.testing.assert_array_equal(encoder.encode(resized), cls)  # 64x64 input is resized to 224x224
 
 
-def test_dinov2_cut_after_an_earlier_block(images: np.ndarray) -> None:
+def test_dinov2_cut_after_an_earlier_block(images: np.ndarray, dinov2: ImageEncoder) -> None:
     early = make_encoder("dinov2-vits14:6")
     assert early.dim == 384 and early.name == "dinov2-vits14:6[cls]"
     feats = check_features(early, images)
-    assert not np.allclose(feats, make_encoder("dinov2-vits14").encode(images), rtol=0.1)
+    assert not np.allclose(feats, dinov2.encode(images), rtol=0.1)
     for bad in ("dinov2-vits14:13", "dinov2-vits14:0", "dinov2-vits14:last"):
         with pytest.raises(ValueError, match="cuts after block N, a whole number from 1 to 12"):
             make_encoder(bad)
 
 
-def test_random_vit_differs_from_dinov2(images: np.ndarray, linked_cache) -> None:
+def test_random_vit_differs_from_dinov2(images: np.ndarray, dinov2: ImageEncoder, linked_cache) -> None:
     encoder = make_encoder("random-vit", seed=0)
     assert encoder.dim == 384 and encoder.name == "random-vit[cls,seed=0]"
     feats = check_features(encoder, images)
-    assert not np.allclose(feats, make_encoder("dinov2-vits14").encode(images), rtol=0.1)
+    assert not np.allclose(feats, dinov2.encode(images), rtol=0.1)
     path = vit_files.random_vit_path(0)
     made = path.read_bytes()
     private = linked_cache("remade", without=(path.name,))  # made again from the seed alone: the same weights
