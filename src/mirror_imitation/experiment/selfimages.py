@@ -33,6 +33,7 @@ from mirror_imitation.experiment.config.identity import selfimages_file, selfima
 from mirror_imitation.experiment.goals import BabblingPolicy, GoalChooser, babble_with_goals
 from mirror_imitation.experiment.keycache import recordings_dir
 from mirror_imitation.experiment.recordfiles import read_recording, rejected, write_recording
+from mirror_imitation.experiment.warmup import render_warmup
 from mirror_imitation.perception.fitted import FittedFocus, crop_to_masks, shift_images
 from mirror_imitation.perception.halves import HalvesEncoder
 from mirror_imitation.perception.images import resize_images
@@ -122,21 +123,8 @@ def _rendered(
 ) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
     """(images, masks or None) of ``postures``, a chunk at a time: here with masks, else by the render workers."""
     if masks or not workers:
-        start = body.posture.copy()
-        try:
-            for i in range(0, len(postures), RENDER_CHUNK):
-                images, found = [], []
-                for posture in postures[i : i + RENDER_CHUNK]:
-                    body.set_posture(posture)
-                    if masks:
-                        image, mask = body.render_with_mask()  # type: ignore[attr-defined]
-                        found.append(mask)
-                    else:
-                        image = body.render()
-                    images.append(image)
-                yield np.stack(images), (np.stack(found) if masks else None)
-        finally:
-            body.set_posture(start)
+        for i in range(0, len(postures), RENDER_CHUNK):
+            yield render_warmup(body, postures[i : i + RENDER_CHUNK], masks)  # the body is put back each time
         return
     from mirror_imitation.experiment.overlap import rendered_chunks
 

@@ -129,6 +129,7 @@ class SelfModelEncoder(HalvesEncoder):
         self.kind = kind
         self.model = model
         self.name = name or f"selfmodel:{kind}"
+        self._heads: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def fitted(self) -> bool:
@@ -140,6 +141,7 @@ class SelfModelEncoder(HalvesEncoder):
         if model.embed * 2 != self.dim and self.kind == "embed":
             raise ValueError(f"the self-model's embedding is {model.embed} wide, the keys expect {self.dim // 2}")
         self.model = model
+        self._heads = {}
 
     def _model(self) -> SelfModel:
         if self.model is None:
@@ -182,12 +184,11 @@ class SelfModelEncoder(HalvesEncoder):
         """Arm ``side``'s head (W, b), read from its graph."""
         from onnx import load_model_from_string, numpy_helper
 
-        cache = self.__dict__.setdefault("_heads", {})
-        if side not in cache:
+        if side not in self._heads:
             graph = load_model_from_string(self._model().graphs[side]).graph
             found = {t.name: numpy_helper.to_array(t) for t in graph.initializer if t.name.startswith("head.")}
-            cache[side] = (found["head.W"].astype(np.float64), found["head.b"].astype(np.float64))
-        return cache[side]  # type: ignore[no-any-return]
+            self._heads[side] = (found["head.W"].astype(np.float64), found["head.b"].astype(np.float64))
+        return self._heads[side]
 
     def __repr__(self) -> str:
         return f"SelfModelEncoder({self.kind!r}, dim={self.dim}, fitted={self.fitted})"
