@@ -4,6 +4,7 @@ headers, before an array is allocated and before ``--out`` is made."""
 from __future__ import annotations
 
 import io
+import json
 import logging
 import zipfile
 from pathlib import Path
@@ -12,6 +13,10 @@ import numpy as np
 import pytest
 
 from mirror_imitation.apps.live.why import THUMBNAIL_PX, load_thumbnails, save_thumbnails
+from mirror_imitation.cli import main
+from mirror_imitation.core.memory import AssociativeMemory
+
+SMALL = ["--clock", "sim", "--encoder", "pixels:16", "--t", "5", "--n-test", "2", "--no-showcase", "-q"]
 
 
 def _header_only(shape: tuple[int, ...], descr: str = "|u1") -> bytes:
@@ -39,3 +44,29 @@ def test_damaged_thumbnails_are_one_warning_and_none_shown(
     with caplog.at_level(logging.WARNING, logger="mirror_imitation"):
         assert load_thumbnails(path, 3) == []
     assert "thumbnails.npz is not the thumbnails of this memory" in caplog.text
+
+
+@pytest.mark.parametrize("capacity", [700_000, 10**400], ids=["700000", "10^400"])
+def test_a_memory_of_a_capacity_no_run_can_have_is_refused_from_its_metadata_before_its_arrays_are_read(
+    capacity: int, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Before: the arrays were read (4.3 GB for a consistent 700000 x 768 file), then the error blamed --t."""
+    memory = AssociativeMemory(768, 2, capacity=5, encoder="pixels:16")
+    memory.add(np.ones(768, np.float32), np.zeros(2))
+    path = tmp_path / "memory.npz"
+    memory.save(path)
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"][0]))
+    np.savez(path, **{**arrays, "meta": np.array([json.dumps({**meta, "capacity": capacity})])})
+
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the memory's arrays were read")
+
+    monkeypatch.setattr(AssociativeMemory, "load", never)
+    out = tmp_path / "out"
+    assert main(["live", *SMALL, "--memory", str(path), "--out", str(out)]) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and f"{path} holds a memory of capacity" in errors[0], errors
+    assert "'capacity' of its metadata" in errors[0] and "--t" not in errors[0]
+    assert not out.exists()

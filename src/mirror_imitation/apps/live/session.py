@@ -12,8 +12,10 @@ the imitation error over time, the lag and each agent's rate.
 
 from __future__ import annotations
 
+import json
 import logging
 import time
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -40,11 +42,15 @@ from mirror_imitation.apps.live.vision import CameraAgent, PerceptionAgent
 from mirror_imitation.apps.live.why import THUMBNAILS_FILE, load_thumbnails
 from mirror_imitation.core.joints import REST_POSTURE
 from mirror_imitation.core.memory import AssociativeMemory
+from mirror_imitation.experiment.config import MAX_T
 from mirror_imitation.experiment.phase1 import Phase1Record, Phase1Recorder, Phase1Step
 from mirror_imitation.experiment.phase2 import Imitation
 from mirror_imitation.experiment.pipeline import Pipeline
 from mirror_imitation.experiment.testsets import TestSets
+from mirror_imitation.knobs import shown
+from mirror_imitation.npzread import check_rows, read_npz
 from mirror_imitation.perception.fitted import FittedFocus
+from mirror_imitation.posture.codec import MAX_LATENT_DIM
 
 log = logging.getLogger(__name__)
 
@@ -331,6 +337,7 @@ class LiveSession:
 def load_memory(path: str | Path, pipe: Pipeline) -> AssociativeMemory:
     """A saved memory for phase 2, checked against the keys (dimension, and the encoder's name with the focus)
     and the posture model (its values' dimension, and values it decodes to finite postures)."""
+    _check_sizes(Path(path), pipe)
     memory = AssociativeMemory.load(path, expected_key_dim=pipe.encoder.dim, expected_encoder=pipe.key_name)
     if len(memory) == 0:
         raise ValueError(f"{path} holds no pairs; phase 2 needs a memory that phase 1 filled")
@@ -347,3 +354,30 @@ def load_memory(path: str | Path, pipe: Pipeline) -> AssociativeMemory:
             f"{float(np.abs(memory.values).max()):.3g}; they decode to numbers that are not finite); run phase 1 again"
         )
     return memory
+
+
+MAX_META_NUMBERS = 1 << 14
+"""The most 8-byte units a memory file's metadata (one JSON string, a few hundred bytes) may declare."""
+
+
+def _check_sizes(path: Path, pipe: Pipeline) -> None:
+    """Refuse a memory file whose metadata or declared array sizes a live run cannot take, from its headers,
+    before its arrays are read: a capacity beyond ``--t``'s limit, or more rows or wider ones than that.
+
+    Anything else wrong with the file is left to :meth:`AssociativeMemory.load`, which says what it is.
+    """
+    if not path.is_file():
+        return
+    try:
+        check_rows(path, 1, "a memory file's metadata is", {"meta": MAX_META_NUMBERS})
+        meta = json.loads(str(read_npz(path, ["meta"])["meta"][0]))
+        capacity = meta["capacity"]
+    except (OSError, ValueError, KeyError, IndexError, TypeError, RecursionError, zipfile.BadZipFile):
+        return
+    if isinstance(capacity, bool) or not isinstance(capacity, int) or not 1 <= capacity <= MAX_T:
+        raise ValueError(
+            f"{path} holds a memory of capacity {shown(capacity)} (the 'capacity' of its metadata); a memory "
+            f"holds 1 to {MAX_T:,} pairs: the file is damaged, re-create it with a live run without --memory"
+        )
+    widths = {"keys": pipe.encoder.dim, "values": MAX_LATENT_DIM}
+    check_rows(path, capacity, "its capacity (the 'capacity' of its metadata) holds", widths)
