@@ -19,6 +19,9 @@ from mirror_imitation.perception import ImageEncoder, make_encoder
 from mirror_imitation.perception.halves import HalvesEncoder
 from mirror_imitation.posture.codec import PostureCodec
 from mirror_imitation.posture.models import make_codec
+from mirror_imitation.sim import Body, make_body
+from mirror_imitation.sim.camera import Camera
+from mirror_imitation.sim.scene import look, parse_scene, twin_look
 
 
 def build_encoder(config: ExperimentConfig) -> ImageEncoder:
@@ -38,6 +41,21 @@ def build_encoder(config: ExperimentConfig) -> ImageEncoder:
     if config.memory.per_arm:
         return HalvesEncoder(encoder, mirrored=config.phase1.mirror)
     return encoder
+
+
+def learner_body(config: ExperimentConfig) -> Body:
+    """The learner (of ``body.backend``) at the mirror in ``phase1.scene``; sees itself flipped when ``phase1.mirror``."""
+    appearance, scene = look(parse_scene(config.phase1.scene))
+    return make_body(config.body.backend, appearance, Camera(mirror=config.phase1.mirror), scene)
+
+
+def twin_body(config: ExperimentConfig) -> Body:
+    """The twin (of ``body.twin_backend``) in ``phase2.scene``, seen through the imitator's camera (with the view
+    offset); ``phase2.color`` and ``phase2.background`` win over the scene's when they are not the defaults
+    (:func:`~mirror_imitation.sim.scene.twin_look`)."""
+    p2 = config.phase2
+    appearance, scene = twin_look(parse_scene(p2.scene), p2.color, p2.background)
+    return make_body(config.body.twin_backend, appearance, Camera(offset=p2.camera_offset), scene)
 
 
 def load_codec(config: ExperimentConfig) -> PostureCodec:

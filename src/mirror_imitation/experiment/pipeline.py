@@ -27,10 +27,12 @@ from mirror_imitation.experiment.loop import RunSink, imitate, run_loop
 from mirror_imitation.experiment.parts import (
     babbling_repertoire,
     build_encoder,
+    learner_body,
     load_codec,
     load_test_sets,
     make_memory,
     phase2_memory,
+    twin_body,
 )
 from mirror_imitation.experiment.phase1 import Phase1Record, Sink, observe_in, record_frames, run_phase1
 from mirror_imitation.experiment.phase2 import Imitation, twin_sets_kept
@@ -40,9 +42,7 @@ from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.perception.focus import FittedFocus, FocusSpec, fit_focus, parse_focus, reference_of
 from mirror_imitation.perception.focused import FocusedEncoder, focused_name
 from mirror_imitation.posture.codec import PostureCodec
-from mirror_imitation.sim import Body, make_body
-from mirror_imitation.sim.camera import Camera
-from mirror_imitation.sim.scene import look, parse_scene, twin_look
+from mirror_imitation.sim import Body
 
 if TYPE_CHECKING:
     from mirror_imitation.experiment.overlap import RenderWorkersOrCount
@@ -115,19 +115,12 @@ class Pipeline:
         return FocusedEncoder(self.encoder, fitted)
 
     def learner(self) -> Body:
-        """The learner at the mirror in ``phase1.scene``; sees itself flipped when ``phase1.mirror``."""
-        appearance, scene = look(parse_scene(self.config.phase1.scene))
-        return make_body(self.config.body.backend, appearance, Camera(mirror=self.config.phase1.mirror), scene)
+        """The learner at the mirror (:func:`~mirror_imitation.experiment.parts.learner_body`)."""
+        return learner_body(self.config)
 
     def twin(self) -> Body:
-        """The twin (of ``body.twin_backend``) in ``phase2.scene``, seen through the imitator's camera (with the view offset).
-
-        ``phase2.color`` and ``phase2.background`` win over the scene's when they are not the defaults
-        (:func:`~mirror_imitation.sim.scene.twin_look`).
-        """
-        p2 = self.config.phase2
-        appearance, scene = twin_look(parse_scene(p2.scene), p2.color, p2.background)
-        return make_body(self.config.body.twin_backend, appearance, Camera(offset=p2.camera_offset), scene)
+        """The twin seen through the imitator's camera (:func:`~mirror_imitation.experiment.parts.twin_body`)."""
+        return twin_body(self.config)
 
     def new_memory(self) -> AssociativeMemory:
         """An empty memory for the config (see :func:`make_memory`), keyed by this encoder."""

@@ -1,5 +1,6 @@
 """End to end: a small real run exported as LeRobot v3.0 datasets, read back by real readers."""
 
+import importlib.util
 import json
 import shutil
 import subprocess
@@ -165,3 +166,15 @@ def test_the_export_is_the_same_bit_for_bit_when_repeated(exported, tmp_path) ->
     for name in ("mirror/data/chunk-000/file-000.parquet", "twin/meta/stats.json", "mirror/meta/info.json"):
         assert (again.out / name).read_bytes() == (out / name).read_bytes(), name
     shutil.rmtree(again.out)
+
+
+def test_a_run_whose_twin_is_another_body_exports_with_that_body(tmp_path) -> None:
+    """Before, the twin was rendered with the learner's body: every such run was 'renders differently now'."""
+    if any(importlib.util.find_spec(m) is None for m in ("mujoco", "dm_control")):  # MuJoCo: after MUJOCO_GL
+        pytest.skip('the humanoid twin needs the extra humanoid (pip install -e ".[humanoid]")')
+    small = {**SMALL, "t": 4, "n_test": 2, "max_frames": 40, "step_deg": 8.0}
+    config = ExperimentConfig.from_preset("paper", twin_body="mujoco-humanoid", **small)
+    run_experiment(config, tmp_path / "run", progress=False, cache=False)
+    report = export_lerobot(tmp_path / "run", tmp_path / "lerobot")
+    assert "the twin's first showcase image gives the recorded answer" in report.checked  # the humanoid's image
+    assert report.datasets["twin"] == {"episodes": 2, "frames": 8 + 2}

@@ -3,11 +3,10 @@
 An image is a pure function of (body backend, appearance, camera, scene,
 posture) (see :mod:`mirror_imitation.sim.painter`), so the mirror frames of
 phase 1 and the twin's images of phase 2 come back bit for bit from the
-postures a run saved. The learner is built as
-:meth:`~mirror_imitation.experiment.pipeline.Pipeline.learner` builds it (the
-mirror camera, ``phase1.scene``) and the twin as
-:meth:`~mirror_imitation.experiment.pipeline.Pipeline.twin` (its colour,
-background, view offset and ``phase2.scene``). With ``flip`` every odd frame
+postures a run saved. The learner and the twin are built by the functions
+the run built them with (:func:`~mirror_imitation.experiment.parts.learner_body`,
+:func:`~mirror_imitation.experiment.parts.twin_body`: the twin of
+``body.twin_backend``, its colour, background, view offset and ``phase2.scene``). With ``flip`` every odd frame
 is the left-right flip of the frame before it.
 
 :func:`check_frames` proves it for the run at hand before an export writes
@@ -26,10 +25,10 @@ import numpy as np
 from mirror_imitation.apps.export.runread import RunRecord
 from mirror_imitation.experiment.badkeys import finite_answers
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.parts import learner_body, twin_body
 from mirror_imitation.perception.focus import parse_focus
-from mirror_imitation.sim import Body, make_body
-from mirror_imitation.sim.camera import Camera
-from mirror_imitation.sim.scene import Scene, look, parse_scene, twin_look
+from mirror_imitation.sim import Body
+from mirror_imitation.sim.scene import Scene, parse_scene
 
 
 def check_scene_files(config: ExperimentConfig) -> None:
@@ -44,19 +43,6 @@ def check_scene_files(config: ExperimentConfig) -> None:
         Scene(background=p2.background).check_files()
     except (OSError, ValueError) as err:
         raise FileNotFoundError(f"cannot render the twin's images again: {err}") from None
-
-
-def learner_body(config: ExperimentConfig) -> Body:
-    """The learner at the mirror, as the run built it."""
-    appearance, scene = look(parse_scene(config.phase1.scene))
-    return make_body(config.body.backend, appearance, Camera(mirror=config.phase1.mirror), scene)
-
-
-def twin_body(config: ExperimentConfig) -> Body:
-    """The twin seen through the imitator's camera, as the run built it."""
-    p2 = config.phase2
-    appearance, scene = twin_look(parse_scene(p2.scene), p2.color, p2.background)
-    return make_body(config.body.backend, appearance, Camera(offset=p2.camera_offset), scene)
 
 
 @contextmanager
