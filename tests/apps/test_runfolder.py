@@ -4,7 +4,14 @@ from pathlib import Path
 
 import pytest
 
-from mirror_imitation.apps.runfolder import LOCK_FILE, check_new_out, locked, new_run_dir, resume_command
+from mirror_imitation.apps.runfolder import (
+    LOCK_FILE,
+    RESUME_FILES,
+    check_new_out,
+    locked,
+    new_run_dir,
+    resume_command,
+)
 
 
 def test_each_app_says_how_its_folder_is_finished(tmp_path: Path) -> None:
@@ -20,12 +27,22 @@ def test_each_app_says_how_its_folder_is_finished(tmp_path: Path) -> None:
     [("run", "run --resume"), ("study", "study --resume"), ("live", "live runs cannot be resumed")],
 )
 def test_a_non_empty_folder_is_refused_with_the_apps_hint(tmp_path: Path, app: str, hint: str) -> None:
-    (tmp_path / "x.txt").write_text("x")
+    (tmp_path / RESUME_FILES.get(app, "x.txt")).write_text("x")
     with pytest.raises(FileExistsError, match="not empty") as err:
         check_new_out(tmp_path, app)
     assert hint in str(err.value)
     if app == "live":
         assert "--resume" not in str(err.value)
+
+
+@pytest.mark.parametrize("app", ["run", "study"])
+def test_a_folder_that_is_no_apps_folder_is_not_offered_a_resume_that_cannot_work(tmp_path: Path, app: str) -> None:
+    """Before: a folder holding only a hidden file suggested ``run --resume DIR``, which then failed."""
+    (tmp_path / ".DS_Store").write_text("x")
+    with pytest.raises(FileExistsError, match="not empty") as err:
+        check_new_out(tmp_path, app)
+    assert "--resume" not in str(err.value)
+    assert f"it holds .DS_Store but no {RESUME_FILES[app]}: it is not a {app} folder to resume" in str(err.value)
 
 
 def test_new_and_empty_folders_are_accepted_and_nothing_is_made(tmp_path: Path) -> None:

@@ -23,6 +23,7 @@ MEMORY_FILE = "memory.npz"
 PHASE1_FILE = "phase1.npz"
 PHASE2_FILE = "phase2.npz"
 LOCK_FILE = ".lock"
+STUDY_FILE = "study.json"
 
 RESUME_COMMANDS: dict[str, str | None] = {
     "run": "mirror-imitation run --resume {out}",
@@ -31,6 +32,8 @@ RESUME_COMMANDS: dict[str, str | None] = {
     "track": None,
 }
 """How each application finishes one of its interrupted folders (``None``: it cannot)."""
+RESUME_FILES = {"run": CONFIG_FILE, "study": STUDY_FILE}
+"""The file an application's folder holds from its start, without which it cannot be resumed."""
 
 
 def resume_command(app: str, out: str | Path) -> str | None:
@@ -65,7 +68,15 @@ def check_new_out(out: str | Path, app: str = "run") -> Path:
         raise FileExistsError(f"{path} is a file, not a folder; choose another --out")
     if path.is_dir() and any(path.iterdir()):
         resume = resume_command(app, path)
-        hint = f" (or finish it: {resume})" if resume else f" ({app} runs cannot be resumed)"
+        marker = RESUME_FILES.get(app)
+        if resume is None:
+            hint = f" ({app} runs cannot be resumed)"
+        elif marker is not None and not (path / marker).is_file():
+            held = sorted(p.name for p in path.iterdir())
+            shown = ", ".join(held[:3]) + (f" and {len(held) - 3} more" if len(held) > 3 else "")
+            hint = f" (it holds {shown} but no {marker}: it is not a {app} folder to resume)"
+        else:
+            hint = f" (or finish it: {resume})"
         raise FileExistsError(
             f"{path} exists and is not empty; results are never overwritten: choose another --out{hint}"
         )

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.runfolder import check_new_out, locked
+from mirror_imitation.apps.runfolder import STUDY_FILE, check_new_out, locked
 from mirror_imitation.apps.study.backends import Backend
 from mirror_imitation.apps.study.cells import NeedsFrames, run_cells
 from mirror_imitation.apps.study.plots import plot_against, plot_heatmap
@@ -34,7 +34,6 @@ from mirror_imitation.experiment.keycache import cache_report, load_twin
 
 log = logging.getLogger(__name__)
 
-STUDY_FILE = "study.json"
 CELLS_DIR = "cells"
 MIN_FRAMES = 64
 
