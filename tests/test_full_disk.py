@@ -64,9 +64,60 @@ def test_a_full_disk_names_the_image_render_could_not_write(full_disk: Path, cap
     assert sorted(p.name for p in full_disk.iterdir()) == [".filler"]
 
 
-def test_a_full_disk_leaves_no_empty_folder_behind(full_disk: Path, capsys: pytest.CaptureFixture) -> None:
-    """Before, ``dataset --out NEW/d.npz`` left ``NEW`` behind, empty."""
+def test_a_full_disk_leaves_no_empty_folder_behind(
+    full_disk: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Before, ``dataset --out NEW/d.npz`` left ``NEW`` behind, empty. (The dataset is a small one made at once:
+    what is tested is its writing.)"""
+    import numpy as np
+
+    from mirror_imitation.posture import babbling
+
+    def small(config: babbling.BabblingConfig, log: object = None) -> babbling.BabblingDataset:
+        stats = {"targets_tried": 1, "targets_reached": 1, "reach_rate": 1.0, "seconds": 0.0}
+        return babbling.BabblingDataset(np.zeros((5, 10)), np.zeros((1, 10)), np.zeros(5), np.zeros(1), config, stats)
+
+    monkeypatch.setattr(babbling, "build_dataset", small)
     out = full_disk / "new" / "d.npz"
     assert main(["dataset", "--n", "60", "--out", str(out)]) == 2
     assert f"cannot use {out}: No space left on device" in capsys.readouterr().err
     assert sorted(p.name for p in full_disk.iterdir()) == [".filler"]
+
+
+RUN = ["--encoder", "pixels:8", "--t", "3", "--n-test", "2", "--max-frames", "30", "--no-progress", "--no-cache"]
+LIVE = ["--clock", "sim", "--encoder", "pixels:16", "--t", "5", "--n-test", "2", "--no-showcase", "-q"]
+
+
+@pytest.mark.parametrize("command", [["run", *RUN], ["live", *LIVE]])
+def test_a_command_that_finds_the_disk_full_at_once_names_the_file_and_removes_its_folder(
+    command: list[str], full_disk: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """Before: no file named, and an empty ``--out`` left behind (which a retry then had to be told about)."""
+    out = full_disk / "r"
+    assert main([*command, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"error: cannot use {out / 'config.json'}: No space left on device; free some disk space" in err, err
+    assert "--resume" not in err
+    assert sorted(p.name for p in full_disk.iterdir()) == [".filler"]
+
+
+def test_a_run_that_fills_the_disk_after_it_started_says_how_to_finish_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``phase1.npz`` cannot be written (``config.json`` was): the line names it and the resume command."""
+    import numpy as np
+
+    real = np.savez_compressed
+
+    def phase1_fills_the_disk(file: object, *args: object, **kwargs: object) -> None:
+        if "phase1" in str(file):
+            _disk_full()
+        real(file, *args, **kwargs)
+
+    monkeypatch.setattr(np, "savez_compressed", phase1_fills_the_disk)
+    out = tmp_path / "r"
+    assert main(["run", *RUN, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"error: cannot write {out / 'phase1.npz'}: No space left on device; free some disk space, then " in err
+    assert f"finish the run with: mirror-imitation run --resume {out}" in err, err
+    assert (out / "config.json").is_file()

@@ -17,6 +17,7 @@ skipped if its memory was saved for the same phase-1 settings, and refused if
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import zipfile
@@ -31,6 +32,7 @@ from mirror_imitation import fileio
 from mirror_imitation.apps.run_sinks import Figures, Metrics, ProgressBars, RerunLog, RunFolder
 from mirror_imitation.apps.runfolder import (
     CONFIG_FILE,
+    LOCK_FILE,
     MEMORY_FILE,
     METRICS_FILE,
     PHASE1_FILE,
@@ -38,6 +40,7 @@ from mirror_imitation.apps.runfolder import (
     locked,
     resume_command,
 )
+from mirror_imitation.core.joints import N_DOF
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.badkeys import counts_from_json
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -48,6 +51,8 @@ from mirror_imitation.experiment.phase1 import Phase1Record
 from mirror_imitation.experiment.pipeline import Pipeline, build
 from mirror_imitation.experiment.provenance import PROVENANCE_KEY, run_provenance
 from mirror_imitation.experiment.results import RunResult
+from mirror_imitation.npzread import check_rows, read_npz
+from mirror_imitation.posture.codec import MAX_LATENT_DIM
 
 if TYPE_CHECKING:
     from mirror_imitation.experiment.overlap import RenderWorkersOrCount
@@ -77,19 +82,19 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
     if not (out / MEMORY_FILE).is_file() or not (out / PHASE1_FILE).is_file():
         return None
     try:
-        with np.load(out / PHASE1_FILE, allow_pickle=False) as z:
-            cap_hit, seconds = z["info"]
-            record = Phase1Record(
-                np.array(z["postures"]),
-                np.array(z["values"]),
-                np.array(z["kept"]),
-                bool(cap_hit),
-                float(seconds),
-                np.array(z["keys"]) if "keys" in z.files else None,
-                np.array(z["focus_keep"]) if "focus_keep" in z.files else None,
-                counts_from_json(z["bad_keys"]) if "bad_keys" in z.files else None,
-            )
-            saved = json.loads(str(z["config"])) if "config" in z.files else None
+        z = _read_phase1(out / PHASE1_FILE, config, pipe)
+        cap_hit, seconds = z["info"]
+        record = Phase1Record(
+            z["postures"],
+            z["values"],
+            z["kept"],
+            bool(cap_hit),
+            float(seconds),
+            z.get("keys"),
+            z.get("focus_keep"),
+            counts_from_json(z["bad_keys"]) if "bad_keys" in z else None,
+        )
+        saved = json.loads(str(z["config"])) if "config" in z else None
         memory = AssociativeMemory.load(out / MEMORY_FILE)
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
         log.warning("the saved phase 1 in %s is damaged (%s); running phase 1 again", out, err)
@@ -109,6 +114,30 @@ def _load_phase1(out: Path, config: ExperimentConfig, pipe: Pipeline) -> tuple[A
             f"encoder={pipe.key_name}); restore the config or start a new run"
         )
     return memory, record
+
+
+MAX_TEXT = 1 << 14
+"""The most 8-byte units a text member of ``phase1.npz`` (its config, its bad-key counts) may declare."""
+
+
+def _read_phase1(path: Path, config: ExperimentConfig, pipe: Pipeline) -> dict[str, np.ndarray]:
+    """The arrays of a saved ``phase1.npz``, their declared sizes checked against the run's first (frames at
+    most ``max_frames``, rows of a posture's, a value's, a key's width), so a crafted header allocates nothing."""
+    rows = {"postures": N_DOF, "goals": N_DOF, "values": MAX_LATENT_DIM, "kept": 1, "focus_keep": 1}
+    widths = {**rows, "keys": pipe.encoder.dim, "info": 1, "config": MAX_TEXT, "bad_keys": MAX_TEXT}
+    check_rows(path, config.phase1.max_frames, "a run's phase 1 sees (its max_frames)", widths)
+    return read_npz(path, widths)
+
+
+class DiskFull(ValueError):
+    """The disk filled up during a run whose folder can be resumed once space is freed."""
+
+    def __init__(self, out: Path, err: OSError) -> None:
+        where = f" {err.filename}" if err.filename else ""
+        super().__init__(
+            f"cannot write{where}: {err.strerror or err}; free some disk space, then finish the run with: "
+            f"{resume_command('run', out)}"
+        )
 
 
 def run_experiment(
@@ -139,6 +168,7 @@ def run_experiment(
 
     Raises:
         RunInterrupted: Ctrl-C; the folder can be resumed.
+        DiskFull: the disk filled up once the folder could be resumed (it says how).
     """
     if rerun is not None:
         from mirror_imitation.apps.rerun_log import check_rerun_log
@@ -148,12 +178,15 @@ def run_experiment(
     cache = cache and cache_usable()
     with _render_pool(render_workers, config.body.backend) as workers:
         pipe = build(config)
-        out.mkdir(parents=True, exist_ok=True)
-        with locked(out):
+        with fileio.new_folder(out, ignore=(LOCK_FILE,)), locked(out):  # a folder left empty is removed
             try:
                 return _run(pipe, out, progress, resume, workers, cache, rerun)
             except KeyboardInterrupt:
                 raise RunInterrupted(out) from None
+            except OSError as err:
+                if err.errno in (errno.ENOSPC, errno.EDQUOT) and (out / CONFIG_FILE).is_file():
+                    raise DiskFull(out, err) from None
+                raise
 
 
 @contextmanager

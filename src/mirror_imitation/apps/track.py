@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.runfolder import MEMORY_FILE, check_new_out, locked
+from mirror_imitation.apps.runfolder import LOCK_FILE, MEMORY_FILE, check_new_out, locked
 from mirror_imitation.core.joints import as_postures
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.tracking import Sweep, sweep, table, tracking
@@ -85,8 +85,7 @@ def run_tracking(
     check_config(config)
     live_config = LiveConfig(clock="sim", hold_s=hold_s, joint_speed=joint_speed, showcase=False)
     out = check_new_out(out, "track")
-    out.mkdir(parents=True, exist_ok=True)
-    with locked(out):
+    with fileio.new_folder(out, ignore=(LOCK_FILE,)), locked(out):  # a folder left empty is removed
         fileio.write_json(out / SWEEP_FILE, swept.postures.tolist())
         config = config.override({"postures_file": str(out / SWEEP_FILE)})
         batch = _batch(config, out / "batch", swept, cache, progress)

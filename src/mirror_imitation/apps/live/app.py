@@ -33,7 +33,15 @@ from mirror_imitation.apps.live.settings import LiveConfig, ServeOptions
 from mirror_imitation.apps.live.sources import SourceSpec
 from mirror_imitation.apps.live.topics import PHASE
 from mirror_imitation.apps.live.why import THUMBNAILS_FILE, save_thumbnails
-from mirror_imitation.apps.runfolder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
+from mirror_imitation.apps.runfolder import (
+    CONFIG_FILE,
+    LOCK_FILE,
+    MEMORY_FILE,
+    METRICS_FILE,
+    PHASE1_FILE,
+    check_new_out,
+    locked,
+)
 from mirror_imitation.children import Terminated
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -118,8 +126,7 @@ def run_live(
             from mirror_imitation.apps.live.listener import bind
 
             sock = bind(serve.host, serve.port)
-        out.mkdir(parents=True, exist_ok=True)
-        with locked(out):
+        with fileio.new_folder(out, ignore=(LOCK_FILE,)), locked(out):  # a folder left empty is removed
             environment = run_provenance(pipe.config.body.backend, pipe.encoder, pipe.codec)
             fileio.write_json(out / CONFIG_FILE, {**pipe.config.to_dict(), PROVENANCE_KEY: environment})
             fileio.write_json(out / LIVE_FILE, {**live.to_dict(), "source": (source or SourceSpec()).describe()})

@@ -183,10 +183,10 @@ def prepare(spec: StudySpec, out: Path, resume: bool) -> list[Cell]:
             )
     else:
         check_new_out(out, "study")
-        out.mkdir(parents=True, exist_ok=True)
-        fileio.write_json(
-            out / STUDY_FILE, {"spec": spec.to_dict(), "cells": {c.id: c.config.to_dict() for c in cells}}
-        )
+        with fileio.new_folder(out):  # removed again if the study file cannot be written
+            fileio.write_json(
+                out / STUDY_FILE, {"spec": spec.to_dict(), "cells": {c.id: c.config.to_dict() for c in cells}}
+            )
     (out / CELLS_DIR).mkdir(exist_ok=True)
     return cells
 
