@@ -11,7 +11,9 @@ import errno
 import os
 import shutil
 import subprocess
+import sys
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -22,24 +24,30 @@ from mirror_imitation.cli import main
 POSTURE = "0,90,0,30,0,0,90,0,30,0"
 
 
-@pytest.fixture
-def full_disk(tmp_path: Path) -> Iterator[Path]:
-    """An empty folder on a file system with no byte free (a 64 KiB tmpfs filled up)."""
-    folder = tmp_path / "full"
+@contextmanager
+def _small_disk(folder: Path, free: int) -> Iterator[Path]:
+    """``folder`` (made) on a 256 KiB tmpfs with about ``free`` bytes left (0: none)."""
     folder.mkdir()
-    mount = ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)]
+    mount = ["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(folder)]
     if os.geteuid() != 0 or shutil.which("mount") is None or subprocess.run(mount, capture_output=True).returncode:
         pytest.skip("a full disk needs root and mount (a tmpfs)")
     try:
         with open(folder / ".filler", "wb", buffering=0) as filler:
             try:
-                while True:
+                while shutil.disk_usage(folder).free > free:
                     filler.write(b"\0" * 4096)
             except OSError as err:
                 assert err.errno == errno.ENOSPC
         yield folder
     finally:
         subprocess.run(["umount", str(folder)], check=True)
+
+
+@pytest.fixture
+def full_disk(tmp_path: Path) -> Iterator[Path]:
+    """An empty folder on a file system with no byte free."""
+    with _small_disk(tmp_path / "full", 0) as folder:
+        yield folder
 
 
 def _disk_full(*args: object, **kwargs: object) -> None:
@@ -121,3 +129,19 @@ def test_a_run_that_fills_the_disk_after_it_started_says_how_to_finish_it(
     assert f"error: cannot write {out / 'phase1.npz'}: No space left on device; free some disk space, then " in err
     assert f"finish the run with: mirror-imitation run --resume {out}" in err, err
     assert (out / "config.json").is_file()
+
+
+def test_a_recording_that_fills_the_disk_names_it_and_rerun_prints_nothing_of_its_own(tmp_path: Path) -> None:
+    """Before: Rerun's own ANSI-coloured ERROR and WARN lines, naming ``.run.rrd.tmp.XXXX.rrd``."""
+    pytest.importorskip("rerun", reason="the viz extra is missing: pip install -e '.[viz]'")
+    with _small_disk(tmp_path / "disk", 64 * 1024) as disk:  # room for the start of the recording only
+        rrd = disk / "run.rrd"
+        argv = [sys.executable, "-m", "mirror_imitation.cli", "run", *RUN, "--out", str(tmp_path / "r")]
+        env = {k: v for k, v in os.environ.items() if k != "RUST_LOG"}
+        env["PYTHONPATH"] = str(Path(fileio.__file__).parents[1])
+        done = subprocess.run([*argv, "--rerun", str(rrd)], capture_output=True, text=True, env=env, timeout=300)
+        assert done.returncode == 0, done.stderr
+        assert f"the Rerun recording {rrd} could not be written" in done.stderr, done.stderr
+        assert "its disk is full" in done.stderr
+        assert ".tmp." not in done.stderr and "\x1b[" not in done.stderr, done.stderr
+        assert sorted(p.name for p in disk.iterdir()) == [".filler"]

@@ -42,3 +42,22 @@ def test_a_recording_the_disk_cannot_take_leaves_the_run_whole(
     assert f"the Rerun recording {rrd} could not be written" in captured.err and "Traceback" not in captured.err
     assert (tmp_path / "out" / "metrics.json").is_file() and not rrd.exists()
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary file left
+
+
+@pytest.mark.e2e
+def test_a_live_recording_the_disk_cannot_take_is_not_announced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before, live said 'Rerun recording: FILE (open it with: rerun FILE)' for a file it had not written."""
+    pytest.importorskip("rerun", reason="the viz extra is missing: pip install -e '.[viz]'")
+
+    def full(self: object) -> None:
+        raise RuntimeError("File-writer thread shut down prematurely")
+
+    monkeypatch.setattr(rerun_log._Log, "close", full)
+    rrd = tmp_path / "live.rrd"
+    live = ["live", "--clock", "sim", *SMALL[:6], "--no-showcase", "--joint-speed", "180", "--hold", "0.5"]
+    assert main([*live, "--out", str(tmp_path / "out"), "--rerun", str(rrd)]) == 0
+    err = capsys.readouterr().err
+    assert f"the Rerun recording {rrd} could not be written" in err and "Rerun recording: " not in err, err
+    assert not rrd.exists()

@@ -28,6 +28,7 @@ from __future__ import annotations
 import importlib.util
 import logging
 import os
+import shutil
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -91,6 +92,10 @@ class Shown:
     """Why each answer: the memory's attention weights over its stored pairs (N, t), when known."""
 
 
+FULL_BYTES = 1 << 20
+"""Below this many free bytes a recording that could not be written is blamed on a full disk."""
+
+
 @dataclass(frozen=True)
 class Trace:
     """A live run's imitation over clock time ``t``: the twin's ``target`` and the ``imitator``'s posture."""
@@ -104,6 +109,7 @@ class _Log:
     """A recording stream saving to a file, with the helpers this module logs through."""
 
     def __init__(self, path: Path, application: str) -> None:
+        os.environ.setdefault("RUST_LOG", "off")  # Rerun's own coloured log lines: its failures are reported once
         import rerun as rr
 
         self.rr = rr
@@ -162,6 +168,7 @@ def write_rerun_log(
     from mirror_imitation.apps.rerun_bodies import Bodies, blueprint
 
     dest = check_rerun_log(path)
+    tmp = dest
     try:
         with fileio.atomic_path(dest, suffix=".rrd") as tmp:
             stream = _Log(tmp, application)
@@ -176,9 +183,12 @@ def write_rerun_log(
             finally:
                 stream.close()
             if not tmp.is_file():
-                raise OSError(f"the writer left no file at {tmp}")
+                raise OSError("the writer left no file")
     except (OSError, RuntimeError) as err:  # rerun's file writer stops with a RuntimeError on a full disk
-        log.warning("the Rerun recording %s could not be written (%s); the run's results are complete", dest, err)
+        why = str(err).replace(str(tmp), str(dest))  # the file the user asked for, not its temporary twin
+        if shutil.disk_usage(dest.parent).free < FULL_BYTES:
+            why += f"; its disk is full: free some space on it, or choose another --rerun file than {dest}"
+        log.warning("the Rerun recording %s could not be written (%s); the run's results are complete", dest, why)
         return None
     return dest
 

@@ -173,8 +173,7 @@ def _run(
             tell(f"dashboard: {server.url}")
         outcome = session.run()
         metrics = write_results(out, session.pipe, outcome)
-        if rerun is not None:
-            _record(rerun, session, outcome)
+        if rerun is not None and _record(rerun, session, outcome) is not None:
             tell(f"Rerun recording: {rerun} (open it with: rerun {rerun})")
         if server is not None:
             server.dashboard.status = f"{outcome.status}: results in {out}"  # type: ignore[union-attr]
@@ -189,11 +188,12 @@ def _run(
         session.close()
 
 
-def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> None:
-    """Write the Rerun recording of a finished live run (its bodies render the frames again)."""
+def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> Path | None:
+    """Write the Rerun recording of a finished live run (its bodies render the frames again); None if the disk
+    would not take it (one warning)."""
     from mirror_imitation.apps.rerun_log import Trace, shown_of, write_rerun_log
 
-    write_rerun_log(
+    return write_rerun_log(
         path,
         learner=session.learner,
         twin=None if session.twin is None else session.twin.body,
