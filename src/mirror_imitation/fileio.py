@@ -64,6 +64,23 @@ def check_cache_writable(path: str | os.PathLike[str], what: str) -> None:
         )
 
 
+def check_cache_file(path: str | os.PathLike[str], what: str) -> None:
+    """:func:`check_cache_writable`, and refuse a folder (or anything but a file) where the file ``what`` of the
+    cache belongs: found before the work that makes it, not when it is written.
+
+    Raises:
+        PermissionError: as :func:`check_cache_writable`.
+        ValueError: one line naming the path and what to remove.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_file():
+        raise ValueError(
+            f"the cache holds a {'folder' if p.is_dir() else 'special file'} at {p}, where {what} belongs; "
+            f"remove it, or set {CACHE_ENV} to another folder"
+        )
+    check_cache_writable(p, what)
+
+
 def missing_folders(folder: str | os.PathLike[str]) -> list[Path]:
     """``folder`` and those of its parents that do not exist yet, deepest first (what ``mkdir -p`` would make)."""
     missing, p = [], Path(folder)

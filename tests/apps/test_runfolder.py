@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from mirror_imitation.apps.runfolder import (
+from mirror_imitation.apps.run.folder import (
     LOCK_FILE,
     RESUME_FILES,
     check_new_out,

@@ -33,7 +33,7 @@ from mirror_imitation.apps.live.settings import LiveConfig, ServeOptions
 from mirror_imitation.apps.live.sources import SourceSpec
 from mirror_imitation.apps.live.topics import PHASE
 from mirror_imitation.apps.live.why import THUMBNAILS_FILE, save_thumbnails
-from mirror_imitation.apps.runfolder import (
+from mirror_imitation.apps.run.folder import (
     CONFIG_FILE,
     LOCK_FILE,
     MEMORY_FILE,
@@ -99,7 +99,7 @@ def run_live(
     """
     tell = announce or (lambda text: print(text, file=sys.stderr))
     if rerun is not None:
-        from mirror_imitation.apps.rerun_log import check_rerun_log
+        from mirror_imitation.apps.run.rerun_log import check_rerun_log
 
         rerun = check_rerun_log(rerun)
     if live.game and (source is None or source.kind == "twin"):
@@ -108,6 +108,11 @@ def run_live(
         raise ValueError(
             f"the focus {config.perception.focus!r} needs the renderer's masks, which live frames do not carry; "
             "use motion, align or saliency"
+        )
+    if config.uses_selfmodel:
+        raise ValueError(
+            f"the live mode cannot fit a self-model yet ({config.perception.encoder}); use a frozen key such as "
+            "pixels:48 (--preset imitate), or a batch run (mirror-imitation run) for a self-model"
         )
     out = check_new_out(out, "live")
     if serve is not None:
@@ -191,7 +196,7 @@ def _run(
 def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> Path | None:
     """Write the Rerun recording of a finished live run (its bodies render the frames again); None if the disk
     would not take it (one warning)."""
-    from mirror_imitation.apps.rerun_log import Trace, shown_of, write_rerun_log
+    from mirror_imitation.apps.run.rerun_log import Trace, shown_of, write_rerun_log
 
     return write_rerun_log(
         path,
