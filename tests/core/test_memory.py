@@ -189,6 +189,31 @@ def test_load_missing_or_corrupt_file(tmp_path: Path) -> None:
         AssociativeMemory.load(other)
 
 
+def test_arrays_that_disagree_with_the_metadata_are_refused_from_their_headers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A consistent file can declare gigabytes (a zip of zeros is small): its keys are refused before they are
+    read, from their header, when they declare more pairs than the metadata's ``len``."""
+    memory = AssociativeMemory(4, 2, capacity=3)
+    memory.add(np.ones(4), np.zeros(2))
+    path = tmp_path / "m.npz"
+    memory.save(path)
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    np.savez(path, **{**arrays, "keys": np.zeros((50, 4), np.float32)})
+    from mirror_imitation.core import memoryfile
+
+    real = memoryfile.read_npz
+
+    def metadata_only(p: Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
+        assert names == ["meta"], "an array was read before its header was checked against the metadata"
+        return real(p, names)
+
+    monkeypatch.setattr(memoryfile, "read_npz", metadata_only)
+    with pytest.raises(ValueError, match=r"not a valid memory file \(keys \(50, 4\), values \(1, 2\), len 1"):
+        AssociativeMemory.load(path)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [

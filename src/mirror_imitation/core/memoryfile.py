@@ -4,8 +4,8 @@
 and ``load`` go through :func:`write_memory` and :func:`read_memory`. Reading
 checks the file against itself before a pair is stored: the format name, the
 metadata an empty memory is built from, the expected key dimension and encoder,
-the arrays' shapes against the stored length and the capacity; then each pair
-is added, so a non-finite one is refused as the memory refuses it. Every
+the arrays' declared shapes (their headers, before they are read) against the
+stored length and the capacity; then each pair is added, so a non-finite one is refused as the memory refuses it. Every
 failure is one ValueError that names the file.
 """
 
@@ -22,10 +22,12 @@ import numpy as np
 import numpy.typing as npt
 
 from mirror_imitation.fileio import write_npz
-from mirror_imitation.npzread import read_npz
+from mirror_imitation.npzread import check_rows, read_npz
 
 FORMAT = "mirror_imitation.AssociativeMemory"
 FORMAT_VERSION = 1
+MAX_META_NUMBERS = 1 << 14
+"""The most 8-byte units the metadata member (one JSON string of a few hundred bytes) may declare."""
 
 
 class _Memory(Protocol):
@@ -59,10 +61,10 @@ def read_memory(
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"memory file not found: {p}")
-    try:
-        data = read_npz(p)  # a member's header is checked against its size before anything is allocated
-        meta = json.loads(str(data["meta"][0]))
-        keys, values = data["keys"], data["values"]
+    try:  # the metadata first (itself bounded); each member's header is checked against its size
+        shapes = check_rows(p, 1, "a memory file's metadata is", {"meta": MAX_META_NUMBERS})
+        meta = json.loads(str(read_npz(p, ["meta"])["meta"][0]))
+        keys_shape, values_shape = shapes["keys"][0], shapes["values"][0]
         if not isinstance(meta, dict):
             raise ValueError(f"its metadata is a JSON {type(meta).__name__}, not an object")
         if meta.get("format") != FORMAT:
@@ -90,11 +92,16 @@ def read_memory(
             "use the memory's encoder or re-run phase 1"
         )
     n = meta.get("len")
-    if keys.shape != (n, memory.key_dim) or values.shape != (n, memory.value_dim) or n > memory.capacity:
+    if keys_shape != (n, memory.key_dim) or values_shape != (n, memory.value_dim) or n > memory.capacity:
         raise ValueError(
-            f"{p} is not a valid memory file (keys {keys.shape}, values {values.shape}, len {n}, "
+            f"{p} is not a valid memory file (keys {keys_shape}, values {values_shape}, len {n}, "
             f"capacity {memory.capacity} disagree)"
-        )
+        )  # from the headers: the arrays are read only once they agree with the metadata
+    try:
+        data = read_npz(p, ["keys", "values"])
+        keys, values = data["keys"], data["values"]
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
+        raise ValueError(f"{p} is not a valid memory file ({err}); re-create it with AssociativeMemory.save") from err
     for i, (key, value) in enumerate(zip(keys, values, strict=True)):
         try:
             memory.add(key, value)
