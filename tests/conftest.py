@@ -179,3 +179,32 @@ class Golden:
 def golden() -> Golden:
     """The recorded small runs of each preset (tests/data/golden_metrics.json) and how to compare against them."""
     return Golden()
+
+
+def _rewrite_npz(path: Path, **members: object) -> None:
+    """Write the ``.npz`` ``path`` again with ``members`` in place of its own: an array, or a shape (a tuple) that
+    the member's header declares while it holds nothing (a crafted header)."""
+    import io
+    import zipfile
+
+    import numpy as np
+
+    with zipfile.ZipFile(path) as zf:
+        data = {info.filename: zf.read(info) for info in zf.infolist()}
+    for name, value in members.items():
+        buffer = io.BytesIO()
+        if isinstance(value, tuple):
+            header = {"descr": "<f8", "fortran_order": False, "shape": value}
+            np.lib.format.write_array_header_1_0(buffer, header)
+        else:
+            np.save(buffer, np.asarray(value))
+        data[f"{name}.npy"] = buffer.getvalue()
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, raw in data.items():
+            zf.writestr(name, raw)
+
+
+@pytest.fixture
+def rewrite_npz() -> Callable[..., None]:
+    """``rewrite(path, name=array_or_shape, ...)``: an ``.npz`` with some members replaced or given crafted headers."""
+    return _rewrite_npz

@@ -130,12 +130,17 @@ def test_resume_refuses_an_encoder_edited_after_phase_1(first_run, tmp_path, set
     assert {name: (broken / name).read_bytes() for name in saved} == saved
 
 
-def test_resume_runs_phase_1_again_when_its_files_are_damaged(first_run, tmp_path) -> None:
+@pytest.mark.parametrize("damage", ["truncated", "petabytes"])
+def test_resume_runs_phase_1_again_when_its_files_are_damaged(first_run, tmp_path, rewrite_npz, damage) -> None:
+    """A crafted header (``petabytes``) was "Unable to allocate 71.1 PiB"; it is damage like any other."""
     config, out, metrics = first_run
     broken = tmp_path / "d"
     shutil.copytree(out, broken)
     (broken / "metrics.json").unlink()
-    (broken / "phase1.npz").write_bytes(b"PK\x03\x04 not a whole zip")
+    if damage == "truncated":
+        (broken / "phase1.npz").write_bytes(b"PK\x03\x04 not a whole zip")
+    else:
+        rewrite_npz(broken / "phase1.npz", postures=(10**9, 10**7))
     resumed = run_experiment(config, broken, progress=False, resume=True).metrics()
     assert _strip(resumed) == _strip(metrics)
 

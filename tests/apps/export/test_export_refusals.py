@@ -2,11 +2,9 @@
 
 import errno
 import fcntl
-import io
 import json
 import os
 import shutil
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +76,9 @@ def test_a_non_empty_out_or_a_file_is_refused_and_kept(backdrop_run, tmp_path, c
         ("nan", ("phase2.npz is damaged", "heldout.taken hold numbers that are not finite")),
     ],
 )
-def test_an_incomplete_damaged_or_edited_run_is_refused(backdrop_run, tmp_path, capsys, damage, words) -> None:
+def test_an_incomplete_damaged_or_edited_run_is_refused(
+    backdrop_run, tmp_path, capsys, rewrite_npz, damage, words
+) -> None:
     copy = _copy(backdrop_run[0], tmp_path)
     if damage == "metrics":
         (copy / "metrics.json").unlink()
@@ -96,44 +96,21 @@ def test_an_incomplete_damaged_or_edited_run_is_refused(backdrop_run, tmp_path, 
             kept = {k: z[k] for k in z.files if k != "goals"}
         np.savez(copy / "phase1.npz", **kept)
     elif damage == "petabytes":  # a crafted header: before, "Unable to allocate 71.1 PiB"
-        _rewrite(copy / "phase1.npz", postures=_npy_header_only((10**9, 10**7)))
+        rewrite_npz(copy / "phase1.npz", postures=(10**9, 10**7))
     elif damage == "too many":  # consistent headers, more frames than the run's max_frames (40) could see
-        _rewrite(copy / "phase1.npz", kept=np.zeros(41, bool))
+        rewrite_npz(copy / "phase1.npz", kept=np.zeros(41, bool))
     elif damage == "1e300":  # before, written as inf into observation.state
         with np.load(copy / "phase1.npz") as z:
             postures = z["postures"].copy()
         postures[1, 0] = 1e300
-        _rewrite(copy / "phase1.npz", postures=postures)
+        rewrite_npz(copy / "phase1.npz", postures=postures)
     else:  # before, refused seconds later, by the dataset writer, without naming the file
         with np.load(copy / "phase2.npz") as z:
             taken = z["heldout.taken"].copy()
         taken[0, 3] = np.nan
-        _rewrite(copy / "phase2.npz", **{"heldout.taken": taken})
+        rewrite_npz(copy / "phase2.npz", **{"heldout.taken": taken})
     _refused(capsys, copy, tmp_path / "out", *words)
     assert not (tmp_path / "out").exists()
-
-
-def _npy_header_only(shape: tuple[int, ...]) -> bytes:
-    """The bytes of an ``.npy`` member that declares ``shape`` of float64 and holds nothing."""
-    buffer = io.BytesIO()
-    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False, "shape": shape})
-    return buffer.getvalue()
-
-
-def _rewrite(path: Path, **members: np.ndarray | bytes) -> None:
-    """Write ``path`` again with ``members`` (an array, or an ``.npy`` member's raw bytes) in place of its own."""
-    with zipfile.ZipFile(path) as zf:
-        old = {info.filename: zf.read(info) for info in zf.infolist()}
-    for name, value in members.items():
-        if isinstance(value, bytes):
-            old[f"{name}.npy"] = value
-        else:
-            buffer = io.BytesIO()
-            np.save(buffer, value)
-            old[f"{name}.npy"] = buffer.getvalue()
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        for name, data in old.items():
-            zf.writestr(name, data)
 
 
 def test_a_deleted_backdrop_file_is_named(backdrop_run, tmp_path, capsys) -> None:
