@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from mirror_imitation import fileio
-from mirror_imitation.apps.run.folder import check_new_out, locked
+from mirror_imitation.apps.run.folder import STUDY_FILE, check_new_out, locked
 from mirror_imitation.apps.study.backends import Backend
 from mirror_imitation.apps.study.cells import NeedsFrames, run_cells
 from mirror_imitation.apps.study.plots import plot_against, plot_heatmap
@@ -34,7 +34,6 @@ from mirror_imitation.experiment.keycache import cache_report, load_twin
 
 log = logging.getLogger(__name__)
 
-STUDY_FILE = "study.json"
 CELLS_DIR = "cells"
 MIN_FRAMES = 64
 
@@ -184,10 +183,10 @@ def prepare(spec: StudySpec, out: Path, resume: bool) -> list[Cell]:
             )
     else:
         check_new_out(out, "study")
-        out.mkdir(parents=True, exist_ok=True)
-        fileio.write_json(
-            out / STUDY_FILE, {"spec": spec.to_dict(), "cells": {c.id: c.config.to_dict() for c in cells}}
-        )
+        with fileio.new_folder(out):  # removed again if the study file cannot be written
+            fileio.write_json(
+                out / STUDY_FILE, {"spec": spec.to_dict(), "cells": {c.id: c.config.to_dict() for c in cells}}
+            )
     (out / CELLS_DIR).mkdir(exist_ok=True)
     return cells
 
