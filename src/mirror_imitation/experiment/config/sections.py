@@ -295,6 +295,7 @@ class SelfModelConfig(NetSettings):
             name="self_goals",
             help="self-model: where its babbling goes: latent, postures or cover",
             unset="phase 1's --goals",
+            metavar="KIND",
             later=True,
         ),
     )
