@@ -106,3 +106,21 @@ def test_bad_self_model_settings_give_one_error_line(capsys: pytest.CaptureFixtu
         main(["run", "--preset", "imitate", "--answer", "direct", "--no-progress", "--out", str(tmp_path / "s")]) == 2
     )
     assert "--answer direct answers with a self-model" in capsys.readouterr().err
+
+
+@pytest.mark.e2e
+def test_a_study_cell_replays_a_self_model_s_keys_and_answers_directly_from_the_caches(
+    linked_cache: Callable[..., Path],
+) -> None:
+    from mirror_imitation.apps.study.cells import CellContext, replay_cell
+    from mirror_imitation.apps.study.replays import record_stream, record_twin
+
+    linked_cache("cache", without=("recordings", "selfmodel"))
+    config = _config()
+    stream, twin = record_stream(config, 40), record_twin(config)  # both fit the self-model (and cache it)
+    context = CellContext()
+    memory = replay_cell(config, stream, twin, context)
+    direct = replay_cell(_config(answer="direct"), stream, twin, context)
+    assert memory is not None and direct is not None
+    assert memory.selfmodel is not None and memory.selfmodel["model"] == direct.selfmodel["model"]  # type: ignore[index]
+    assert memory.metrics()["nmae_raw_percent"] != direct.metrics()["nmae_raw_percent"]

@@ -177,22 +177,12 @@ class Pipeline:
         encoder = self.selfmodel_encoder
         if encoder is None or encoder.fitted:
             return
-        from mirror_imitation.perception.selfmodel import load_or_train, ms_per_frame
+        from mirror_imitation.perception.selfmodel import load_or_train, model_report
 
         images = self.self_images(learner, render_workers, cache)
         model = load_or_train(images, self.config.selfmodel, cache=cache, log_line=_log.debug)
         encoder.fit(model)
-        info = model.info
-        self.selfmodel_report = {
-            "train_nmae_percent": info.get("train_nmae_percent"),
-            "heldout_nmae_percent": info.get("heldout_nmae_percent"),
-            "per_arm": info.get("per_arm"),
-            "frames": len(images),
-            "seconds_selfimages": round(images.seconds, 2),
-            "seconds_training": info.get("train_seconds"),
-            "ms_per_frame": round(ms_per_frame(model), 3),
-            "model": model.identity,
-        }
+        self.selfmodel_report = model_report(model, images.seconds)
 
     def direct_answer(self) -> Callable[[np.ndarray], np.ndarray] | None:
         """With ``--answer direct``, what turns the twin's keys into postures: the self-model's own joints."""

@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,6 +39,9 @@ from mirror_imitation.perception.fitted import FittedFocus, crop_to_masks, shift
 from mirror_imitation.perception.halves import HalvesEncoder
 from mirror_imitation.perception.images import resize_images
 from mirror_imitation.sim import Body
+
+if TYPE_CHECKING:
+    from mirror_imitation.perception.selfmodel import SelfModelEncoder
 
 log = logging.getLogger(__name__)
 
@@ -289,3 +293,20 @@ def selfimages(
         write_selfimages(config, made)
     log.info("made %d self-images in %.1f s (%s)", len(made), made.seconds, spec_hash(selfimages_spec(config)))
     return made
+
+
+def cached_selfmodel(config: ExperimentConfig) -> SelfModelEncoder | None:
+    """A config's self-model encoder fitted from the caches alone (its self-images' checksum names its model),
+    or ``None`` when either is not there: what a study's replay answers directly with, without a body."""
+    from mirror_imitation.experiment.parts import build_encoder
+    from mirror_imitation.perception.selfmodel import SelfModelEncoder, load_model, model_dir
+
+    images = load_selfimages(config)
+    if images is None:
+        return None
+    model = load_model(model_dir(images.checksum, config.selfmodel, images.resolution))
+    encoder = build_encoder(config)
+    if model is None or not isinstance(encoder, SelfModelEncoder):
+        return None
+    encoder.fit(model)
+    return encoder

@@ -347,6 +347,24 @@ def load_or_train(
     return model
 
 
+def model_report(model: SelfModel, seconds_selfimages: float | None = None) -> dict[str, Any]:
+    """What ``metrics.json`` says of a fitted self-model: its errors on its own training and held-out mirror
+    frames, its frames, the seconds of its self-images (when made now) and of its training, its ms a frame."""
+    info = model.info
+    report = {
+        "train_nmae_percent": info.get("train_nmae_percent"),
+        "heldout_nmae_percent": info.get("heldout_nmae_percent"),
+        "per_arm": info.get("per_arm"),
+        "frames": info.get("frames"),
+        "seconds_training": info.get("train_seconds"),
+        "ms_per_frame": round(ms_per_frame(model), 3),
+        "model": model.identity,
+    }
+    if seconds_selfimages is not None:
+        report["seconds_selfimages"] = round(seconds_selfimages, 2)
+    return report
+
+
 def ms_per_frame(model: SelfModel, frames: int = 64, repeats: int = 3) -> float:
     """Milliseconds a frame (both arms) of the fitted model with onnxruntime, median of ``repeats`` batches."""
     rng = np.random.default_rng(0)

@@ -12,9 +12,11 @@ recording instead of a result.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from mirror_imitation.apps.study.replays import record_stream, record_twin
 from mirror_imitation.core.memory import AssociativeMemory
@@ -45,6 +47,17 @@ class CellContext:
     codecs: dict[str, PostureCodec] = field(default_factory=dict)
     test_sets: dict[str, TestSets] = field(default_factory=dict)
     twins: dict[str, TwinRecording] = field(default_factory=dict)
+    selfmodels: dict[str, Any] = field(default_factory=dict)
+
+    def selfmodel(self, config: ExperimentConfig) -> Any:
+        """The config's self-model encoder fitted from the caches (``None`` if not cached; read once per model)."""
+        from mirror_imitation.experiment.config.identity import selfmodel_spec, spec_hash
+        from mirror_imitation.experiment.selfimages import cached_selfmodel
+
+        key = f"{config.perception.encoder}@{spec_hash(selfmodel_spec(config))}"
+        if key not in self.selfmodels:
+            self.selfmodels[key] = cached_selfmodel(config)
+        return self.selfmodels[key]
 
     def twin(self, config: ExperimentConfig, key_dim: int) -> TwinRecording:
         """The config's recorded twin keys, ``key_dim`` wide (read once per twin spec; recorded here if the
@@ -95,7 +108,37 @@ def replay_cell(
             return None
         return memory, recorder.record(not memory.full, time.perf_counter() - t0), True
 
-    return run_loop(config, codec, context.sets(config), phase1, lambda progress: twin)
+    direct, report = _selfmodel_parts(config, context)
+    return run_loop(
+        config,
+        codec,
+        context.sets(config),
+        phase1,
+        lambda progress: twin,
+        direct=lambda: direct,
+        selfmodel=lambda: report,
+    )
+
+
+def _selfmodel_parts(
+    config: ExperimentConfig, context: CellContext
+) -> tuple[Callable[[np.ndarray], np.ndarray] | None, dict[str, Any] | None]:
+    """With a self-model: what answers directly (``--answer direct``) and what ``metrics.json`` says of it (its
+    train and held-out errors), from the caches. A direct answer without the model in the cache is an error."""
+    if not config.uses_selfmodel:
+        return None, None
+    from mirror_imitation.perception.selfmodel import model_report
+
+    encoder = context.selfmodel(config)
+    if encoder is None:
+        if config.selfmodel.answer == "direct":
+            raise RuntimeError(
+                "a cell that answers with its self-model's joints (--answer direct) needs the self-model in the "
+                "cache, and its recordings were made without one: remove them and run the study again"
+            )
+        return None, None
+    direct = encoder.postures_of_keys if config.selfmodel.answer == "direct" else None
+    return direct, model_report(encoder.model)
 
 
 def run_cells(cells: list[tuple[str, dict[str, Any]]], stream_frames: int, key_dim: int | None = None) -> list[Any]:
