@@ -109,6 +109,7 @@ def test_a_command_that_finds_the_disk_full_at_once_names_the_file_and_removes_i
     assert sorted(p.name for p in full_disk.iterdir()) == [".filler"]
 
 
+@pytest.mark.e2e
 def test_a_run_that_fills_the_disk_after_it_started_says_how_to_finish_it(
     tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -131,6 +132,7 @@ def test_a_run_that_fills_the_disk_after_it_started_says_how_to_finish_it(
     assert (out / "config.json").is_file()
 
 
+@pytest.mark.e2e
 def test_a_recording_that_fills_the_disk_names_it_and_rerun_prints_nothing_of_its_own(tmp_path: Path) -> None:
     """Before: Rerun's own ANSI-coloured ERROR and WARN lines, naming ``.run.rrd.tmp.XXXX.rrd``."""
     pytest.importorskip("rerun", reason="the viz extra is missing: pip install -e '.[viz]'")

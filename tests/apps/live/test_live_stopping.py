@@ -25,6 +25,7 @@ SMALL = ["--clock", "sim", "--encoder", "pixels:16", "--t", "5", "--n-test", "2"
 FAST = ["--joint-speed", "180", "--hold", "0.5"]
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_second_signal_while_live_writes_its_results_loses_none_of_them(
     signum: int, code: int, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
