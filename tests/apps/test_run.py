@@ -15,6 +15,8 @@ from mirror_imitation.experiment.pipeline import Pipeline
 pytestmark = pytest.mark.e2e
 
 SMALL = dict(t=5, n_test=3, dataset_n=240, max_frames=300, step_deg=6.0)
+"""The golden ``paper`` case's settings: :func:`first_run` is that case's run (shared with the golden test when
+both run on one worker)."""
 TIMING = ("seconds_phase1", "seconds_phase2")
 
 
@@ -23,10 +25,9 @@ def _strip(metrics: dict) -> dict:
 
 
 @pytest.fixture(scope="module")
-def first_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("runs") / "a"
+def first_run(small_runs):
     config = ExperimentConfig.from_preset("paper", **SMALL)
-    return config, out, run_experiment(config, out, progress=False).metrics()
+    return config, *small_runs(config)
 
 
 def test_small_run_writes_every_output(first_run) -> None:
@@ -130,12 +131,17 @@ def test_resume_refuses_an_encoder_edited_after_phase_1(first_run, tmp_path, set
     assert {name: (broken / name).read_bytes() for name in saved} == saved
 
 
-def test_resume_runs_phase_1_again_when_its_files_are_damaged(first_run, tmp_path) -> None:
+@pytest.mark.parametrize("damage", ["truncated", "petabytes"])
+def test_resume_runs_phase_1_again_when_its_files_are_damaged(first_run, tmp_path, rewrite_npz, damage) -> None:
+    """A crafted header (``petabytes``) was "Unable to allocate 71.1 PiB"; it is damage like any other."""
     config, out, metrics = first_run
     broken = tmp_path / "d"
     shutil.copytree(out, broken)
     (broken / "metrics.json").unlink()
-    (broken / "phase1.npz").write_bytes(b"PK\x03\x04 not a whole zip")
+    if damage == "truncated":
+        (broken / "phase1.npz").write_bytes(b"PK\x03\x04 not a whole zip")
+    else:
+        rewrite_npz(broken / "phase1.npz", postures=(10**9, 10**7))
     resumed = run_experiment(config, broken, progress=False, resume=True).metrics()
     assert _strip(resumed) == _strip(metrics)
 

@@ -69,7 +69,7 @@ def test_render_warns_when_the_robot_is_not_in_view(
 
 
 def test_dataset_writes_its_splits_and_replaces_a_file_only_with_force(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], small_ik_batches: None
 ) -> None:
     out = tmp_path / "d.npz"
     assert main(["dataset", "--out", str(out), "--n", "48", "--seed", "2"]) == 0

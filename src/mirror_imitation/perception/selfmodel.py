@@ -129,6 +129,7 @@ class SelfModelEncoder(HalvesEncoder):
         self.kind = kind
         self.model = model
         self.name = name or f"selfmodel:{kind}"
+        self._heads: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def fitted(self) -> bool:
@@ -140,6 +141,7 @@ class SelfModelEncoder(HalvesEncoder):
         if model.embed * 2 != self.dim and self.kind == "embed":
             raise ValueError(f"the self-model's embedding is {model.embed} wide, the keys expect {self.dim // 2}")
         self.model = model
+        self._heads = {}
 
     def _model(self) -> SelfModel:
         if self.model is None:
@@ -182,12 +184,11 @@ class SelfModelEncoder(HalvesEncoder):
         """Arm ``side``'s head (W, b), read from its graph."""
         from onnx import load_model_from_string, numpy_helper
 
-        cache = self.__dict__.setdefault("_heads", {})
-        if side not in cache:
+        if side not in self._heads:
             graph = load_model_from_string(self._model().graphs[side]).graph
             found = {t.name: numpy_helper.to_array(t) for t in graph.initializer if t.name.startswith("head.")}
-            cache[side] = (found["head.W"].astype(np.float64), found["head.b"].astype(np.float64))
-        return cache[side]  # type: ignore[no-any-return]
+            self._heads[side] = (found["head.W"].astype(np.float64), found["head.b"].astype(np.float64))
+        return self._heads[side]
 
     def __repr__(self) -> str:
         return f"SelfModelEncoder({self.kind!r}, dim={self.dim}, fitted={self.fitted})"
@@ -292,17 +293,17 @@ def train_model(data: SelfData, settings: NetSettings, log_line: Callable[[str],
         for a, name in zip(arms, ("right", "left"), strict=True)
     )
 
-    def mean(values: list[float]) -> float:
-        return round(float(np.mean(values)), 4)
+    def mean(values: list[float]) -> float | None:
+        return _finite(float(np.mean(values)))
 
     info = {
         "train_nmae_percent": mean([a.train_nmae for a in arms]),
         "heldout_nmae_percent": mean([a.val_nmae for a in arms]),
         "per_arm": [
-            {"train_nmae_percent": round(a.train_nmae, 4), "heldout_nmae_percent": round(a.val_nmae, 4)} for a in arms
+            {"train_nmae_percent": _finite(a.train_nmae), "heldout_nmae_percent": _finite(a.val_nmae)} for a in arms
         ],
         "train_loss": [[round(v, 6) for v in a.train_loss] for a in arms],
-        "heldout_loss": [[round(v, 6) for v in a.val_loss] for a in arms],
+        "heldout_loss": [[_finite(v, 6) for v in a.val_loss] for a in arms],
         "train_seconds": round(sum(a.seconds for a in arms), 2),
         "frames": len(data),
         "data_checksum": data.checksum,
@@ -311,6 +312,11 @@ def train_model(data: SelfData, settings: NetSettings, log_line: Callable[[str],
         "package_version": __version__,
     }
     return SelfModel(graphs, data.resolution, settings.embed, info)  # type: ignore[arg-type]
+
+
+def _finite(value: float, digits: int = 4) -> float | None:
+    """``value`` rounded, or ``None`` when it is not finite (no held-out frames): JSON has no NaN."""
+    return round(value, digits) if np.isfinite(value) else None
 
 
 def load_or_train(

@@ -33,7 +33,15 @@ from mirror_imitation.apps.live.settings import LiveConfig, ServeOptions
 from mirror_imitation.apps.live.sources import SourceSpec
 from mirror_imitation.apps.live.topics import PHASE
 from mirror_imitation.apps.live.why import THUMBNAILS_FILE, save_thumbnails
-from mirror_imitation.apps.run.folder import CONFIG_FILE, MEMORY_FILE, METRICS_FILE, PHASE1_FILE, check_new_out, locked
+from mirror_imitation.apps.run.folder import (
+    CONFIG_FILE,
+    LOCK_FILE,
+    MEMORY_FILE,
+    METRICS_FILE,
+    PHASE1_FILE,
+    check_new_out,
+    locked,
+)
 from mirror_imitation.children import Terminated
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -123,8 +131,7 @@ def run_live(
             from mirror_imitation.apps.live.listener import bind
 
             sock = bind(serve.host, serve.port)
-        out.mkdir(parents=True, exist_ok=True)
-        with locked(out):
+        with fileio.new_folder(out, ignore=(LOCK_FILE,)), locked(out):  # a folder left empty is removed
             environment = run_provenance(pipe.config.body.backend, pipe.encoder, pipe.codec)
             fileio.write_json(out / CONFIG_FILE, {**pipe.config.to_dict(), PROVENANCE_KEY: environment})
             fileio.write_json(out / LIVE_FILE, {**live.to_dict(), "source": (source or SourceSpec()).describe()})
@@ -171,8 +178,7 @@ def _run(
             tell(f"dashboard: {server.url}")
         outcome = session.run()
         metrics = write_results(out, session.pipe, outcome)
-        if rerun is not None:
-            _record(rerun, session, outcome)
+        if rerun is not None and _record(rerun, session, outcome) is not None:
             tell(f"Rerun recording: {rerun} (open it with: rerun {rerun})")
         if server is not None:
             server.dashboard.status = f"{outcome.status}: results in {out}"  # type: ignore[union-attr]
@@ -187,11 +193,12 @@ def _run(
         session.close()
 
 
-def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> None:
-    """Write the Rerun recording of a finished live run (its bodies render the frames again)."""
+def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> Path | None:
+    """Write the Rerun recording of a finished live run (its bodies render the frames again); None if the disk
+    would not take it (one warning)."""
     from mirror_imitation.apps.run.rerun_log import Trace, shown_of, write_rerun_log
 
-    write_rerun_log(
+    return write_rerun_log(
         path,
         learner=session.learner,
         twin=None if session.twin is None else session.twin.body,
