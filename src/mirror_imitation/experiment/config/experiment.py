@@ -65,8 +65,8 @@ class ExperimentConfig:
         warmup = parse_focus(self.perception.focus).candidates
         if warmup > self.phase1.max_frames:
             raise ValueError(
-                f"the focus's warm-up of {warmup} frames (warmup= or pool=) is longer than the phase-1 stream (max_frames "
-                f"{self.phase1.max_frames}); give the focus a shorter warmup= or raise max_frames"
+                f"the focus's warm-up of {warmup} frames is longer than the phase-1 stream (max_frames "
+                f"{self.phase1.max_frames}); give the focus a shorter warmup= (or pool=) or raise max_frames"
             )
         train = self.posture.dataset_n - self.posture.dataset_n // 6
         if warmup > train:
