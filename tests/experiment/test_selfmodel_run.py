@@ -52,6 +52,23 @@ def test_a_run_keyed_by_a_self_model_fits_it_first_and_reports_it(
     assert (tmp_path / "run" / SELFMODEL_FIGURE).is_file() and result.pairs == 5
 
 
+@pytest.mark.e2e
+def test_a_direct_answer_after_a_run_whose_keys_are_all_cached_fits_the_self_model(
+    linked_cache: Callable[..., Path], tmp_path: Path
+) -> None:
+    """A second run of the same self-model reads phase 1 and the twin from the key cache, so nothing fitted the
+    network before its direct answer was asked for (it raised 'the self-model is not fitted')."""
+    linked_cache("cache", without=("recordings", "selfmodel"))
+    run_experiment(_config(), tmp_path / "memory", progress=False, cache=True)
+    direct = run_experiment(_config(answer="direct"), tmp_path / "direct", progress=False, cache=True)
+    metrics = json.loads((tmp_path / "direct" / "metrics.json").read_text())
+    assert (
+        direct.pairs == 5
+        and np.isfinite(metrics["nmae_raw_percent"])
+        and metrics["selfmodel"]["seconds_selfimages"] == 0
+    )
+
+
 def test_a_fitted_self_model_is_read_back_from_the_caches_and_answers_directly(
     linked_cache: Callable[..., Path],
 ) -> None:

@@ -184,11 +184,20 @@ class Pipeline:
         encoder.fit(model)
         self.selfmodel_report = model_report(model, images.seconds)
 
-    def direct_answer(self) -> Callable[[np.ndarray], np.ndarray] | None:
-        """With ``--answer direct``, what turns the twin's keys into postures: the self-model's own joints."""
+    def direct_answer(
+        self, learner: Body | None = None, render_workers: RenderWorkersOrCount = 0
+    ) -> Callable[[np.ndarray], np.ndarray] | None:
+        """With ``--answer direct``, what turns the twin's keys into postures: the self-model's own joints.
+
+        When every key came from the key cache the self-model was never fitted in this run: it is fitted
+        here (its self-images and networks read from their caches) from ``learner``."""
         encoder = self.selfmodel_encoder
         if encoder is None or self.config.selfmodel.answer != "direct":
             return None
+        if not encoder.fitted:
+            if learner is None:
+                raise ValueError("a direct answer needs the learner to fit the self-model from (give learner)")
+            self.fit_selfmodel(learner, render_workers)
         return encoder.postures_of_keys
 
     def babble(self, learner: Body) -> Iterator[np.ndarray]:
@@ -354,7 +363,9 @@ class Pipeline:
         """
         t0 = time.perf_counter()
         recording = self.twin_recording(progress, render_workers, cache, twin, imitator)
-        out = imitate(recording, memory, self.codec, self.test_sets, imitator, self.direct_answer())
+        out = imitate(
+            recording, memory, self.codec, self.test_sets, imitator, self.direct_answer(imitator, render_workers)
+        )
         return out, time.perf_counter() - t0
 
     def run(
@@ -396,7 +407,7 @@ class Pipeline:
                 sinks,
                 imitator=body,
                 environment=environment,
-                direct=self.direct_answer,
+                direct=lambda: self.direct_answer(body, render_workers),
                 selfmodel=lambda: self.selfmodel_report,
             )
         finally:
