@@ -124,3 +124,17 @@ def test_a_study_cell_replays_a_self_model_s_keys_and_answers_directly_from_the_
     assert memory is not None and direct is not None
     assert memory.selfmodel is not None and memory.selfmodel["model"] == direct.selfmodel["model"]  # type: ignore[index]
     assert memory.metrics()["nmae_raw_percent"] != direct.metrics()["nmae_raw_percent"]
+
+
+@pytest.mark.e2e
+def test_an_export_checks_a_self_model_run_s_frames_through_the_cached_model(
+    linked_cache: Callable[..., Path], tmp_path: Path
+) -> None:
+    from mirror_imitation.apps.export.rerender import check_frames
+    from mirror_imitation.apps.export.runread import read_run
+
+    linked_cache("cache", without=("recordings", "selfmodel"))
+    run_experiment(_config(focus="none"), tmp_path / "run", progress=False)
+    checked = check_frames(read_run(tmp_path / "run"))
+    assert any("encodes to its stored key" in line for line in checked)
+    assert any("gives the recorded answer" in line for line in checked)

@@ -83,7 +83,14 @@ def check_frames(record: RunRecord) -> list[str]:
         return []
     from mirror_imitation.experiment.parts import build_encoder
 
-    encoder = build_encoder(config)
+    if config.uses_selfmodel:
+        from mirror_imitation.experiment.selfimages import cached_selfmodel
+
+        encoder = cached_selfmodel(config)  # a self-model is checked only when it is in the cache
+        if encoder is None:
+            return []
+    else:
+        encoder = build_encoder(config)
     done = []
     kept = np.flatnonzero(record.kept)
     if config.phase1.flip:
@@ -99,7 +106,7 @@ def check_frames(record: RunRecord) -> list[str]:
                 "stored (another simulator version or scene?); the export would not show what the robot saw"
             )
         done.append(f"phase-1 frame {frame} encodes to its stored key")
-    if config.memory.calibrate == "none":
+    if config.memory.calibrate == "none" and config.selfmodel.answer == "memory":
         shown = record.sets[0]
         with opened(twin_body(config)) as twin:
             image = next(render(twin, shown.shown[:1]))
