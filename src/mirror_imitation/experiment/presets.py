@@ -9,7 +9,9 @@ and with the ViT cut after block 6; ``imitate`` imitates the twin's actual
 posture (joint angles as values, one association per arm, babbling that
 covers the robot's repertoire, the ``align`` focus, 400 pairs, a 48 x 48 key);
 ``imitate-vit`` is ``imitate`` as it was before the focus (no focus, t = 200)
-with the DINOv2 grid:4 features. What each sets, the study that chose it
+with the DINOv2 grid:4 features; ``imitate-self`` answers with a key the robot
+learns at the mirror: a network trained on 2000 of its own focused images
+(the warm-up pool in the focus, then its own joints as the answer). What each sets, the study that chose it
 (searches on the validation split only) and its test numbers: docs/results.md
 ("The presets").
 
@@ -71,6 +73,18 @@ PRESETS: dict[str, dict[str, Any]] = {
     "best-vit-int8": {**_BEST_VIT, "encoder": "dinov2-vits14-int8"},
     "imitate": {**_IMITATE, "focus": "align", "t": 400, "encoder": "pixels:48"},
     "imitate-vit": {**_IMITATE, "encoder": "dinov2-vits14", "pooling": "grid:4"},
+    "imitate-self": {
+        **_IMITATE,
+        "t": 400,
+        "focus": "align:pool=100",
+        "encoder": "selfmodel:embed",
+        "answer": "direct",
+        "self_frames": 2000,
+        "self_goals": "postures",
+        "self_step_deg": 40.0,
+        "self_res": 48,
+        "self_epochs": 40,
+    },
     "best-vit-block6": {**_BEST_VIT, "encoder": "dinov2-vits14:6"},
 }
 """Named settings (flat field names), in the order the help lists them; explicit options override them."""
