@@ -52,6 +52,23 @@ def test_a_run_keyed_by_a_self_model_fits_it_first_and_reports_it(
     assert (tmp_path / "run" / SELFMODEL_FIGURE).is_file() and result.pairs == 5
 
 
+@pytest.mark.e2e
+def test_a_direct_answer_after_a_run_whose_keys_are_all_cached_fits_the_self_model(
+    linked_cache: Callable[..., Path], tmp_path: Path
+) -> None:
+    """A second run of the same self-model reads phase 1 and the twin from the key cache, so nothing fitted the
+    network before its direct answer was asked for (it raised 'the self-model is not fitted')."""
+    linked_cache("cache", without=("recordings", "selfmodel"))
+    run_experiment(_config(), tmp_path / "memory", progress=False, cache=True)
+    direct = run_experiment(_config(answer="direct"), tmp_path / "direct", progress=False, cache=True)
+    metrics = json.loads((tmp_path / "direct" / "metrics.json").read_text())
+    assert (
+        direct.pairs == 5
+        and np.isfinite(metrics["nmae_raw_percent"])
+        and metrics["selfmodel"]["seconds_selfimages"] == 0
+    )
+
+
 def test_a_fitted_self_model_is_read_back_from_the_caches_and_answers_directly(
     linked_cache: Callable[..., Path],
 ) -> None:
@@ -106,3 +123,35 @@ def test_bad_self_model_settings_give_one_error_line(capsys: pytest.CaptureFixtu
         main(["run", "--preset", "imitate", "--answer", "direct", "--no-progress", "--out", str(tmp_path / "s")]) == 2
     )
     assert "--answer direct answers with a self-model" in capsys.readouterr().err
+
+
+@pytest.mark.e2e
+def test_a_study_cell_replays_a_self_model_s_keys_and_answers_directly_from_the_caches(
+    linked_cache: Callable[..., Path],
+) -> None:
+    from mirror_imitation.apps.study.cells import CellContext, replay_cell
+    from mirror_imitation.apps.study.replays import record_stream, record_twin
+
+    linked_cache("cache", without=("recordings", "selfmodel"))
+    config = _config()
+    stream, twin = record_stream(config, 40), record_twin(config)  # both fit the self-model (and cache it)
+    context = CellContext()
+    memory = replay_cell(config, stream, twin, context)
+    direct = replay_cell(_config(answer="direct"), stream, twin, context)
+    assert memory is not None and direct is not None
+    assert memory.selfmodel is not None and memory.selfmodel["model"] == direct.selfmodel["model"]  # type: ignore[index]
+    assert memory.metrics()["nmae_raw_percent"] != direct.metrics()["nmae_raw_percent"]
+
+
+@pytest.mark.e2e
+def test_an_export_checks_a_self_model_run_s_frames_through_the_cached_model(
+    linked_cache: Callable[..., Path], tmp_path: Path
+) -> None:
+    from mirror_imitation.apps.export.rerender import check_frames
+    from mirror_imitation.apps.export.runread import read_run
+
+    linked_cache("cache", without=("recordings", "selfmodel"))
+    run_experiment(_config(focus="none"), tmp_path / "run", progress=False)
+    checked = check_frames(read_run(tmp_path / "run"))
+    assert any("encodes to its stored key" in line for line in checked)
+    assert any("gives the recorded answer" in line for line in checked)

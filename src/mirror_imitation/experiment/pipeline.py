@@ -177,28 +177,27 @@ class Pipeline:
         encoder = self.selfmodel_encoder
         if encoder is None or encoder.fitted:
             return
-        from mirror_imitation.perception.selfmodel import load_or_train, ms_per_frame
+        from mirror_imitation.perception.selfmodel import load_or_train, model_report
 
         images = self.self_images(learner, render_workers, cache)
         model = load_or_train(images, self.config.selfmodel, cache=cache, log_line=_log.debug)
         encoder.fit(model)
-        info = model.info
-        self.selfmodel_report = {
-            "train_nmae_percent": info.get("train_nmae_percent"),
-            "heldout_nmae_percent": info.get("heldout_nmae_percent"),
-            "per_arm": info.get("per_arm"),
-            "frames": len(images),
-            "seconds_selfimages": round(images.seconds, 2),
-            "seconds_training": info.get("train_seconds"),
-            "ms_per_frame": round(ms_per_frame(model), 3),
-            "model": model.identity,
-        }
+        self.selfmodel_report = model_report(model, images.seconds)
 
-    def direct_answer(self) -> Callable[[np.ndarray], np.ndarray] | None:
-        """With ``--answer direct``, what turns the twin's keys into postures: the self-model's own joints."""
+    def direct_answer(
+        self, learner: Body | None = None, render_workers: RenderWorkersOrCount = 0
+    ) -> Callable[[np.ndarray], np.ndarray] | None:
+        """With ``--answer direct``, what turns the twin's keys into postures: the self-model's own joints.
+
+        When every key came from the key cache the self-model was never fitted in this run: it is fitted
+        here (its self-images and networks read from their caches) from ``learner``."""
         encoder = self.selfmodel_encoder
         if encoder is None or self.config.selfmodel.answer != "direct":
             return None
+        if not encoder.fitted:
+            if learner is None:
+                raise ValueError("a direct answer needs the learner to fit the self-model from (give learner)")
+            self.fit_selfmodel(learner, render_workers)
         return encoder.postures_of_keys
 
     def babble(self, learner: Body) -> Iterator[np.ndarray]:
@@ -364,7 +363,9 @@ class Pipeline:
         """
         t0 = time.perf_counter()
         recording = self.twin_recording(progress, render_workers, cache, twin, imitator)
-        out = imitate(recording, memory, self.codec, self.test_sets, imitator, self.direct_answer())
+        out = imitate(
+            recording, memory, self.codec, self.test_sets, imitator, self.direct_answer(imitator, render_workers)
+        )
         return out, time.perf_counter() - t0
 
     def run(
@@ -406,7 +407,7 @@ class Pipeline:
                 sinks,
                 imitator=body,
                 environment=environment,
-                direct=self.direct_answer,
+                direct=lambda: self.direct_answer(body, render_workers),
                 selfmodel=lambda: self.selfmodel_report,
             )
         finally:
