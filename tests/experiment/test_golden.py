@@ -31,9 +31,10 @@ pytestmark = pytest.mark.e2e
 CASES = sorted(
     json.loads((Path(__file__).resolve().parent.parent / "data" / "golden_metrics.json").read_text())["cases"]
 )
-TWICE = ("best", "best-present-test", "paper-nomirror-validation")
+TWICE = ("best", "best-present-test", "paper-nomirror-validation", "imitate-self")
 """The cases run twice, one a code path: pixels with the cosine rule (the ViT and the dot rule are ``paper``'s,
-repeated in tests/apps/test_run.py), the test postures shown in phase 1, and no mirror on the validation split."""
+repeated in tests/apps/test_run.py), the test postures shown in phase 1, no mirror on the validation split, and
+the self-model's key (a trained network, MuJoCo, the pooled align focus)."""
 SHARED = ("paper", "best")
 """The cases whose run other tests read too (tests/apps/test_run.py, the render-worker and study replay tests)."""
 
