@@ -24,7 +24,13 @@ class RunOptions:
     """The options of ``run`` (``live`` has them too, but ``no_cache``) that are not config fields."""
 
     preset: str | None = field(
-        default=None, metadata=knob("--preset", help="base setting", choices=sorted(PRESETS), unset="paper")
+        default=None,
+        metadata=knob(
+            "--preset",
+            help="base setting (best and the paper have no focus: they need a clean scene; imitate-self learns its key)",
+            choices=sorted(PRESETS),
+            unset="paper",
+        ),
     )
     out: str | None = field(
         default=None,
