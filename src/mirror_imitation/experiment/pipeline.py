@@ -10,7 +10,6 @@ none of them carries its own copy of the experiment.
 
 from __future__ import annotations
 
-import logging
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +36,7 @@ from mirror_imitation.experiment.parts import (
 from mirror_imitation.experiment.phase1 import Phase1Record, Sink, observe_in, record_frames, run_phase1
 from mirror_imitation.experiment.phase2 import Imitation, twin_sets_kept
 from mirror_imitation.experiment.results import RunResult, make_result, twin_fit
+from mirror_imitation.experiment.selfstage import SelfModelStage
 from mirror_imitation.experiment.testsets import TestSets
 from mirror_imitation.perception import ImageEncoder
 from mirror_imitation.perception.focus import FittedFocus, FocusSpec, fit_focus, parse_focus, reference_of
@@ -46,14 +46,10 @@ from mirror_imitation.sim import Body
 
 if TYPE_CHECKING:
     from mirror_imitation.experiment.overlap import RenderWorkersOrCount
-    from mirror_imitation.experiment.selfimages import SelfImages
-    from mirror_imitation.perception.selfmodel import SelfModelEncoder
-
-_log = logging.getLogger(__name__)
 
 
 @dataclass
-class Pipeline:
+class Pipeline(SelfModelStage):
     """The parts of one experiment and the steps that use them.
 
     ``encoder`` is the bare encoder; each stream (phase 1's, the twin's) is
@@ -147,58 +143,6 @@ class Pipeline:
         p1 = self.config.phase1
         chooser = self.goal_chooser(np.random.default_rng(p1.seed) if rng is None else rng)
         return BabblingPolicy(chooser, p1.step_deg, p1.path)
-
-    def self_images(self, learner: Body, render_workers: RenderWorkersOrCount = 0, cache: bool = True) -> SelfImages:
-        """The self-images the learner babbles for its self-model (see :mod:`~mirror_imitation.experiment.selfimages`),
-        behind the focus fitted to its stream; from the key cache when they are there."""
-        from mirror_imitation.experiment.selfimages import self_policy, selfimages
-
-        def chooser(rng: np.random.Generator, kind: str) -> GoalChooser:
-            return self.goal_chooser(rng, first=False, kind=kind)
-
-        policy = self_policy(self.config, chooser)
-        return selfimages(
-            self.config, learner, self.learner_focus(learner), policy, workers=render_workers, cache=cache
-        )
-
-    @property
-    def selfmodel_encoder(self) -> SelfModelEncoder | None:
-        """The self-model this pipeline's keys come from (``None`` for any other encoder)."""
-        from mirror_imitation.perception.selfmodel import SelfModelEncoder
-
-        return self.encoder if isinstance(self.encoder, SelfModelEncoder) else None
-
-    def fit_selfmodel(self, learner: Body, render_workers: RenderWorkersOrCount = 0, cache: bool = True) -> None:
-        """Fit the self-model before its keys are made: its self-images (made or read from the key cache) and its
-        networks (trained, or read from the model cache). Nothing to do for another encoder or once fitted.
-
-        Both caches are used whatever the run's ``--cache`` (as a VAE of another shape is trained once and
-        kept); ``cache=False`` makes both anew and keeps neither."""
-        encoder = self.selfmodel_encoder
-        if encoder is None or encoder.fitted:
-            return
-        from mirror_imitation.perception.selfmodel import load_or_train, model_report
-
-        images = self.self_images(learner, render_workers, cache)
-        model = load_or_train(images, self.config.selfmodel, cache=cache, log_line=_log.debug)
-        encoder.fit(model)
-        self.selfmodel_report = model_report(model, images.seconds)
-
-    def direct_answer(
-        self, learner: Body | None = None, render_workers: RenderWorkersOrCount = 0
-    ) -> Callable[[np.ndarray], np.ndarray] | None:
-        """With ``--answer direct``, what turns the twin's keys into postures: the self-model's own joints.
-
-        When every key came from the key cache the self-model was never fitted in this run: it is fitted
-        here (its self-images and networks read from their caches) from ``learner``."""
-        encoder = self.selfmodel_encoder
-        if encoder is None or self.config.selfmodel.answer != "direct":
-            return None
-        if not encoder.fitted:
-            if learner is None:
-                raise ValueError("a direct answer needs the learner to fit the self-model from (give learner)")
-            self.fit_selfmodel(learner, render_workers)
-        return encoder.postures_of_keys
 
     def babble(self, learner: Body) -> Iterator[np.ndarray]:
         """The postures ``learner`` takes as it babbles with the config's seed, step, path and goals."""
