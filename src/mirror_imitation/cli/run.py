@@ -27,7 +27,7 @@ class RunOptions:
         default=None,
         metadata=knob(
             "--preset",
-            help="base setting (best and the paper have no focus: they need a clean scene; imitate-self learns its key)",
+            help="base setting (best and paper have no focus: they need a clean scene; before a photo add --focus align:pool=100)",
             choices=sorted(PRESETS),
             unset="paper",
         ),
