@@ -5,8 +5,7 @@
 :mod:`~mirror_imitation.experiment.config.phases`. :data:`SECTIONS` names
 them all; :data:`FIELDS` (flat names) and :data:`LATER_DEFAULTS` (knobs that
 joined after configs were first hashed) are read from their knobs. The
-encoder, pooling, rule and body names are checked against their registries,
-never against a list kept here.
+encoder, pooling, rule and body names are checked against their registries, never against a list kept here.
 """
 
 from __future__ import annotations
