@@ -107,6 +107,7 @@ def _run_under_way(out: Path) -> Callable[[int, str], bool]:
 def test_ctrl_c_during_a_run_with_render_workers_says_how_to_resume(tmp_path: Path) -> None:
     out = tmp_path / "run"
     argv = ["run", "--encoder", "pixels:8", "--t", "500", "--n-test", "2", "--render-workers", "1", "--no-progress"]
+    argv.append("--no-cache")  # a recording left by an earlier run would replay phase 1 before the Ctrl-C arrives
     done = _ctrl_c([*argv, "--out", str(out)], _run_under_way(out))
     assert done.returncode == 130, done.stderr
     assert "Traceback" not in done.stderr and "KeyboardInterrupt" not in done.stderr, done.stderr

@@ -53,8 +53,23 @@ def test_preset_metrics_repeat_bit_for_bit_and_match_the_recorded_ones(  # type:
     assert not problems, "\n".join(problems)
     if case in TWICE:
         again = run_experiment(config, tmp_path / "again", progress=False).metrics()
-        differ = [f"{k} {first[k]!r} vs {again[k]!r}" for k in first if first[k] != again[k] and k not in golden.TIMES]
+        differ = [
+            f"{k} {first[k]!r} vs {again[k]!r}"
+            for k in first
+            if _untimed(first[k]) != _untimed(again[k]) and k not in golden.TIMES
+        ]
         assert not differ, f"{case}: two runs on this machine differ: " + ", ".join(differ)
+
+
+def _untimed(value: object) -> object:
+    """A metric without the times inside it (a self-model's ``selfmodel`` entry holds its ms a frame and seconds)."""
+    if isinstance(value, dict):
+        return {k: v for k, v in value.items() if k not in SELFMODEL_TIMES}
+    return value
+
+
+SELFMODEL_TIMES = ("ms_per_frame", "seconds_training", "seconds_selfimages")
+"""What of a ``selfmodel`` metric is a time, so may differ between two runs."""
 
 
 def test_every_case_run_twice_is_a_recorded_one() -> None:

@@ -13,7 +13,8 @@ import pytest
 from mirror_imitation.apps.study.backends import BACKENDS, LocalBackend, join_error, make_backend
 from mirror_imitation.fileio import CACHE_ENV
 
-STUDY = ["study", "--preset", "best", "--grid", "t=3,6", "--seeds", "0-3", "--workers", "2", "--no-progress"]
+STUDY = ["study", "--preset", "best", "--grid", "t=3,6,9,12", "--seeds", "0-7", "--workers", "2", "--no-progress"]
+"""Enough cells (32) that a quiet machine is still recording when the Ctrl-C comes (8 finished first)."""
 SMALL = ["--set", "encoder=pixels:8", "--set", "n_test=3", "--set", "dataset_n=240", "--set", "step_deg=6"]
 
 
