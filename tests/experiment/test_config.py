@@ -57,6 +57,7 @@ def test_a_flat_version_1_config_still_loads() -> None:
         "twin_scene",
         "focus",
         "twin_body",
+        "eye",
     } | {name for name, (section, _) in FIELDS.items() if section == "selfmodel"}  # a section that joined later
     assert set(FIELDS) == set(old) - {"preset", "package_version"} | later
     assert c.phase1.scene == c.phase2.scene == "clean"  # version 1 knew no scenes

@@ -44,18 +44,24 @@ def build_encoder(config: ExperimentConfig) -> ImageEncoder:
 
 
 def learner_body(config: ExperimentConfig) -> Body:
-    """The learner (of ``body.backend``) at the mirror in ``phase1.scene``; sees itself flipped when ``phase1.mirror``."""
+    """The learner (of ``body.backend``) at the mirror in ``phase1.scene``; sees itself flipped when ``phase1.mirror``,
+    through its eye ``body.eye`` metres to its right (the camera stands where the mirror puts the eye's image)."""
     appearance, scene = look(parse_scene(config.phase1.scene))
-    return make_body(config.body.backend, appearance, Camera(mirror=config.phase1.mirror), scene)
+    camera = Camera(mirror=config.phase1.mirror, offset=(0.0, config.body.eye, 0.0))
+    return make_body(config.body.backend, appearance, camera, scene)
 
 
 def twin_body(config: ExperimentConfig) -> Body:
     """The twin (of ``body.twin_backend``) in ``phase2.scene``, seen through the imitator's camera (with the view
     offset); ``phase2.color`` and ``phase2.background`` win over the scene's when they are not the defaults
-    (:func:`~mirror_imitation.sim.scene.twin_look`)."""
+    (:func:`~mirror_imitation.sim.scene.twin_look`).
+
+    The imitator's eye ``body.eye`` (+: its right) faces the twin, so it sits on the twin's other side (-y of the
+    twin's frame); at the mirror the reflected eye keeps its side (:func:`learner_body`)."""
     p2 = config.phase2
     appearance, scene = twin_look(parse_scene(p2.scene), p2.color, p2.background)
-    return make_body(config.body.twin_backend, appearance, Camera(offset=p2.camera_offset), scene)
+    x, y, z = p2.camera_offset
+    return make_body(config.body.twin_backend, appearance, Camera(offset=(x, y - config.body.eye, z)), scene)
 
 
 def load_codec(config: ExperimentConfig) -> PostureCodec:

@@ -6,6 +6,7 @@ left arm is on -y).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +23,22 @@ def check_offset(offset: tuple[float, float, float], what: str) -> None:
             f"{what} must be within {MAX_OFFSET_M:g} m on each axis, got {tuple(offset)!r}: "
             "the robot would be out of view"
         )
+
+
+MAX_EYE_M = 0.2
+"""The largest sideways shift of the camera (``--eye``) a run takes, metres."""
+
+
+def check_eye(value: object) -> float:
+    """The camera's sideways shift ``body.eye`` as a float within :data:`MAX_EYE_M` metres, or one error line."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"body.eye (--eye) must be a number of metres, got {value!r}")
+    if abs(value) > MAX_EYE_M:
+        raise ValueError(
+            f"body.eye (--eye) must be within {MAX_EYE_M:g} m of the midline, got {value!r}: an iCub eye sits "
+            "0.034 m to a side"
+        )
+    return float(value)
 
 
 @dataclass(frozen=True)

@@ -160,6 +160,14 @@ def selfimages_spec(config: Sectioned) -> dict[str, Any]:
     scene = _scene(p1.scene)
     if scene is not None:
         spec["scene"] = scene
+    return _with_eye(config, spec)
+
+
+def _with_eye(config: Sectioned, spec: dict[str, Any]) -> dict[str, Any]:
+    """``spec`` with the camera's sideways shift ``body.eye`` when it is not 0 (so older recordings keep their
+    names)."""
+    if config.body.eye:
+        spec["eye"] = config.body.eye
     return spec
 
 
@@ -204,7 +212,7 @@ def stream_spec(config: Sectioned) -> dict[str, Any]:
     scene = _scene(p1.scene)
     if scene is not None:
         spec["scene"] = scene
-    return spec
+    return _with_eye(config, spec)
 
 
 def postures_content(path: str) -> str:
@@ -247,7 +255,7 @@ def twin_spec(config: Sectioned) -> dict[str, Any]:
         spec["dataset"] = {"dataset_seed": config.posture.dataset_seed, "dataset_n": config.posture.dataset_n}
     if parse_focus(config.perception.focus).name == "align":
         spec["aligned_to"] = spec_hash(stream_spec(config))
-    return spec
+    return _with_eye(config, spec)
 
 
 def spec_hash(spec: dict[str, Any]) -> str:

@@ -2,7 +2,8 @@
 
 :class:`MemoryConfig`, :class:`PerceptionConfig`, :class:`BodyConfig` and
 :class:`PostureConfig` are here; the phases' sections are in
-:mod:`~mirror_imitation.experiment.config.phases`. :data:`SECTIONS` names
+:mod:`~mirror_imitation.experiment.config.phases`, the self-model's in
+:mod:`~mirror_imitation.experiment.config.selfmodel`. :data:`SECTIONS` names
 them all; :data:`FIELDS` (flat names) and :data:`LATER_DEFAULTS` (knobs that
 joined after configs were first hashed) are read from their knobs. The
 encoder, pooling, rule and body names are checked against their registries, never against a list kept here.
@@ -17,24 +18,19 @@ from typing import Any, Protocol
 from mirror_imitation.core.memory import resolve_scale
 from mirror_imitation.core.rules import RULES
 from mirror_imitation.experiment.config.phases import Phase1Config, Phase2Config
+from mirror_imitation.experiment.config.selfmodel import SelfModelConfig
 from mirror_imitation.knobs import check_knobs, flat_fields, knob, later_defaults
 from mirror_imitation.perception import check_encoder_spec
 from mirror_imitation.perception.focus import canonical_focus
-from mirror_imitation.perception.selfnet import NetSettings
 from mirror_imitation.posture.codec import check_latent_dim
 from mirror_imitation.posture.models import POSTURE_MODELS
 from mirror_imitation.sim import BODIES
+from mirror_imitation.sim.camera import check_eye
 
 CALIBRATIONS = ("none", "frames", "loo")
 """How the robot may pick d for phase 2 itself (``none``: it uses ``d``)."""
 MAX_T = 100_000
 """The most pairs a memory may be asked to collect."""
-MAX_SELF_FRAMES = 50_000
-"""The most self-images a self-model may be trained on (more would not fit a machine's memory at R = 64)."""
-SELF_MS_PER_FRAME = 45.0
-"""About what rendering and focusing one self-image costs (ms, 224 px, one core): for the cost a refusal names."""
-ANSWERS = ("memory", "direct")
-"""How phase 2 answers with a self-model: through the memory of its keys, or with its own predicted joints."""
 
 
 def parse_d(value: object) -> float | str:
@@ -167,6 +163,16 @@ class BodyConfig:
             later=True,
         ),
     )
+    eye: float = field(
+        default=0.0,
+        metadata=knob(
+            "--eye",
+            help="the camera's sideways shift in metres, in both phases (an iCub eye: -0.034 left, 0.034 right)",
+            check=check_eye,
+            metavar="Y",
+            later=True,
+        ),
+    )
 
     def __post_init__(self) -> None:
         check_knobs(self, "body")
@@ -243,112 +249,6 @@ class PostureConfig:
             raise ValueError(
                 "a VAE folder (vae_dir) brings its own latent dimension and arm blocks; drop latent_dim and vae_per_arm"
             )
-
-
-def _frames_cost(n: int, resolution: int) -> str:
-    """What ``n`` self-images cost: the hours of rendering and the gigabytes of images."""
-    hours = n * SELF_MS_PER_FRAME / 3.6e6
-    gigabytes = n * 2 * resolution * resolution * 4 / 1e9
-    return f"about {hours:.1f} hours of rendering and {gigabytes:.1f} GB of images at resolution {resolution}"
-
-
-@dataclass(frozen=True)
-class SelfModelConfig(NetSettings):
-    """The self-model (a key the robot learns, ``--encoder selfmodel:embed|joints``): its self-images and network.
-
-    Before phase 1 the learner babbles ``frames`` frames at the mirror (goals
-    ``goals``, steps ``step_deg`` and seed ``seed``; unset: phase 1's), keeps
-    each arm's focused image half at ``resolution`` x ``resolution`` with the
-    joints it felt, and trains one small network per arm on them (the fields
-    of :class:`~mirror_imitation.perception.selfnet.NetSettings`). ``answer``
-    says how phase 2 answers: through the memory of the network's keys, or
-    with the network's own joints. Every field joined after configs were first
-    hashed, so a config without a self-model keeps its hash.
-    """
-
-    frames: int = field(
-        default=4000,
-        metadata=knob(
-            "--self-frames",
-            name="self_frames",
-            help="self-model: self-images babbled before phase 1 (N, above t)",
-            minimum=1,
-            later=True,
-        ),
-    )
-    resolution: int = field(
-        default=64,
-        metadata=knob(
-            "--self-res",
-            name="self_res",
-            help="self-model: side of each arm's image half (R x R)",
-            minimum=4,
-            maximum=256,
-            later=True,
-        ),
-    )
-    goals: str | None = field(
-        default=None,
-        metadata=knob(
-            "--self-goals",
-            name="self_goals",
-            help="self-model: where its babbling goes: latent, postures or cover",
-            unset="phase 1's --goals",
-            metavar="KIND",
-            later=True,
-        ),
-    )
-    step_deg: float | None = field(
-        default=None,
-        metadata=knob(
-            "--self-step-deg",
-            name="self_step_deg",
-            help="self-model: joint step per self-image",
-            unset="phase 1's --step-deg",
-            positive=True,
-            later=True,
-        ),
-    )
-    seed: int | None = field(
-        default=None,
-        metadata=knob(
-            "--self-seed",
-            name="self_seed",
-            help="self-model: babbling seed of its self-images",
-            unset="phase 1's --seed",
-            minimum=0,
-            later=True,
-        ),
-    )
-    answer: str = field(
-        default="memory",
-        metadata=knob(
-            "--answer",
-            help="with a self-model, phase 2 answers through the memory of its keys or with its own predicted joints",
-            choices=ANSWERS,
-            later=True,
-        ),
-    )
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.frames > MAX_SELF_FRAMES:
-            raise ValueError(
-                f"selfmodel.frames (--self-frames) of {self.frames} self-images would cost "
-                f"{_frames_cost(self.frames, self.resolution)}; give at most {MAX_SELF_FRAMES}"
-            )
-        if self.goals is not None:
-            from mirror_imitation.experiment.goals import GOAL_KINDS
-
-            if self.goals not in GOAL_KINDS:
-                raise ValueError(
-                    f"selfmodel.goals (--self-goals) must be one of {', '.join(GOAL_KINDS)}, got {self.goals!r}"
-                )
-        if self.step_deg is not None:
-            from mirror_imitation.sim.motion import check_step
-
-            object.__setattr__(self, "step_deg", check_step(self.step_deg))
-        self.check_resolution(self.resolution)
 
 
 SECTIONS: dict[str, type] = {
