@@ -18,6 +18,10 @@ LIMIT = WORKERS_PER_CORE * (os.cpu_count() or 1)
         (["bench", "--bodies", "pybullet", "--workers", f"0,{LIMIT + 1}"], "bench --workers"),
         (["bench", "--bodies", "pybullet", "--run-workers", "200000"], "bench --run-workers"),
         (["study", "--grid", "t=3,5", "--set", "encoder=pixels:8", "--workers", "200"], "study --workers"),
+        (
+            ["study", "--grid", "t=3,5", "--set", "encoder=pixels:8", "--backend", "ray", "--workers", "200"],
+            "study --workers",
+        ),
     ],
 )
 def test_too_many_workers_is_one_error_line_naming_the_limit(

@@ -131,6 +131,8 @@ class RayBackend:
     """Ray tasks: on a local instance started here (``address`` None) or on the cluster at ``address``."""
 
     def __init__(self, address: str | None = None, num_cpus: int | None = None) -> None:
+        if address is None and num_cpus is not None:
+            check_workers(num_cpus, "study --workers")  # a local instance runs a worker process per CPU it is given
         try:
             import ray
         except ModuleNotFoundError as err:
