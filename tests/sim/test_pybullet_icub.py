@@ -50,6 +50,15 @@ def test_render_is_deterministic_across_clients(robot: Robot) -> None:
     assert np.any(robot.render() != a), "a different posture must give a different image"
 
 
+def test_the_body_is_loaded_without_collision_shapes_but_with_every_visual(robot: Robot) -> None:
+    """Reading the URDF's collision meshes was three quarters of a body's start, and nothing here collides: a body
+    that loads them again is slow everywhere (every run, render worker and test); the images are the same."""
+    pb, body, cid = robot._pb, robot._body, robot._client
+    links = range(-1, pb.getNumJoints(body, physicsClientId=cid))
+    assert sum(len(pb.getCollisionShapeData(body, link, physicsClientId=cid)) for link in links) == 0
+    assert len(pb.getVisualShapeData(body, physicsClientId=cid)) == 39
+
+
 def test_blue_changes_the_robot_not_the_background() -> None:
     images = {}
     for name in ("red", "blue"):

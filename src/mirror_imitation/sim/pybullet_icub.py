@@ -164,8 +164,13 @@ class PyBulletICub(ClosesItself):
         pb.changeVisualShape(wall, -1, textureUniqueId=image, rgbaColor=[1, 1, 1, 1], physicsClientId=cid)
 
     def _load(self, pb: object, path: Path) -> int:
-        """Load the URDF (a recoloured one was checked whole by :func:`_colored_urdf`)."""
-        flags = self._pb.URDF_MERGE_FIXED_LINKS
+        """Load the URDF (a recoloured one was checked whole by :func:`_colored_urdf`).
+
+        Without its collision shapes: nothing here collides or simulates dynamics (a posture is set, not reached),
+        the renderer draws the visual shapes only, and reading the 41 collision meshes was three quarters of a
+        body's start (the images, masks and link positions are the same to the bit without them).
+        """
+        flags = self._pb.URDF_MERGE_FIXED_LINKS | self._pb.URDF_IGNORE_COLLISION_SHAPES
         try:
             with _quiet_fds():
                 return int(self._pb.loadURDF(str(path), useFixedBase=True, flags=flags, physicsClientId=self._client))
