@@ -1,5 +1,6 @@
 """Scenes: parsing and its errors, the clean scene's pixels, determinism, and where each field changes pixels."""
 
+import functools
 import importlib.util
 from dataclasses import replace
 from pathlib import Path
@@ -20,12 +21,28 @@ SIZE = 64
 GREEN = "#00ff00"
 
 
-def _render(spec: str | Scene, posture: np.ndarray = POSE, *, mirror: bool = False, size: int = SIZE) -> np.ndarray:
+def _render_fresh(
+    spec: str | Scene, posture: np.ndarray = POSE, *, mirror: bool = False, size: int = SIZE
+) -> np.ndarray:
+    """``spec``'s image of ``posture``, rendered by a body made for it."""
     scene = parse_scene(spec) if isinstance(spec, str) else spec
     appearance, scene = look(scene)
     with make_body("pybullet-icub", appearance, Camera(size=size, mirror=mirror), scene) as body:
         body.set_posture(posture)
         return body.render()
+
+
+@functools.cache
+def _rendered(scene: Scene, posture: tuple[float, ...], mirror: bool, size: int) -> np.ndarray:
+    return _render_fresh(scene, np.array(posture), mirror=mirror, size=size)
+
+
+def _render(spec: str | Scene, posture: np.ndarray = POSE, *, mirror: bool = False, size: int = SIZE) -> np.ndarray:
+    """``spec``'s image of ``posture``, rendered once for the module: an image is a pure function of the scene, the
+    posture and the camera (which :func:`test_a_scene_is_deterministic_and_its_randomness_follows_the_posture`
+    checks with bodies of their own), so the tests that compare against the clean scene share its renders."""
+    scene = parse_scene(spec) if isinstance(spec, str) else spec
+    return _rendered(scene, tuple(float(v) for v in posture), mirror, size).copy()
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +128,7 @@ def test_the_clean_scene_is_todays_look() -> None:
 @pytest.mark.parametrize("spec", ["room", "outdoor", "cluttered", "dim", "shaky"])
 def test_a_scene_is_deterministic_and_its_randomness_follows_the_posture(spec: str) -> None:
     first = _render(spec)
-    assert np.array_equal(first, _render(spec))  # another body, the same pixels
+    assert np.array_equal(first, _render_fresh(spec))  # another body, the same pixels
     assert not np.array_equal(first, _render("clean"))
     assert not np.array_equal(_render(spec, OTHER), _render("clean", OTHER))
 
