@@ -119,15 +119,21 @@ def linked_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Callable[..
     real = cache_dir()
 
     def make(name: str, without: Collection[str] = ("recordings",)) -> Path:
-        private = tmp_path / name
-        private.mkdir()
-        for entry in real.iterdir():
-            if entry.name not in without and not entry.name.startswith("."):
-                (private / entry.name).symlink_to(entry, target_is_directory=entry.is_dir())
+        private = link_cache(real, tmp_path / name, without)
         monkeypatch.setenv(CACHE_ENV, str(private))
         return private
 
     return make
+
+
+def link_cache(real: Path, private: Path, without: Collection[str] = ("recordings",)) -> Path:
+    """Make the folder ``private`` and link into it every entry of the cache ``real`` but those named in ``without``
+    (and hidden ones): what :func:`linked_cache` points the cache at, for a module-scoped fixture to use too."""
+    private.mkdir()
+    for entry in real.iterdir() if real.is_dir() else ():
+        if entry.name not in without and not entry.name.startswith("."):
+            (private / entry.name).symlink_to(entry, target_is_directory=entry.is_dir())
+    return private
 
 
 GOLDEN_FILE = Path(__file__).resolve().parent / "data" / "golden_metrics.json"

@@ -7,9 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import link_cache  # type: ignore[import-not-found]
 from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.experiment import keycache, phase1, pipeline
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.fileio import cache_dir
 
 pytestmark = pytest.mark.e2e
 
@@ -28,8 +30,9 @@ def _metrics(config: ExperimentConfig, out: Path, cache: bool) -> dict:
 
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A cache of its own (the dataset is built once for the module)."""
-    return tmp_path_factory.mktemp("cache")
+    """A cache of its own for the recordings, linking everything else from the real one (the dataset, the URDFs):
+    a warm cache's dataset is read, not built again for the module."""
+    return link_cache(cache_dir(), tmp_path_factory.mktemp("cache") / "cache")
 
 
 @pytest.fixture
@@ -73,13 +76,18 @@ def _no_rendering(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_a_repeated_run_renders_nothing_and_gives_the_same_metrics(
-    in_cache: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    in_cache: Path, recorded: tuple[dict, dict[str, bytes]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """The first run with the cache (which records) is :func:`recorded`'s; this test runs without the cache, and
+    replays what that run recorded."""
     config = _config()
     plain = _metrics(config, tmp_path / "plain", cache=False)
     assert not list(keycache.recordings_dir().glob("*.npz")), "an uncached run writes no recording"
-    assert _metrics(config, tmp_path / "first", cache=True) == plain
-    assert keycache.stream_path(config).is_file() and keycache.twin_path(config).is_file()
+    first, made = recorded
+    assert first == plain
+    assert sorted(made) == sorted([keycache.stream_path(config).name, keycache.twin_path(config).name])
+    for name, data in made.items():
+        (keycache.recordings_dir() / name).write_bytes(data)
     with monkeypatch.context() as m:
         _no_rendering(m)
         assert _metrics(config, tmp_path / "second", cache=True) == plain
