@@ -30,6 +30,14 @@ def first_run(small_runs):
     return config, *small_runs(config)
 
 
+@pytest.fixture(scope="module")
+def pixels_run(small_runs):
+    """:func:`first_run`'s config with the pixel encoder: for the tests of resuming, which read and write a run's
+    files the same way whatever encoder made the keys, and run a phase again (a ViT phase costs 10-20 times more)."""
+    config = ExperimentConfig.from_preset("paper", encoder="pixels:8", **SMALL)
+    return config, *small_runs(config)
+
+
 def test_small_run_writes_every_output(first_run) -> None:
     config, out, metrics = first_run
     for name in (
@@ -88,8 +96,8 @@ def test_an_existing_folder_is_never_overwritten(first_run) -> None:
         run_experiment(config, out, progress=False)
 
 
-def test_resume_reuses_phase_1_and_gives_the_same_metrics(first_run, tmp_path, monkeypatch) -> None:
-    config, out, metrics = first_run
+def test_resume_reuses_phase_1_and_gives_the_same_metrics(pixels_run, tmp_path, monkeypatch) -> None:
+    config, out, metrics = pixels_run
     broken = tmp_path / "c"
     shutil.copytree(out, broken)
     for name in ("metrics.json", "fig2_showcase.png"):
@@ -132,9 +140,9 @@ def test_resume_refuses_an_encoder_edited_after_phase_1(first_run, tmp_path, set
 
 
 @pytest.mark.parametrize("damage", ["truncated", "petabytes"])
-def test_resume_runs_phase_1_again_when_its_files_are_damaged(first_run, tmp_path, rewrite_npz, damage) -> None:
+def test_resume_runs_phase_1_again_when_its_files_are_damaged(pixels_run, tmp_path, rewrite_npz, damage) -> None:
     """A crafted header (``petabytes``) was "Unable to allocate 71.1 PiB"; it is damage like any other."""
-    config, out, metrics = first_run
+    config, out, metrics = pixels_run
     broken = tmp_path / "d"
     shutil.copytree(out, broken)
     (broken / "metrics.json").unlink()
@@ -151,7 +159,7 @@ def test_ctrl_c_says_how_to_resume(tmp_path, monkeypatch) -> None:
         raise KeyboardInterrupt
 
     monkeypatch.setattr(Pipeline, "phase1", interrupted)
-    config = ExperimentConfig.from_preset("paper", encoder="pixels:8", **SMALL)
+    config = ExperimentConfig.from_preset("paper", encoder="pixels:8", **SMALL)  # pixels_run's
     with pytest.raises(RunInterrupted, match=r"--resume .*f"):
         run_experiment(config, tmp_path / "f", progress=False)
     assert (tmp_path / "f" / "config.json").is_file()
