@@ -146,7 +146,8 @@ def _live(
     from mirror_imitation.apps.live.app import run_live
     from mirror_imitation.experiment.pipeline import load_codec
 
-    report = run_live(config, replace(live, memory=str(memory)), out, announce=log.info)
+    own = str(memory.parent) if config.uses_selfmodel else None  # the self-model the batch run kept in its folder
+    report = run_live(config, replace(live, memory=str(memory), self_model=own), out, announce=log.info)
     outcome = report.outcome
     if outcome.status == "interrupted":  # Ctrl-C or SIGTERM: the command's interruption (exit 130 or 143)
         raise report.interrupt or KeyboardInterrupt()

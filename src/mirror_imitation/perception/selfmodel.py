@@ -36,6 +36,7 @@ from mirror_imitation import __version__, fileio
 from mirror_imitation.perception.halves import HalvesEncoder
 from mirror_imitation.perception.images import as_image_batch, resize_images
 from mirror_imitation.perception.selfnet import (
+    ARM_DOF,
     ARM_LO,
     ARM_MOVING,
     ARM_SPAN,
@@ -242,23 +243,64 @@ def model_dir(checksum: str, settings: NetSettings, resolution: int) -> Path:
     return fileio.cache_dir() / "selfmodel" / model_key(checksum, settings, resolution)
 
 
+def read_model(folder: Path, *, check: bool = False) -> SelfModel:
+    """The self-model in ``folder``, whole: each graph matches its SHA-256 in ``model.json``; with ``check`` both
+    graphs also load in onnxruntime and give the shapes ``model.json`` declares.
+
+    Raises:
+        FileNotFoundError: ``folder`` holds no ``model.json``.
+        ValueError: a file is missing, truncated or edited (one line that names it).
+    """
+    meta_path = folder / MODEL_FILE
+    if not meta_path.is_file():
+        raise FileNotFoundError(f"{folder} holds no self-model (no {MODEL_FILE})")
+    try:
+        meta = fileio.read_json(meta_path)
+        resolution, embed, sums = int(meta["resolution"]), int(meta["embed"]), list(meta["sha256"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"{meta_path} is not a self-model's description ({err})") from None
+    graphs = []
+    for name, expected in zip(ARM_FILES, [*sums, None, None], strict=False):
+        path = folder / name
+        try:
+            graph = path.read_bytes()
+        except OSError as err:
+            raise ValueError(f"{path} cannot be read ({err.strerror or err})") from None
+        if hashlib.sha256(graph).hexdigest() != expected:
+            raise ValueError(f"{path} does not match its SHA-256 in {MODEL_FILE}: it was truncated or edited")
+        graphs.append(graph)
+    model = SelfModel((graphs[0], graphs[1]), resolution, embed, meta)
+    if check:
+        _check_graphs(folder, model)
+    return model
+
+
+def _check_graphs(folder: Path, model: SelfModel) -> None:
+    """Refuse a model whose graphs do not load or do not give (1, embed) and (1, 5) for one R x R image."""
+    image = np.zeros((1, model.resolution, model.resolution, 3), dtype=np.uint8)
+    for graph, name in zip(model.graphs, ARM_FILES, strict=True):
+        try:
+            embedding, joints = session(graph, RUN_THREADS).run(["embedding", "joints"], {"images": image})
+        except Exception as err:  # noqa: BLE001 - onnxruntime raises its own exception types
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise ValueError(f"{folder / name} does not run as a self-model's graph ({first[:200]})") from None
+        if np.shape(embedding) != (1, model.embed) or np.shape(joints) != (1, ARM_DOF):
+            raise ValueError(
+                f"{folder / name} gives an embedding of shape {np.shape(embedding)} and joints of shape "
+                f"{np.shape(joints)}; {MODEL_FILE} declares (1, {model.embed}) and (1, {ARM_DOF})"
+            )
+
+
 def load_model(folder: Path) -> SelfModel | None:
     """The self-model in ``folder`` if it is whole (each graph matches its checksum), else ``None`` (a warning
     when something is there but damaged)."""
-    meta_path = folder / MODEL_FILE
-    if not meta_path.is_file():
-        return None
     try:
-        meta = fileio.read_json(meta_path)
-        graphs = tuple((folder / name).read_bytes() for name in ARM_FILES)
-        sums = [hashlib.sha256(g).hexdigest() for g in graphs]
-        if sums != meta["sha256"]:
-            raise ValueError("a graph does not match its checksum")
-        model = SelfModel(graphs, int(meta["resolution"]), int(meta["embed"]), meta)  # type: ignore[arg-type]
-    except (OSError, ValueError, KeyError, TypeError) as err:
+        return read_model(folder)
+    except FileNotFoundError:
+        return None
+    except ValueError as err:
         log.warning("the self-model %s is damaged (%s); training it again", folder, err)
         return None
-    return model
 
 
 def save_model(folder: Path, model: SelfModel) -> None:

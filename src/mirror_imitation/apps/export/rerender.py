@@ -84,9 +84,9 @@ def check_frames(record: RunRecord) -> list[str]:
     from mirror_imitation.experiment.parts import build_encoder
 
     if config.uses_selfmodel:
-        from mirror_imitation.experiment.selfimages import cached_selfmodel
+        from mirror_imitation.apps.run.selfmodel import run_encoder
 
-        encoder = cached_selfmodel(config)  # a self-model is checked only when it is in the cache
+        encoder = run_encoder(record.folder, config)  # the run's copy of its self-model, else the cache's
         if encoder is None:
             return []
     else:

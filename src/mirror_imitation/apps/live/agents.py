@@ -111,6 +111,8 @@ class AssociationAgent(Agent):
     are stale, and a goal written for each would be replaced before the body
     read it (one value per topic per step), so it is the same goal.
     It keeps a small thumbnail of each kept frame (:attr:`thumbnails`, in memory order) for the dashboard.
+    ``direct`` (keys -> postures; a self-model's own joints, ``--answer direct``) answers each finite
+    phase-2 key instead of the memory, as the batch run's direct answer does.
     """
 
     name = "association"
@@ -118,11 +120,18 @@ class AssociationAgent(Agent):
     writes = frozenset({LEARNER.goal, ANSWER, PAIRS, PHASE1_EVENT, PHASE1_SEEN, PHASE})
 
     def __init__(
-        self, step: Phase1Step, codec: PostureCodec, max_frames: int, cost: float, frame_step_deg: float = 0.0
+        self,
+        step: Phase1Step,
+        codec: PostureCodec,
+        max_frames: int,
+        cost: float,
+        frame_step_deg: float = 0.0,
+        direct: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         if not frame_step_deg >= 0:
             raise ValueError(f"the step between offered frames is >= 0 degrees, got {frame_step_deg!r}")
         self.phase1 = step
+        self.direct = direct
         self.frame_step_deg = float(frame_step_deg)
         self.last_offered: np.ndarray | None = None
         self.skipped = 0
@@ -152,11 +161,13 @@ class AssociationAgent(Agent):
             return self._learn(percept.batch())
         if percept.frame.source == MIRROR_FRAME:
             return None
-        answer, _ = finite_answers(self.phase1.memory, percept.key)  # a key that is not finite: the mean posture
+        answer, bad = finite_answers(self.phase1.memory, percept.key)  # a key that is not finite: the mean posture
         self.last_key = np.asarray(percept.key)
-        goal = Goal.to(
-            self.codec.decode(answer), latent=answer, frame_time=percept.frame.time, frame_index=percept.frame.index
-        )
+        posture = self.codec.decode(answer)
+        if self.direct is not None and not bool(bad):
+            posture = as_posture(self.direct(np.asarray(percept.key, dtype=np.float64)[None])[0])
+            answer = self.codec.encode(posture)
+        goal = Goal.to(posture, latent=answer, frame_time=percept.frame.time, frame_index=percept.frame.index)
         return {LEARNER.goal: goal, ANSWER: answer}
 
     def step_cost(self) -> float:

@@ -42,6 +42,7 @@ from mirror_imitation.apps.run.folder import (
     check_new_out,
     locked,
 )
+from mirror_imitation.apps.run.selfmodel import FoundModel, find_selfmodel
 from mirror_imitation.children import Terminated
 from mirror_imitation.core.joints import nmae_per_posture
 from mirror_imitation.experiment.config import ExperimentConfig
@@ -81,6 +82,32 @@ def _with_memory_settings(config: ExperimentConfig, pipe: Pipeline, live: LiveCo
     return replace(pipe, config=changed), memory
 
 
+def _selfmodel(config: ExperimentConfig, live: LiveConfig) -> FoundModel | None:
+    """The self-model a self-model key reads (a batch run's; the live mode trains none), or ``None`` for a
+    frozen key; ``--self-model`` without a self-model key is refused."""
+    if not config.uses_selfmodel:
+        if live.self_model is not None:
+            raise ValueError(
+                f"--self-model names the self-model of a learned key, but this run's key is "
+                f"{config.perception.encoder}: give --encoder selfmodel:embed (or --preset imitate-self) too"
+            )
+        return None
+    return find_selfmodel(config, live.self_model)
+
+
+def fit_selfmodel(pipe: Pipeline, found: FoundModel) -> None:
+    """Fit the pipeline's self-model key with a batch run's model (``found``), and say so in the log."""
+    from mirror_imitation.perception.selfmodel import model_report
+
+    encoder = pipe.selfmodel_encoder
+    if encoder is None:
+        raise ValueError(f"the key {pipe.config.perception.encoder} is not a self-model's; it takes no model")
+    encoder.fit(found.model)
+    pipe.selfmodel_report = {**model_report(found.model), "source": found.source}
+    answer = "its own joints answer" if pipe.config.selfmodel.answer == "direct" else "the memory of its keys answers"
+    log.info("the self-model %s from %s (%s)", found.model.identity, found.source, answer)
+
+
 def run_live(
     config: ExperimentConfig,
     live: LiveConfig,
@@ -109,17 +136,16 @@ def run_live(
             f"the focus {config.perception.focus!r} needs the renderer's masks, which live frames do not carry; "
             "use motion, align or saliency"
         )
-    if config.uses_selfmodel:
-        raise ValueError(
-            f"the live mode cannot fit a self-model yet ({config.perception.encoder}); use a frozen key such as "
-            "pixels:48 (--preset imitate), or a batch run (mirror-imitation run) for a self-model"
-        )
+    found = _selfmodel(config, live)
     out = check_new_out(out, "live")
     if serve is not None:
         from mirror_imitation.apps.live.server import require_server
 
         require_server()
-    pipe, memory = _with_memory_settings(config, build(config), live)
+    pipe = build(config)
+    if found is not None:
+        fit_selfmodel(pipe, found)
+    pipe, memory = _with_memory_settings(config, pipe, live)
     frames = None
     if source is not None and source.kind != "twin":
         from mirror_imitation.apps.live.sources import FrameSource
@@ -203,7 +229,9 @@ def _record(path: Path, session: LiveSession, outcome: LiveOutcome) -> Path | No
         learner=session.learner,
         twin=None if session.twin is None else session.twin.body,
         record=outcome.record,
-        shown=shown_of(outcome.sets, outcome.imitations, outcome.memory),
+        shown=shown_of(
+            outcome.sets, outcome.imitations, outcome.memory if session.association.direct is None else None
+        ),
         trace=Trace(outcome.trace_t, outcome.trace_target, outcome.trace_imitator),
         application="mirror-imitation-live",
     )
@@ -269,6 +297,8 @@ def write_results(out: Path, pipe: Pipeline, outcome: LiveOutcome) -> dict[str, 
         )
     result = score(pipe, outcome)
     metrics: dict[str, Any] = result.metrics() if result is not None else {"pairs": len(outcome.memory)}
+    if pipe.selfmodel_report is not None:
+        metrics["selfmodel"] = pipe.selfmodel_report
     metrics["live"] = outcome.live_metrics()
     metrics[PROVENANCE_KEY] = run_provenance(pipe.config.body.backend, pipe.encoder, pipe.codec)
     fileio.write_json(out / METRICS_FILE, metrics)

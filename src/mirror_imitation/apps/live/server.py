@@ -68,7 +68,7 @@ from mirror_imitation.apps.live.topics import (
     TWIN_FRAME,
     USER_TWIN,
 )
-from mirror_imitation.apps.live.why import explain
+from mirror_imitation.apps.live.why import answered_directly, explain
 from mirror_imitation.core.joints import JOINT_NAMES, MOVING_DOF, PAPER_RANGES_DEG, REST_POSTURE
 from mirror_imitation.sim import BODIES
 from mirror_imitation.sim.backdrop import PHOTOS
@@ -182,6 +182,9 @@ class Dashboard:
                 self._pair_postures = np.asarray(session.pipe.codec.decode(memory.values)).reshape(len(memory), -1)
             postures = self._pair_postures
         blocks = explain(memory, entry.value.key, postures)
+        direct = session.association.direct
+        if direct is not None:
+            blocks = [answered_directly(direct, entry.value.key), *blocks]
         thumbs = session.association.thumbnails
         for block in blocks:
             for pair in block["pairs"]:  # type: ignore[union-attr]

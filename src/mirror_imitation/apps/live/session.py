@@ -76,6 +76,12 @@ class LiveSession:
         display: bool = False,
         source: FrameSource | None = None,
     ) -> None:
+        selfmodel = pipe.selfmodel_encoder
+        if selfmodel is not None and not selfmodel.fitted:
+            raise ValueError(
+                "the live mode does not train a self-model: fit the pipeline's with a batch run's "
+                "(mirror_imitation.apps.live.app.fit_selfmodel) before the session is made"
+            )
         self.pipe, self.live, self.source = pipe, live, source
         self.clock: Callable[[], float] = WallClock() if live.clock == "wall" else SimClock()
         self.board = Blackboard(self.clock)
@@ -95,6 +101,7 @@ class LiveSession:
             p1.max_frames,
             live.association_s,
             frame_step_deg=live.frame_step(p1.step_deg),
+            direct=pipe.direct_answer(),
         )
         self.driver = TwinDriver(
             self._shows(),
@@ -150,6 +157,11 @@ class LiveSession:
         self.status = "running"
         self.interrupt: KeyboardInterrupt | None = None
         """What stopped the run if it was interrupted (a ``Terminated`` for SIGTERM)."""
+
+    def add_agent(self, agent: Agent) -> None:
+        """Add an agent (before :meth:`run`): a scripted user, a probe."""
+        self.agents.append(agent)
+        self.runner = self._runner()
 
     def _fitted_focus(self, frame: str) -> FittedFocus | None:
         """The focus of a simulated camera, fitted from a warm-up as the batch run fits it: the mirror's from the

@@ -44,9 +44,10 @@ class LiveConfig:
     holds the GIL while it renders. The simulated seconds of each agent's
     step (measured on this machine, 2 shared cores) have no option:
     ``camera_s`` (a render), ``perception_s`` (an encoding; None: 0.1 s for a
-    ViT, 0.005 s for pixels; a batch: :meth:`perception_cost`),
+    ViT, 0.01 s for a self-model, 0.005 s for pixels; a batch: :meth:`perception_cost`),
     ``association_s``, ``babbling_s``, ``body_period_s`` (the control tick)
     and ``driver_period_s`` (how often the imitation is sampled).
+    ``self_model``: the batch run (or model folder) whose self-model a self-model key reads.
     ``perception_batch`` N > 1: in phase 1 perception encodes the mirror's
     newest frame and up to N - 1 unseen ones in one call (:mod:`.frames`;
     phase 2 wants only the newest). ``frame_step_deg``: phase 1 offers a
@@ -79,6 +80,16 @@ class LiveConfig:
     memory: str | None = field(
         default=None,
         metadata=knob("--memory", help="skip phase 1: start phase 2 from this saved memory.npz", unset="phase 1 runs"),
+    )
+    self_model: str | None = field(
+        default=None,
+        metadata=knob(
+            "--self-model",
+            help="with a self-model key (--preset imitate-self): the self-model a batch run trained, named by the "
+            "run's folder or the model's folder (selfmodel/ in the run folder)",
+            unset="the config's own from the model cache",
+            metavar="DIR",
+        ),
     )
     perception_batch: int = field(
         default=1,
@@ -159,14 +170,21 @@ class LiveConfig:
 
     def perception_cost(self, encoder: ImageEncoder) -> BatchCost:
         """Simulated seconds of n images in one call (:func:`~.frames.batch_cost`; one: ``perception_s``)."""
-        pixels = encoder.name.startswith("pixels")
         from mirror_imitation.apps.live.vision import batch_cost
 
-        return batch_cost(encoder, self.perception_s or (0.005 if pixels else 0.1))
+        return batch_cost(encoder, self.perception_s or _encoding_s(encoder.name))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready data."""
         return asdict(self)
+
+
+def _encoding_s(name: str) -> float:
+    """The simulated seconds of one encoding by the encoder ``name``: pixels 5 ms, a self-model (both arms, the
+    halves cut and resized) 10 ms, a ViT 100 ms (measured on 2 shared cores)."""
+    if name.startswith("pixels"):
+        return 0.005
+    return 0.01 if name.startswith("selfmodel") else 0.1
 
 
 @dataclass(frozen=True)

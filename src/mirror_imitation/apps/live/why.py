@@ -8,12 +8,17 @@ the posture decoded from their value, and the entropy of the weights (the
 uniform entropy log n beside it: near it, the query drew on everything).
 :func:`thumbnail` makes the small picture of a kept frame that phase 1
 keeps for this (saved as ``thumbnails.npz`` beside ``memory.npz``).
+With ``--answer direct`` the memory does not answer: the self-model's own
+joints do. :func:`answered_directly` is then the first block, which says so
+and gives the joints the network read; the memory's blocks after it are what
+the memory would have drawn on, not the answer.
 """
 
 from __future__ import annotations
 
 import logging
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -109,3 +114,22 @@ def explain(memory: AssociativeMemory, key: np.ndarray, postures: np.ndarray, to
             }
         )
     return out
+
+
+DIRECT_LABEL = "the self-model's own joints answered (--answer direct), not the memory"
+
+
+def answered_directly(direct: Callable[[np.ndarray], np.ndarray], key: np.ndarray) -> dict[str, object]:
+    """The why-block of a direct answer: its ``label``, ``direct`` True, no ``pairs``, and ``degrees``: the
+    moving joints the self-model read from ``key`` (a key that is not finite is answered by the memory: the
+    block says that instead)."""
+    q = np.asarray(key, dtype=np.float64)
+    if not np.isfinite(q).all():
+        return {
+            "label": "the key is not finite: the memory's mean stored posture answered",
+            "direct": False,
+            "pairs": [],
+        }
+    posture = np.asarray(direct(q[None]), dtype=np.float64)[0]
+    degrees = {JOINT_NAMES[j]: round(float(posture[j]), 1) for j in MOVING_DOF}
+    return {"label": DIRECT_LABEL, "direct": True, "pairs": [], "degrees": degrees}

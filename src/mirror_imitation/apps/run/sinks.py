@@ -116,7 +116,9 @@ class RunFolder(RunSink):
         self, result: RunResult, memory: AssociativeMemory, record: Phase1Record, imitations: dict[str, Imitation]
     ) -> None:
         """Write ``phase2.npz``: per test set what the twin showed (``<key>.shown``, ``.target``, ``.raw``) and
-        what the imitator did (``.taken``, ``.answers``); ``sets`` in order, ``main``."""
+        what the imitator did (``.taken``, ``.answers``); ``sets`` in order, ``main``. A run keyed by a
+        self-model keeps a copy of it (``selfmodel/``, :mod:`~mirror_imitation.apps.run.selfmodel`)."""
+        self._keep_selfmodel()
         sets = self.pipe.test_sets
         arrays: dict[str, np.ndarray] = {"sets": np.array(list(sets)), "main": np.array(sets.main)}
         for key, ts in sets.items():
@@ -125,6 +127,25 @@ class RunFolder(RunSink):
             if ts.raw is not None:
                 arrays[f"{key}.raw"] = ts.raw
         fileio.write_npz(self.out / PHASE2_FILE, **arrays)
+
+    def _keep_selfmodel(self) -> None:
+        """Copy the run's self-model into the folder: the fitted one, or (every key came from the key cache, so
+        nothing fitted it) the config's from the model cache; a warning if there is none to copy."""
+        encoder = self.pipe.selfmodel_encoder
+        if encoder is None:
+            return
+        model = encoder.model
+        if model is None:
+            from mirror_imitation.experiment.selfimages import cached_selfmodel
+
+            cached = cached_selfmodel(self.pipe.config)
+            model = None if cached is None else cached.model
+        if model is None:
+            log.warning("the run's self-model is not in the cache any more; %s keeps no copy of it", self.out)
+            return
+        from mirror_imitation.apps.run.selfmodel import keep_in_run
+
+        keep_in_run(self.out, model, self.pipe.config)
 
 
 class Metrics(RunSink):
@@ -209,6 +230,7 @@ class RerunLog(RunSink):
         """Write the log."""
         from mirror_imitation.apps.run.rerun_log import shown_of, write_rerun_log
 
-        shown = shown_of(self.pipe.test_sets, imitations, memory)
+        why = memory if self.pipe.config.selfmodel.answer == "memory" else None  # a direct answer has no weights
+        shown = shown_of(self.pipe.test_sets, imitations, why)
         if write_rerun_log(self.path, learner=self.learner, twin=self.twin, record=record, shown=shown) is not None:
             log.info("Rerun recording: %s (open it with: rerun %s)", self.path, self.path)

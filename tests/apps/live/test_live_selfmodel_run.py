@@ -1,0 +1,64 @@
+"""The smallest real self-model run, then the live mode on the model its folder keeps (simulated clock)."""
+
+import importlib.util
+import json
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mirror_imitation.apps.run.batch import run_experiment
+from mirror_imitation.apps.run.selfmodel import RUN_MODEL_DIR
+from mirror_imitation.cli import main
+from mirror_imitation.experiment.config import ExperimentConfig
+
+pytest.importorskip("torch")
+if importlib.util.find_spec("mujoco") is None:  # not importorskip: MuJoCo must be imported after MUJOCO_GL is set
+    pytest.skip("the self-model's e2e run uses the MuJoCo body (extra mujoco)", allow_module_level=True)
+
+SMALL = dict(
+    body="mujoco-icub",
+    encoder="selfmodel:embed",
+    answer="direct",
+    t=5,
+    n_test=2,
+    dataset_n=240,
+    focus="align:warmup=4",
+    self_frames=12,
+    self_res=16,
+    self_epochs=2,
+    self_width=4,
+    self_depth=2,
+    self_embed=8,
+)
+
+
+@pytest.mark.e2e
+def test_live_answers_with_the_self_model_a_batch_run_kept_in_its_folder(
+    linked_cache: Callable[..., Path], tmp_path: Path
+) -> None:
+    cache = linked_cache("cache", without=("recordings", "selfmodel"))
+    run_experiment(ExperimentConfig.from_preset("imitate", **SMALL), tmp_path / "run", progress=False)
+    copy = tmp_path / "run" / RUN_MODEL_DIR
+    trained = json.loads((copy / "model.json").read_text())
+    assert sorted(p.name for p in copy.iterdir()) == ["left.onnx", "model.json", "right.onnx"]
+    shutil.rmtree(cache / "selfmodel")  # the run folder alone carries the model
+    out = tmp_path / "live"
+    live = [
+        "live",
+        "--config",
+        str(tmp_path / "run" / "config.json"),
+        "--clock",
+        "sim",
+        "--no-showcase",
+        "--hold",
+        "0.5",
+    ]
+    assert main([*live, "--duration", "30", "--self-model", str(tmp_path / "run"), "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["selfmodel"]["source"] == str(copy) and metrics["pairs"] == 5
+    assert metrics["selfmodel"]["train_nmae_percent"] == trained["train_nmae_percent"]
+    assert metrics["n_postures"] == 2 and np.isfinite(metrics["nmae_raw_percent"])
+    assert json.loads((out / "live.json").read_text())["self_model"] == str(tmp_path / "run")
