@@ -39,3 +39,4 @@ def test_the_imitator_follows_an_elbow_dragged_on_the_page(tmp_path) -> None:
         session.close()
     assert followed.twin == pytest.approx(list(ELBOWS))
     assert bool(np.all(np.diff(followed.imitator) > 0)) or followed.slope > 0.5, followed
+    assert followed.why == "right arm"  # the why-panel: the memory answered, arm by arm

@@ -1,4 +1,4 @@
-"""The smallest real self-model run, then the live mode on the model its folder keeps (simulated clock)."""
+"""The smallest real self-model run, then the live mode on the model its folder keeps (simulated clock), and the\ndashboard's why-panel of its direct answer."""
 
 import importlib.util
 import json
@@ -9,10 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mirror_imitation.apps.live.app import fit_selfmodel
+from mirror_imitation.apps.live.drag import drag
+from mirror_imitation.apps.live.session import LiveConfig, LiveSession, load_memory
+from mirror_imitation.apps.live.why import DIRECT_LABEL
 from mirror_imitation.apps.run.batch import run_experiment
-from mirror_imitation.apps.run.selfmodel import RUN_MODEL_DIR
+from mirror_imitation.apps.run.selfmodel import RUN_MODEL_DIR, find_selfmodel
 from mirror_imitation.cli import main
 from mirror_imitation.experiment.config import ExperimentConfig
+from mirror_imitation.experiment.pipeline import build
 
 pytest.importorskip("torch")
 if importlib.util.find_spec("mujoco") is None:  # not importorskip: MuJoCo must be imported after MUJOCO_GL is set
@@ -62,3 +67,15 @@ def test_live_answers_with_the_self_model_a_batch_run_kept_in_its_folder(
     assert metrics["selfmodel"]["train_nmae_percent"] == trained["train_nmae_percent"]
     assert metrics["n_postures"] == 2 and np.isfinite(metrics["nmae_raw_percent"])
     assert json.loads((out / "live.json").read_text())["self_model"] == str(tmp_path / "run")
+    # the dashboard's why-panel of a direct answer says the network answered (a drag on the page, 2 values)
+    config = ExperimentConfig.from_dict(json.loads((tmp_path / "run" / "config.json").read_text()))
+    pipe = build(config)
+    fit_selfmodel(pipe, find_selfmodel(config, tmp_path / "run"))
+    memory = tmp_path / "run" / "memory.npz"
+    settings = LiveConfig(clock="sim", showcase=False, memory=str(memory), duration=3.5, joint_speed=90.0)
+    session = LiveSession(pipe, settings, load_memory(memory, pipe), display=True)
+    try:
+        followed = drag(session, "r_elbow", [30.0, 90.0], 1.0)
+    finally:
+        session.close()
+    assert followed.twin == [30.0, 90.0] and followed.why == DIRECT_LABEL

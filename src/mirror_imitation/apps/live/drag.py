@@ -83,12 +83,14 @@ class DragUser(Agent):
 
 @dataclass(frozen=True)
 class Followed:
-    """What a drag measured: the twin's joint and the imitator's at the end of each value, the slope and r."""
+    """What a drag measured: the twin's joint and the imitator's at the end of each value, the slope and r, and
+    the first line of the dashboard's why-panel at the end (what answered the last twin frame)."""
 
     twin: list[float]
     imitator: list[float]
     slope: float
     r: float | None
+    why: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready data."""
@@ -97,6 +99,7 @@ class Followed:
             "imitator": [round(v, 2) for v in self.imitator],
             "slope": round(self.slope, 3),
             "r": None if self.r is None else round(self.r, 3),
+            "why": self.why,
         }
 
 
@@ -111,7 +114,8 @@ def drag(session: LiveSession, joint: str, values: Sequence[float], each_s: floa
     from mirror_imitation.experiment.tracking import line_fit
 
     follower = matching_joint(joint, session.pipe.config.phase1.mirror)
-    user = DragUser(Dashboard(session), joint, values, each_s, follower)
+    dashboard = Dashboard(session)
+    user = DragUser(dashboard, joint, values, each_s, follower)
     if session.live.duration < user.duration_s:
         raise ValueError(
             f"dragging {joint} through {len(user.values)} values of {each_s} s needs a live --duration of at least "
@@ -127,4 +131,5 @@ def drag(session: LiveSession, joint: str, values: Sequence[float], each_s: floa
     twin = [user.samples[k][0] for k in range(len(user.values))]
     imitator = [user.samples[k][1] for k in range(len(user.values))]
     slope, r = line_fit(np.array(twin), np.array(imitator))
-    return Followed(twin, imitator, slope, r)
+    why = dashboard.why()
+    return Followed(twin, imitator, slope, r, None if why is None or not why[1] else str(why[1][0]["label"]))
