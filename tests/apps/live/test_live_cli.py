@@ -34,7 +34,10 @@ def _error(capsys) -> str:
         (["--source", "radio"], "--source"),
         (["--serve", "--port", "70000"], "--port must be in 0..65535"),
         (["--focus", "oracle"], "needs the renderer's masks, which live frames do not carry"),
-        (["--encoder", "selfmodel:embed", "--per-arm", "--posture-model", "identity"], "cannot fit a self-model yet"),
+        (
+            ["--encoder", "selfmodel:embed", "--per-arm", "--posture-model", "identity"],
+            "the live mode does not train a self-model",
+        ),
         (["--perception-batch", "0"], "live.perception_batch (--perception-batch) must be >= 1, got 0"),
         (["--perception-batch", "-1"], "must be >= 1, got -1"),
         (["--perception-batch", "1000000000"], "live.perception_batch (--perception-batch) must be <= 64"),
