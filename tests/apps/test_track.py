@@ -57,3 +57,26 @@ def test_a_tiny_sweep_is_tracked_in_both_paths_with_the_same_answers(tmp_path, c
     assert live["answered_vs_batch_max_deg"] == 0.0
     assert live["answered"] == batch["joints"]
     assert live["status"] == "done"
+
+
+def test_the_live_sweep_of_a_self_model_reads_the_model_its_batch_run_kept(tmp_path, monkeypatch) -> None:
+    """The live mode refused a self-model key, so ``track`` of ``imitate-self`` ran only with ``--no-live``;
+    its live path now names the batch run's folder, which keeps the model (``live --self-model``)."""
+    from mirror_imitation.apps import track
+    from mirror_imitation.apps.live import app
+    from mirror_imitation.apps.live.settings import LiveConfig
+    from mirror_imitation.experiment.config import ExperimentConfig
+    from mirror_imitation.experiment.tracking import sweep
+
+    seen = {}
+
+    def fake_run_live(config, live, out, **kwargs):
+        seen["live"] = live
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(app, "run_live", fake_run_live)
+    config = ExperimentConfig.from_preset("imitate-self")
+    memory = tmp_path / "batch" / "memory.npz"
+    with pytest.raises(RuntimeError, match="stop here"):
+        track._live(config, LiveConfig(clock="sim"), tmp_path / "live", sweep(2), memory, {})
+    assert seen["live"].self_model == str(tmp_path / "batch") and seen["live"].memory == str(memory)
