@@ -33,6 +33,7 @@ from mirror_imitation.perception.selfnet import (
     feature_side,
     scaled_joints,
 )
+from mirror_imitation.torchload import require_torch as load_torch
 
 THREADS = 2
 """Training threads (fixed, so a model is the same on every run of one machine)."""
@@ -45,15 +46,12 @@ class SelfModelDiverged(ValueError):
 
 
 def require_torch() -> Any:
-    """torch, or one error line that says which extra to install."""
-    try:
-        import torch
-    except ModuleNotFoundError as err:
-        raise ModuleNotFoundError(
-            'training the self-model needs PyTorch: pip install -e ".[train]" (torch==2.13.0); '
-            "a self-model already in the cache runs without it"
-        ) from err
-    return torch
+    """torch (its threads waiting passively: :mod:`mirror_imitation.torchload`), or one error line that says which
+    extra to install."""
+    return load_torch(
+        'training the self-model needs PyTorch: pip install -e ".[train]" (torch==2.13.0); '
+        "a self-model already in the cache runs without it"
+    )
 
 
 @dataclass

@@ -37,6 +37,7 @@ from mirror_imitation.posture.codec import (
     check_latent_dim,
     choose_showcase,
 )
+from mirror_imitation.torchload import require_torch
 
 ANGLE_SCALE = 180.0
 MAX_HIDDEN = 4096
@@ -123,13 +124,7 @@ def default_hidden(latent_dim: int, per_arm: bool) -> int:
 
 
 def _require_torch() -> Any:
-    try:
-        import torch
-    except ModuleNotFoundError as err:
-        raise ModuleNotFoundError(
-            "training the VAE needs PyTorch: pip install 'mirror-imitation[train]' (torch==2.13.0)"
-        ) from err
-    return torch
+    return require_torch("training the VAE needs PyTorch: pip install 'mirror-imitation[train]' (torch==2.13.0)")
 
 
 def build_model(hidden: int = 6, latent_dim: int = 2, per_arm: bool = False) -> Any:
