@@ -6,17 +6,19 @@ import shutil
 import numpy as np
 import pytest
 
+from conftest import small_run_group  # type: ignore[import-not-found]
 from mirror_imitation.apps.run.batch import RunInterrupted, run_experiment
 from mirror_imitation.core.joints import JOINT_NAMES, RANGE_SPAN_DEG
 from mirror_imitation.core.memory import AssociativeMemory
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import Pipeline
 
-pytestmark = pytest.mark.e2e
+pytestmark = [pytest.mark.e2e, small_run_group("paper")]
+"""In the golden ``paper`` case's group, so that :func:`first_run` is made once with the golden test's and the
+render-worker test's (they run on one worker)."""
 
 SMALL = dict(t=5, n_test=3, dataset_n=240, max_frames=300, step_deg=6.0)
-"""The golden ``paper`` case's settings: :func:`first_run` is that case's run (shared with the golden test when
-both run on one worker)."""
+"""The golden ``paper`` case's settings: :func:`first_run` is that case's run."""
 TIMING = ("seconds_phase1", "seconds_phase2")
 
 

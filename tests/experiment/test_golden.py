@@ -35,7 +35,7 @@ TWICE = ("best", "best-present-test", "paper-nomirror-validation", "imitate-self
 """The cases run twice, one a code path: pixels with the cosine rule (the ViT and the dot rule are ``paper``'s,
 repeated in tests/apps/test_run.py), the test postures shown in phase 1, no mirror on the validation split, and
 the self-model's key (a trained network, MuJoCo, the pooled align focus)."""
-SHARED = ("paper", "best")
+SHARED = ("paper", "best", "best-vit")
 """The cases whose run other tests read too (tests/apps/test_run.py, the render-worker and study replay tests)."""
 
 

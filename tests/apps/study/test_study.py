@@ -49,8 +49,8 @@ def _toy(name: str = "toy", **extra) -> StudySpec:
     [
         pytest.param("best", {}, marks=small_run_group("best")),  # the golden case's run, shared with its test
         ("paper", {"present_test": True, "t": 9}),
-        ("best-vit", {"color": "blue"}),
-        ("best", {"scene": "shaky", "twin_scene": "room:background=brick,noise=0.02,occlusion=0.05"}),
+        pytest.param("best-vit", {}, marks=small_run_group("best-vit")),  # the golden case's run, as best's
+        ("best", {"scene": "shaky", "twin_scene": "room:background=brick,noise=0.02,occlusion=0.05", "color": "blue"}),
         ("imitate", {"encoder": "pixels:8", "step_deg": 20.0, "flip": True}),
         ("imitate", {"encoder": "pixels:8", "step_deg": 20.0, "flip": True, "focus": "motion:warmup=8"}),
         ("best", {"focus": "align:warmup=6,crop=1", "twin_scene": "background=brick", "camera_offset": (0, 0.05, 0)}),
