@@ -36,7 +36,7 @@ def test_bad_input_is_one_error_line_before_anything_is_written(extra, message, 
 
 def test_a_tiny_sweep_is_tracked_in_both_paths_with_the_same_answers(tmp_path, capsys) -> None:
     out = tmp_path / "track"
-    argv = ["track", *TINY, "--hold", "0.5", "--joint-speed", "180", "--out", str(out), "--no-progress"]
+    argv = ["track", *TINY, "--hold", "0.3", "--joint-speed", "180", "--out", str(out), "--no-progress"]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "| twin joint | imitator joint | batch slope | batch r | live slope | live r |" in printed
