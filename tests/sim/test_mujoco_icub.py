@@ -48,6 +48,16 @@ def test_mujoco_body_follows_the_contract() -> None:
 
 
 @needs_mujoco
+def test_the_model_holds_the_visual_geoms_only() -> None:
+    """Compiling the URDF's collision meshes was three quarters of a first model's compile, and nothing collides:
+    a model that holds them again is slow in every process that makes a MuJoCo body; the images are the same."""
+    from mirror_imitation.sim.mujoco_icub import VISUAL_GROUP, import_mujoco, mujoco_urdf_text
+
+    model = import_mujoco().MjModel.from_xml_string(mujoco_urdf_text())
+    assert model.ngeom == 39 and set(model.geom_group.tolist()) == {VISUAL_GROUP}
+
+
+@needs_mujoco
 def test_silhouettes_match_pybullet_over_50_random_postures() -> None:
     appearance, camera = Appearance(background=GREEN), Camera(mirror=True)
     mujoco_body = make_body("mujoco-icub", appearance, camera)

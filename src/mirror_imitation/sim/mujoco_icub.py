@@ -31,6 +31,7 @@ display) unless it is already set, e.g. to ``osmesa``. Registered in
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -67,9 +68,12 @@ def import_mujoco(body: str = "mujoco-icub", extra: str = MUJOCO_EXTRA) -> Any:
 
 
 def mujoco_urdf_text() -> str:
-    """The icub-models URDF as MuJoCo reads it: absolute mesh paths and visual geoms kept."""
+    """The icub-models URDF as MuJoCo reads it: absolute mesh paths, visual geoms kept, collision geoms left out
+    (nothing here collides, and the camera draws the visual group only: compiling their meshes was three quarters
+    of a first model's compile; the images and masks are the same to the bit without them)."""
     src = urdf_path()
     text = src.read_text(encoding="utf-8").replace("package://", src.parents[3].as_posix() + "/")
+    text = re.sub(r"<collision\b.*?</collision>", "", text, flags=re.DOTALL)
     start = text.find("<robot")
     if start < 0:
         raise RuntimeError(f"{src} is not a URDF (no <robot> element); reinstall icub-models==3.2.0")
