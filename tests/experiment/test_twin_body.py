@@ -83,7 +83,7 @@ def test_a_run_with_a_humanoid_twin_reports_its_fit(tmp_path: Path, capsys) -> N
     assert metrics["pairs"] == mine["pairs"] and metrics["frames"] == mine["frames"]  # the same learner
     assert metrics["errors_heldout_percent"] != mine["errors_heldout_percent"]  # another twin's images
     config = json.loads((out / "config.json").read_text())
-    assert config["body"] == {"backend": "pybullet-icub", "twin": "mujoco-humanoid"}
+    assert config["body"] == {"backend": "pybullet-icub", "twin": "mujoco-humanoid", "eye": 0.0}
 
 
 @needs_humanoid
