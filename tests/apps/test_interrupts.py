@@ -58,6 +58,12 @@ def _spawned_ignoring_sigint(pid: int) -> tuple[int, int]:
     return spawned, ignoring
 
 
+def _sigint_as_from_a_terminal() -> None:
+    """In the child: Ctrl-C at its default, as a terminal leaves it (a suite started in the background of a
+    non-interactive shell has SIGINT ignored, and a child inherits that, so no Ctrl-C would reach the run)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _ctrl_c(
     argv: list[str], ready: Callable[[int, str], bool], send: Callable[[int], None] | None = None
 ) -> subprocess.CompletedProcess[str]:
@@ -71,6 +77,7 @@ def _ctrl_c(
         text=True,
         env=env,
         start_new_session=True,
+        preexec_fn=_sigint_as_from_a_terminal,
     )
     err: list[str] = []
     reader = threading.Thread(target=lambda: err.extend(iter(proc.stderr.readline, "")), daemon=True)

@@ -59,6 +59,12 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _sigint_as_from_a_terminal() -> None:
+    """In the child: Ctrl-C at its default, as a terminal leaves it (a suite started in the background of a
+    non-interactive shell has SIGINT ignored, and the study would inherit that)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _study_with_workers(tmp_path: Path) -> tuple[subprocess.Popen, list[int], Path]:
     """A real 2-worker study in its own process group (a fresh cache, so its workers stay busy a while),
     once its two workers and the resource tracker have started."""
@@ -66,7 +72,14 @@ def _study_with_workers(tmp_path: Path) -> tuple[subprocess.Popen, list[int], Pa
     err = tmp_path / "stderr.txt"
     env = {**os.environ, CACHE_ENV: str(cache), "PYTHONPATH": os.pathsep.join(sys.path)}
     argv = [sys.executable, "-m", "mirror_imitation.cli", *STUDY, "--out", str(tmp_path / "s"), *SMALL]
-    process = subprocess.Popen(argv, env=env, start_new_session=True, stderr=err.open("w"), stdout=subprocess.DEVNULL)
+    process = subprocess.Popen(
+        argv,
+        env=env,
+        start_new_session=True,
+        stderr=err.open("w"),
+        stdout=subprocess.DEVNULL,
+        preexec_fn=_sigint_as_from_a_terminal,
+    )
     deadline = time.monotonic() + 180
     while len(_children(process.pid)) < 3 and time.monotonic() < deadline and process.poll() is None:
         time.sleep(0.2)
