@@ -15,7 +15,7 @@ import time
 
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.pipeline import build
-from mirror_imitation.perception.selfmodel import load_or_train, ms_per_frame
+from mirror_imitation.perception.selfmodel_cache import load_or_train, ms_per_frame
 
 
 def measure(body: str, frames: int, epochs: int, augment: str, extra: dict[str, object]) -> dict[str, object]:

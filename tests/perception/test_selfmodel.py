@@ -10,6 +10,7 @@ import pytest
 
 from mirror_imitation.perception import check_encoder, make_encoder, selftrain
 from mirror_imitation.perception import selfmodel as sm
+from mirror_imitation.perception import selfmodel_cache as smc
 from mirror_imitation.perception.selfnet import NetSettings, scaled_joints
 
 pytest.importorskip("torch")
@@ -56,7 +57,7 @@ def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 def test_a_tiny_training_runs_end_to_end_to_onnx_models_that_onnxruntime_runs(cache: Path) -> None:
     data = _data()
-    model = sm.load_or_train(data, TINY)
+    model = smc.load_or_train(data, TINY)
     assert model.info["frames"] == 4 and len(model.info["train_loss"][0]) == 2
     assert np.isfinite(model.info["train_nmae_percent"]) and np.isfinite(model.info["heldout_nmae_percent"])
     embedding, joints = model.run(0, data.right)
@@ -72,13 +73,13 @@ def test_a_tiny_training_runs_end_to_end_to_onnx_models_that_onnxruntime_runs(ca
         direct, joint_keys.postures_of_keys(joint_keys.encode(np.full((1, 32, 32, 3), 200, np.uint8))), atol=1e-3
     )
     # cached: read back without training (the graphs bytes for bytes)
-    again = sm.load_or_train(data, TINY)
+    again = smc.load_or_train(data, TINY)
     assert again.graphs == model.graphs and again.info["train_seconds"] == model.info["train_seconds"]
 
 
 def test_two_trainings_give_the_same_model_bytes(cache: Path) -> None:
-    one = sm.load_or_train(_data(), TINY, cache=False)
-    two = sm.load_or_train(_data(), TINY, cache=False)
+    one = smc.load_or_train(_data(), TINY, cache=False)
+    two = smc.load_or_train(_data(), TINY, cache=False)
     assert [hashlib.sha256(g).hexdigest() for g in one.graphs] == [hashlib.sha256(g).hexdigest() for g in two.graphs]
     assert one.info["train_loss"] == two.info["train_loss"]
 
@@ -96,17 +97,17 @@ def test_a_loss_that_is_not_finite_stops_with_the_epoch_and_the_learning_rate(
 
     monkeypatch.setattr(selftrain, "_loss", diverging)
     with pytest.raises(ValueError, match=r"diverged at epoch 2 of 2 .*--self-lr, now 0.003"):
-        sm.load_or_train(_data(), TINY)
+        smc.load_or_train(_data(), TINY)
     assert not (cache / "selfmodel").exists() or not any((cache / "selfmodel").iterdir())
 
 
 def test_a_tampered_model_is_trained_again_with_one_warning(cache: Path, caplog: pytest.LogCaptureFixture) -> None:
     data = _data()
-    model = sm.load_or_train(data, TINY)
-    folder = sm.model_dir(data.checksum, TINY, data.resolution)
+    model = smc.load_or_train(data, TINY)
+    folder = smc.model_dir(data.checksum, TINY, data.resolution)
     (folder / "right.onnx").write_bytes(b"not a graph")
     with caplog.at_level(logging.WARNING):
-        again = sm.load_or_train(data, TINY)
+        again = smc.load_or_train(data, TINY)
     assert again.graphs == model.graphs
     assert sum("damaged" in r.message for r in caplog.records) == 1
 
@@ -143,12 +144,12 @@ def test_scaled_joints_span_minus_one_to_one() -> None:
 
 def test_the_model_runs_fast_with_onnxruntime() -> None:
     model = sm.untrained(NetSettings(), 64)
-    assert sm.ms_per_frame(model, frames=16, repeats=1) < 50  # loose: the measured figure is in docs/selfmodel.md
+    assert smc.ms_per_frame(model, frames=16, repeats=1) < 50  # loose: the measured figure is in docs/selfmodel.md
 
 
 def test_no_held_out_movements_leaves_the_held_out_error_empty(cache: Path) -> None:
     from dataclasses import replace
 
-    model = sm.load_or_train(_data(), replace(TINY, holdout=0.0), cache=False)
+    model = smc.load_or_train(_data(), replace(TINY, holdout=0.0), cache=False)
     assert model.info["heldout_nmae_percent"] is None and model.info["heldout_loss"][0] == [None, None]
     assert model.info["train_nmae_percent"] is not None

@@ -299,7 +299,8 @@ def cached_selfmodel(config: ExperimentConfig) -> SelfModelEncoder | None:
     """A config's self-model encoder fitted from the caches alone (its self-images' checksum names its model),
     or ``None`` when either is not there: what a study's replay answers directly with, without a body."""
     from mirror_imitation.experiment.parts import build_encoder
-    from mirror_imitation.perception.selfmodel import SelfModelEncoder, load_model, model_dir
+    from mirror_imitation.perception.selfmodel import SelfModelEncoder
+    from mirror_imitation.perception.selfmodel_cache import load_model, model_dir
 
     images = load_selfimages(config)
     if images is None:

@@ -72,7 +72,7 @@ class SelfModelStage:
         encoder = self.selfmodel_encoder
         if encoder is None or encoder.fitted:
             return
-        from mirror_imitation.perception.selfmodel import load_or_train, model_report
+        from mirror_imitation.perception.selfmodel_cache import load_or_train, model_report
 
         images = self.self_images(learner, render_workers, cache)
         model = load_or_train(images, self.config.selfmodel, cache=cache, log_line=_log.debug)

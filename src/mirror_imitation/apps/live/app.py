@@ -97,7 +97,7 @@ def _selfmodel(config: ExperimentConfig, live: LiveConfig) -> FoundModel | None:
 
 def fit_selfmodel(pipe: Pipeline, found: FoundModel) -> None:
     """Fit the pipeline's self-model key with a batch run's model (``found``), and say so in the log."""
-    from mirror_imitation.perception.selfmodel import model_report
+    from mirror_imitation.perception.selfmodel_cache import model_report
 
     encoder = pipe.selfmodel_encoder
     if encoder is None:

@@ -20,7 +20,8 @@ from mirror_imitation import fileio
 from mirror_imitation.apps.run.folder import CONFIG_FILE
 from mirror_imitation.experiment.config import ExperimentConfig
 from mirror_imitation.experiment.config.identity import selfmodel_spec, spec_hash
-from mirror_imitation.perception.selfmodel import MODEL_FILE, SelfModel, SelfModelEncoder, read_model, save_model
+from mirror_imitation.perception.selfmodel import MODEL_FILE, SelfModel, SelfModelEncoder
+from mirror_imitation.perception.selfmodel_cache import read_model, save_model
 
 log = logging.getLogger(__name__)
 

@@ -127,7 +127,7 @@ def _selfmodel_parts(
     train and held-out errors), from the caches. A direct answer without the model in the cache is an error."""
     if not config.uses_selfmodel:
         return None, None
-    from mirror_imitation.perception.selfmodel import model_report
+    from mirror_imitation.perception.selfmodel_cache import model_report
 
     encoder = context.selfmodel(config)
     if encoder is None:
