@@ -15,6 +15,7 @@ same bytes.
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 
@@ -22,6 +23,12 @@ import pytest
 
 from mirror_imitation.fileio import CACHE_ENV, cache_dir
 from mirror_imitation.posture.codec import PostureCodec
+
+os.environ.setdefault("MIRROR_IMITATION_ORT_SPINNING", "0")
+"""onnxruntime's pool threads wait without spinning in the suite, its CLIs and workers (see
+:data:`mirror_imitation.perception.vit_onnx.SPINNING_ENV`): two xdist workers share two cores, and a pool spinning
+in one took the core the other worked on (DINOv2 on 64 images, two processes at once: 18 CPU s each spinning,
+13-14 without; the features the same to the bit). Set here, before the workers start, so they inherit it."""
 
 
 @pytest.fixture(autouse=True)

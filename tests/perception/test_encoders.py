@@ -197,6 +197,27 @@ def test_onnx_backend_errors(tmp_path: Path, tiny_vits: dict[str, Path]) -> None
         make_encoder(f"onnx:{tiny_vits['tokens']}", output="logits")
 
 
+def test_the_spinning_variable_turns_the_pools_spinning_off_and_a_bad_value_is_one_error(
+    monkeypatch: pytest.MonkeyPatch, tiny_vits: dict[str, Path], images: np.ndarray
+) -> None:
+    """The suite sets ``MIRROR_IMITATION_ORT_SPINNING=0`` (its two workers share two cores); unset, a session
+    spins as onnxruntime's default does, and the features are the same either way."""
+    spinning = "session.intra_op.allow_spinning"
+    monkeypatch.setenv(vit_onnx.SPINNING_ENV, "0")
+    assert not vit_onnx.spinning_allowed()
+    assert vit_onnx.SessionSettings().options().get_session_config_entry(spinning) == "0"
+    still = make_encoder(f"onnx:{tiny_vits['tokens']}").encode(images)
+    monkeypatch.delenv(vit_onnx.SPINNING_ENV)
+    assert vit_onnx.spinning_allowed()
+    with pytest.raises(Exception, match=spinning):  # not set: onnxruntime's default, spinning
+        vit_onnx.SessionSettings().options().get_session_config_entry(spinning)
+    assert vit_onnx.SessionSettings(spinning=False).options().get_session_config_entry(spinning) == "0"
+    np.testing.assert_array_equal(make_encoder(f"onnx:{tiny_vits['tokens']}").encode(images), still)
+    monkeypatch.setenv(vit_onnx.SPINNING_ENV, "off")
+    with pytest.raises(ValueError, match=r"^MIRROR_IMITATION_ORT_SPINNING must be 0 .* or 1, got 'off'$"):
+        vit_onnx.SessionSettings().options()
+
+
 def test_dinov2_cls_and_grid(images: np.ndarray, dinov2: ImageEncoder) -> None:
     encoder = dinov2
     assert encoder.dim == 384 and encoder.name == "dinov2-vits14[cls]"

@@ -11,6 +11,7 @@ onnxruntime cannot load (cut short by a crash or a full disk) is made again.
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from os import PathLike
@@ -39,6 +40,32 @@ NORMALISATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 
 OPTIMIZATIONS = ("disable", "basic", "extended", "all")
 """onnxruntime's graph optimisation levels, by the names :class:`SessionSettings` takes."""
+
+SPINNING_ENV = "MIRROR_IMITATION_ORT_SPINNING"
+"""Set to ``0``, the onnxruntime thread pools of every ViT and saliency session wait without spinning.
+
+onnxruntime's idle pool threads spin by default, which pays on an idle machine; where other processes share
+the cores (the test suite's two workers on two cores) the spinning threads take the time the working ones
+need. Features are the same to the bit either way (spinning is scheduling only; ``bench`` checks it)."""
+
+
+def spinning_allowed() -> bool:
+    """Whether onnxruntime's pool threads may spin while they wait: not when ``MIRROR_IMITATION_ORT_SPINNING=0``.
+
+    Raises:
+        ValueError: the variable is set to something other than ``0`` or ``1``.
+    """
+    value = os.environ.get(SPINNING_ENV, "1").strip()
+    if value not in ("0", "1"):
+        raise ValueError(f"{SPINNING_ENV} must be 0 (pool threads wait without spinning) or 1, got {value!r}")
+    return value == "1"
+
+
+def no_spinning(options: Any) -> Any:
+    """``options`` (an ``onnxruntime.SessionOptions``) with spinning off for its intra- and inter-op pools."""
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    options.add_session_config_entry("session.inter_op.allow_spinning", "0")
+    return options
 
 
 @dataclass(frozen=True)
@@ -91,10 +118,7 @@ class SessionSettings:
         options.enable_cpu_mem_arena = self.arena
         options.execution_mode = ort.ExecutionMode.ORT_PARALLEL if self.parallel else ort.ExecutionMode.ORT_SEQUENTIAL
         options.log_severity_level = 3
-        if not self.spinning:
-            options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-            options.add_session_config_entry("session.inter_op.allow_spinning", "0")
-        return options
+        return options if self.spinning and spinning_allowed() else no_spinning(options)
 
 
 def _open_session(path: Path, settings: SessionSettings) -> Any:
