@@ -78,6 +78,23 @@ class SmallRuns:
         return out, copy.deepcopy(metrics)
 
 
+TINY_SELF_MODEL: dict[str, object] = dict(
+    body="mujoco-icub",
+    encoder="selfmodel:embed",
+    t=5,
+    dataset_n=240,
+    focus="align:warmup=4",
+    self_frames=12,
+    self_res=16,
+    self_epochs=2,
+    self_width=4,
+    self_depth=2,
+    self_embed=8,
+)
+"""The smallest real self-model run's settings (12 self-images of 16 px, a 2-layer network of 4 channels trained
+2 epochs) over ``imitate``: for the tests of the stage that trains it and of the modes that use it."""
+
+
 def small_run_group(name: str) -> pytest.MarkDecorator:
     """The ``xdist_group`` of the tests that share the small run ``name`` (a golden case), so it is made once."""
     return pytest.mark.xdist_group(f"small-run-{name}")

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import TINY_SELF_MODEL  # type: ignore[import-not-found]
 from mirror_imitation.apps.run.batch import run_experiment
 from mirror_imitation.apps.run.sinks import SELFMODEL_FIGURE
 from mirror_imitation.cli import main
@@ -19,23 +20,11 @@ pytest.importorskip("torch")
 if importlib.util.find_spec("mujoco") is None:  # not importorskip: MuJoCo must be imported after MUJOCO_GL is set
     pytest.skip("the self-model's e2e run uses the MuJoCo body (extra mujoco)", allow_module_level=True)
 
-SMALL = dict(
-    body="mujoco-icub",
-    t=5,
-    n_test=3,
-    dataset_n=240,
-    focus="align:warmup=4",
-    self_frames=12,
-    self_res=16,
-    self_epochs=2,
-    self_width=4,
-    self_depth=2,
-    self_embed=8,
-)
+SMALL = {**TINY_SELF_MODEL, "n_test": 3}
 
 
 def _config(**extra: object) -> ExperimentConfig:
-    return ExperimentConfig.from_preset("imitate", **{**SMALL, "encoder": "selfmodel:embed", **extra})
+    return ExperimentConfig.from_preset("imitate", **{**SMALL, **extra})
 
 
 @pytest.mark.e2e

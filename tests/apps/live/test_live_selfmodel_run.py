@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import TINY_SELF_MODEL  # type: ignore[import-not-found]
 from mirror_imitation.apps.live.app import fit_selfmodel
 from mirror_imitation.apps.live.drag import drag
 from mirror_imitation.apps.live.session import LiveConfig, LiveSession, load_memory
@@ -23,21 +24,7 @@ pytest.importorskip("torch")
 if importlib.util.find_spec("mujoco") is None:  # not importorskip: MuJoCo must be imported after MUJOCO_GL is set
     pytest.skip("the self-model's e2e run uses the MuJoCo body (extra mujoco)", allow_module_level=True)
 
-SMALL = dict(
-    body="mujoco-icub",
-    encoder="selfmodel:embed",
-    answer="direct",
-    t=5,
-    n_test=2,
-    dataset_n=240,
-    focus="align:warmup=4",
-    self_frames=12,
-    self_res=16,
-    self_epochs=2,
-    self_width=4,
-    self_depth=2,
-    self_embed=8,
-)
+SMALL = {**TINY_SELF_MODEL, "answer": "direct", "n_test": 2}
 
 
 @pytest.mark.e2e
