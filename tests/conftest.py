@@ -15,6 +15,7 @@ same bytes.
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 
@@ -22,6 +23,12 @@ import pytest
 
 from mirror_imitation.fileio import CACHE_ENV, cache_dir
 from mirror_imitation.posture.codec import PostureCodec
+
+os.environ.setdefault("MIRROR_IMITATION_ORT_SPINNING", "0")
+"""onnxruntime's pool threads wait without spinning in the suite, its CLIs and workers (see
+:data:`mirror_imitation.perception.vit_onnx.SPINNING_ENV`): two xdist workers share two cores, and a pool spinning
+in one took the core the other worked on (DINOv2 on 64 images, two processes at once: 18 CPU s each spinning,
+13-14 without; the features the same to the bit). Set here, before the workers start, so they inherit it."""
 
 
 @pytest.fixture(autouse=True)
@@ -76,6 +83,23 @@ class SmallRuns:
             self._made[key] = (out, run_experiment(config, out, progress=False).metrics())
         out, metrics = self._made[key]
         return out, copy.deepcopy(metrics)
+
+
+TINY_SELF_MODEL: dict[str, object] = dict(
+    body="mujoco-icub",
+    encoder="selfmodel:embed",
+    t=5,
+    dataset_n=240,
+    focus="align:warmup=4",
+    self_frames=12,
+    self_res=16,
+    self_epochs=2,
+    self_width=4,
+    self_depth=2,
+    self_embed=8,
+)
+"""The smallest real self-model run's settings (12 self-images of 16 px, a 2-layer network of 4 channels trained
+2 epochs) over ``imitate``: for the tests of the stage that trains it and of the modes that use it."""
 
 
 def small_run_group(name: str) -> pytest.MarkDecorator:
