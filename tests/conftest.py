@@ -22,13 +22,18 @@ from pathlib import Path
 import pytest
 
 from mirror_imitation.fileio import CACHE_ENV, cache_dir
+from mirror_imitation.perception.vit_onnx import SPINNING_ENV
 from mirror_imitation.posture.codec import PostureCodec
+from mirror_imitation.torchload import WAIT_POLICY
 
-os.environ.setdefault("MIRROR_IMITATION_ORT_SPINNING", "0")
-"""onnxruntime's pool threads wait without spinning in the suite, its CLIs and workers (see
-:data:`mirror_imitation.perception.vit_onnx.SPINNING_ENV`): two xdist workers share two cores, and a pool spinning
-in one took the core the other worked on (DINOv2 on 64 images, two processes at once: 18 CPU s each spinning,
-13-14 without; the features the same to the bit). Set here, before the workers start, so they inherit it."""
+os.environ.setdefault(SPINNING_ENV, "0")
+os.environ.setdefault("OMP_WAIT_POLICY", WAIT_POLICY)
+"""Thread pools wait without spinning in the suite, its CLIs and workers: two xdist workers share two cores, and a
+pool spinning in one took the core the other worked on. onnxruntime's (:data:`~mirror_imitation.perception.vit_onnx.
+SPINNING_ENV`): DINOv2 on 64 images, two processes at once, 18 CPU s each spinning, 13-14 without. torch's OpenMP
+(what :mod:`mirror_imitation.torchload` sets before it imports torch, set here because collecting a module that
+calls ``pytest.importorskip("torch")`` imports torch first): the self-model and VAE tests 84.5 -> 67.0 CPU s. The
+numbers are the same to the bit either way. Set before the workers start, so they inherit both."""
 
 
 @pytest.fixture(autouse=True)

@@ -180,15 +180,24 @@ def _settled(page, degrees: dict[str, float], joint: int = L_ELBOW, still_s: flo
     """Set the twin's joints from the page; the imitator's ``joint`` once it has held still for ``still_s``.
 
     Under load a frame of the twin's new posture takes a while to reach the imitator's goal, so after the
-    twin arrived the imitator gets 2 s before its stillness counts (and at most 45 s in all).
+    twin arrived the imitator's stillness counts only once it has started to move, or after 2 s if it does
+    not move (at most 45 s in all).
     """
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    before = _posture(page, "imitator")[joint]
     page.evaluate(f"send({{cmd: 'joints', degrees: {json.dumps(degrees)}}})")
     checks = " && ".join(
         f"Math.abs(JSON.parse(document.body.dataset.twin)[{JOINT_NAMES.index(n)}] - {v}) < 0.5"
         for n, v in degrees.items()
     )
     page.wait_for_function(checks, timeout=30_000)
-    page.wait_for_timeout(2000)
+    try:
+        page.wait_for_function(
+            f"Math.abs(JSON.parse(document.body.dataset.imitator)[{joint}] - {before}) > 0.2", timeout=2000
+        )
+    except PlaywrightTimeout:
+        pass  # the imitator's answer for the new posture is where it stands
     last, since, deadline = None, time.monotonic(), time.monotonic() + 45
     while time.monotonic() < deadline:
         now = _posture(page, "imitator")[joint]
