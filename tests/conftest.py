@@ -214,6 +214,14 @@ class Golden:
     TIMES = frozenset({"seconds_phase1", "seconds_phase2"})
     """Metrics that are times, not results: the only ones two runs on one machine may differ in."""
     ROUNDED = 1.5e-4
+    TRAINED = frozenset({"imitate-self"})
+    """Cases whose key is a network trained in the run: torch's kernels are chosen by the instruction set too, and
+    a difference in the last bits of one step grows over the training, so their floats agree within
+    ``TRAINED_REL`` relative and ``TRAINED_ROUNDED`` (percentage points) across machines. Measured: recorded on an
+    AMD EPYC with AVX2, run on one with AVX-512, ``imitate-self`` differs by 4.0e-5 relative and 0.0027 points; a
+    behaviour change moves a tiny run's errors by tenths of a point. On one machine it is still exact."""
+    TRAINED_REL = 1e-3
+    TRAINED_ROUNDED = 0.02
     THRESHOLD_NOTE = {
         "pairs": "a novelty decision (||v - A(k)|| > eps) near eps flipped",
         "frames": "a novelty decision near eps flipped, so phase 1 needed another number of frames",
@@ -243,19 +251,18 @@ class Golden:
 
         here = instruction_set()
         where = f"(recorded on {self.recorded_on.get('cpu')} {self.recorded_on.get('widest_simd')}, here {here['cpu']} {here['widest_simd']})"
+        rel, rounded = (self.TRAINED_REL, self.TRAINED_ROUNDED) if case in self.TRAINED else (self.REL, self.ROUNDED)
         out = []
         for key, want in self.cases[case]["metrics"].items():  # type: ignore[attr-defined]
             got = metrics[key]
             if isinstance(want, float) and isinstance(got, float):
-                if not math.isclose(got, want, rel_tol=self.REL, abs_tol=0.0):
-                    out.append(
-                        f"{case}: {key} {got!r} differs from {want!r} by more than {self.REL:g} relative {where}"
-                    )
+                if not math.isclose(got, want, rel_tol=rel, abs_tol=0.0):
+                    out.append(f"{case}: {key} {got!r} differs from {want!r} by more than {rel:g} relative {where}")
             elif isinstance(want, list) and all(isinstance(v, float) for v in want):
                 if not isinstance(got, list) or len(got) != len(want):
                     out.append(f"{case}: {key} has {got!r}, recorded {want!r}")
-                elif any(abs(g - w) > self.ROUNDED for g, w in zip(got, want, strict=True)):
-                    out.append(f"{case}: {key} {got!r} differs from {want!r} by more than {self.ROUNDED:g} {where}")
+                elif any(abs(g - w) > rounded for g, w in zip(got, want, strict=True)):
+                    out.append(f"{case}: {key} {got!r} differs from {want!r} by more than {rounded:g} {where}")
             elif got != want:
                 why = self.THRESHOLD_NOTE.get(key, "exact values must match on every machine")
                 out.append(f"{case}: {key} is {got!r}, recorded {want!r}: {why} {where}")

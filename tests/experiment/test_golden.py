@@ -88,6 +88,19 @@ def test_the_comparison_is_exact_for_counts_and_tolerant_only_in_the_last_bits(g
     assert any("novelty decision" in p for p in golden.mismatches(case, flipped))
 
 
+def test_a_trained_case_is_tolerant_across_machines_only_to_what_another_instruction_set_moves(golden) -> None:  # type: ignore[no-untyped-def]
+    (case,) = sorted(golden.TRAINED)
+    recorded = dict(golden.cases[case]["metrics"])
+    measured = {k: (v * (1 + 4e-5) if isinstance(v, float) else v) for k, v in recorded.items()}
+    measured["errors_showcase_percent"] = [v + 0.0027 for v in recorded["errors_showcase_percent"]]
+    assert golden.mismatches(case, measured) == [], "what AVX-512 against AVX2 moved must pass"
+    moved = dict(recorded, nmae_raw_percent=recorded["nmae_raw_percent"] * 1.01)
+    assert any("nmae_raw_percent" in p for p in golden.mismatches(case, moved))
+    shifted = dict(recorded, errors_showcase_percent=[v + 0.1 for v in recorded["errors_showcase_percent"]])
+    assert any("errors_showcase_percent" in p for p in golden.mismatches(case, shifted))
+    assert set(golden.TRAINED) <= set(golden.cases)
+
+
 def _record() -> None:
     """Run every case on this machine and write the file again, with the instruction set it was written on."""
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
