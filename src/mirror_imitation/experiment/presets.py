@@ -10,7 +10,7 @@ posture (joint angles as values, one association per arm, babbling that
 covers the robot's repertoire, the ``align`` focus, 400 pairs, a 48 x 48 key);
 ``imitate-vit`` is ``imitate`` as it was before the focus (no focus, t = 200)
 with the DINOv2 grid:4 features; ``imitate-self`` answers with a key the robot
-learns at the mirror: a network trained on 4000 of its own focused images
+learns at the mirror: a network trained on 8000 of its own focused images
 (the warm-up pool in the focus, then its own joints as the answer). What each sets, the study that chose it
 (searches on the validation split only) and its test numbers: docs/results.md
 ("The presets").
@@ -79,7 +79,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "focus": "align:pool=100",
         "encoder": "selfmodel:embed",
         "answer": "direct",
-        "self_frames": 4000,
+        "self_frames": 8000,
         "self_goals": "postures",
         "self_step_deg": 40.0,
         "self_res": 48,
